@@ -1,0 +1,1 @@
+"""Classical reference policies for shapeball tasks."""

@@ -1,0 +1,78 @@
+"""KPF layer: desired ball velocities (pixel/s) from positions (pixel), one function per equation.
+
+Every function takes positions of shape (n, 2) and returns desired velocities (n, 2).
+A user field is any callable with that signature (see ``custom``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from shapeball_env.fields import limit_cycle_field, uniform_field  # Eq. (18) and (29): the tasks' own fields
+
+Field = Callable[[np.ndarray], np.ndarray]
+
+
+def attractor(positions: np.ndarray, goals: np.ndarray, a_v: float) -> np.ndarray:
+    """Eq. (4)-(5), with x_goal for the printed x_aoal: x_des = -2 a_v (x_ball - x_goal)."""
+    return -2.0 * a_v * (np.asarray(positions, float) - np.asarray(goals, float))
+
+
+def repulsion(positions: np.ndarray, others: np.ndarray, r_v: float, sigma_v2: float,
+              exclude_self: bool = True) -> np.ndarray:
+    """Eq. (20)-(21): sum over other balls i of (x_n - x_i) R(i) / sigma_v^2,
+    R(i) = r_v exp(-|x_n - x_i|^2 / (2 sigma_v^2)).
+
+    ``others`` (m, 2) are the repelling balls; with ``exclude_self`` a ball at exactly its own
+    position in ``others`` (zero distance) contributes nothing, so ``others`` may include every ball.
+    """
+    positions, others = np.asarray(positions, float), np.asarray(others, float).reshape(-1, 2)
+    if len(others) == 0:
+        return np.zeros_like(positions)
+    d = positions[:, None, :] - others[None, :, :]  # (n, m, 2)
+    d2 = np.einsum("nmk,nmk->nm", d, d)
+    r = r_v * np.exp(-d2 / (2.0 * sigma_v2))
+    if exclude_self:
+        r = np.where(d2 == 0.0, 0.0, r)
+    return np.einsum("nm,nmk->nk", r, d) / sigma_v2
+
+
+def multi_agent(positions: np.ndarray, goals: np.ndarray, others: np.ndarray, a_v: float, r_v: float,
+                sigma_v2: float) -> np.ndarray:
+    """Eq. (19)-(21): attractor to each ball's goal plus repulsion from ``others`` (balls, obstacles)."""
+    return attractor(positions, goals, a_v) + repulsion(positions, others, r_v, sigma_v2)
+
+
+def centroid(positions: np.ndarray) -> np.ndarray:
+    """Eq. (24): mean of all m balls (agent n included, NOTES.md item 7)."""
+    return np.asarray(positions, float).mean(axis=0)
+
+
+def formation(positions: np.ndarray, c_v: float, r_v: float, sigma_v2: float, others: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (24)-(25): x_des = -2 c_v (x_n - x_c) + repulsion from the other balls (and ``others``)."""
+    positions = np.asarray(positions, float)
+    rep_from = positions if others is None else np.concatenate([positions, np.asarray(others, float).reshape(-1, 2)])
+    return -2.0 * c_v * (positions - centroid(positions)) + repulsion(positions, rep_from, r_v, sigma_v2)
+
+
+def uniform(speed: float, unit) -> Field:
+    """Eq. (29) as a Field."""
+    return lambda positions: uniform_field(positions, speed, unit)
+
+
+def limit_cycle(centre=(5.0, 5.0), r_inner: float = 2.5, r_outer: float = 3.5, gamma: float = 1.0) -> Field:
+    """Eq. (18) (with the -y_d fix) as a Field."""
+    return lambda positions: limit_cycle_field(positions, centre, r_inner, r_outer, gamma)
+
+
+def custom(fn: Callable[[np.ndarray], np.ndarray]) -> Field:
+    """Wrap a user callable from one position (2,) or many (n, 2) to desired velocity as a Field."""
+    def field(positions: np.ndarray) -> np.ndarray:
+        positions = np.asarray(positions, float)
+        out = np.asarray(fn(positions), float)
+        if out.shape != positions.shape:
+            out = np.stack([np.asarray(fn(p), float) for p in positions])
+        return out
+    return field

@@ -1,0 +1,68 @@
+"""PPF layer: from required velocity to a Gaussian bump sampled at the actuator centres.
+
+Positions in pixels, velocities in pixel/s, heights in mm; Eq. (7) converts to SI inside.
+All functions are vectorised over n balls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shapeball_env import units
+
+from .params import APFParams
+
+
+def required_velocity(desired: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """Eq. (6): x_req = x_des - x_ball (pixel/s)."""
+    return np.asarray(desired, float) - np.asarray(velocity, float)
+
+
+def required_height_mm(speed_px_s: np.ndarray, pitch_mm: float, h_max_mm: float) -> np.ndarray:
+    """Eq. (7): h_req = 5 |x_req|^2 / (6 g), |x_req| converted to m/s, result in mm, capped at h_max_mm."""
+    v_m_s = units.px_to_m(np.asarray(speed_px_s, float), pitch_mm)
+    return np.minimum(units.m_to_mm(5.0 * v_m_s**2 / (6.0 * units.G_M_S2)), h_max_mm)
+
+
+def repulsor_peak_mm(h_req_mm: np.ndarray, ratio: float = 1.5) -> np.ndarray:
+    """Eq. (10): h_rep = 1.5 h_req."""
+    return ratio * np.asarray(h_req_mm, float)
+
+
+def repulsor_offset_px(h_req_mm: np.ndarray, params: APFParams) -> np.ndarray:
+    """The [.]^(1/2) term of Eq. (11): distance from the ball back to the repulsor's peak (pixel).
+
+    "consistent" (default, NOTES.md item 2): sqrt(-2 sigma^2 ln(h_req/h_rep)), the distance at which
+    the Gaussian of Eq. (9) equals h_req (about 0.67 pixel with Table I). "literal": the printed
+    sqrt(-2 sigma^2 ln(h_req/13)). Zero where h_req = 0 (no bump)."""
+    h = np.asarray(h_req_mm, float)
+    if params.offset == "consistent":
+        value = -2.0 * params.sigma2 * np.log(1.0 / params.h_rep_ratio)
+        return np.where(h > 0, np.sqrt(value), 0.0)
+    with np.errstate(divide="ignore"):
+        ratio = np.where(h > 0, h / params.literal_reference_mm, 1.0)
+        return np.sqrt(-2.0 * params.sigma2 * np.log(ratio))
+
+
+def repulsor_position(position: np.ndarray, velocity: np.ndarray, x_req: np.ndarray, h_req_mm: np.ndarray,
+                      params: APFParams) -> np.ndarray:
+    """Eq. (11): x_rep = x_ball - offset * x_req/|x_req| + alpha x_ball (pixel)."""
+    speed = np.linalg.norm(x_req, axis=-1, keepdims=True)
+    unit = np.divide(x_req, speed, out=np.zeros_like(x_req, dtype=float), where=speed > 0)
+    return np.asarray(position, float) - repulsor_offset_px(h_req_mm, params)[..., None] * unit + params.alpha * np.asarray(velocity, float)
+
+
+def gaussian_surface_mm(x_rep: np.ndarray, h_rep_mm: np.ndarray, sigma2: float, rows: int, cols: int) -> np.ndarray:
+    """Eq. (9) sampled at the actuator centres (i + 0.5, j + 0.5): (n, rows, cols) heights in mm."""
+    x_rep = np.asarray(x_rep, float).reshape(-1, 2)
+    cx = np.arange(rows) + 0.5
+    cy = np.arange(cols) + 0.5
+    gx = np.exp(-((cx[None, :] - x_rep[:, 0:1]) ** 2) / (2.0 * sigma2))  # (n, rows)
+    gy = np.exp(-((cy[None, :] - x_rep[:, 1:2]) ** 2) / (2.0 * sigma2))  # (n, cols)
+    return np.asarray(h_rep_mm, float).reshape(-1, 1, 1) * gx[:, :, None] * gy[:, None, :]
+
+
+def compose_max(surfaces_mm: np.ndarray) -> np.ndarray:
+    """Eq. (22)-(23): the global surface is the element-wise maximum over the balls' surfaces."""
+    surfaces_mm = np.asarray(surfaces_mm, float)
+    return surfaces_mm.max(axis=0) if len(surfaces_mm) else np.zeros(surfaces_mm.shape[1:])

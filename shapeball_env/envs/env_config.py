@@ -1,0 +1,45 @@
+"""One config for every shapeball env (simulated or hardware), passed as ``gym.make(id, config={...})``.
+
+Fields (units in names): ``preset`` a fidelity preset of ``config.PRESETS``; ``display`` overrides of
+``DisplayConfig`` fields; ``sensing`` fields of ``SensingConfig``; ``task_params`` keyword parameters
+of the task class; ``observe_heights`` appends the 10x10 actual heights (mm) to observations;
+``off_surface_penalty`` is subtracted from the reward of a step in which a ball is lost where the
+task counts that as failure; ``render_scale`` is image pixels per surface pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..config import DisplayConfig, SensingConfig, display_config, from_dict
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    preset: str = "default"
+    display: dict[str, Any] = field(default_factory=dict)
+    sensing: dict[str, Any] = field(default_factory=dict)
+    task_params: dict[str, Any] = field(default_factory=dict)
+    observe_heights: bool = True
+    off_surface_penalty: float = 100.0
+    render_scale: int = 48
+
+    def __post_init__(self):
+        if self.off_surface_penalty < 0:
+            raise ValueError("off_surface_penalty must be >= 0")
+        if not isinstance(self.render_scale, int) or self.render_scale < 4:
+            raise ValueError("render_scale must be an int >= 4")
+        # Fail at construction, not at first use.
+        self.display_config()
+        self.sensing_config()
+
+    def display_config(self) -> DisplayConfig:
+        return display_config(self.preset, **self.display)
+
+    def sensing_config(self) -> SensingConfig:
+        return from_dict(SensingConfig, self.sensing)
+
+
+def env_config(config: EnvConfig | dict | None) -> EnvConfig:
+    return from_dict(EnvConfig, config)

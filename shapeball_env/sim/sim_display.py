@@ -1,0 +1,241 @@
+"""PyBullet backend of the Display interface: actuators, a heightfield skin, balls, dissipation.
+
+The only module of the package that calls pybullet. SI units appear only here (converted through
+``shapeball_env.units``); the interface speaks pixels, pixel/s, mm and seconds.
+
+Settings follow ``shared/design/pybullet-skin-facts.md``: maximal-coordinate bodies, split impulse,
+contactBreakingThreshold 2 mm (process-global in PyBullet: set again whenever another display in
+this process changed it), physics at 26*k Hz, the skin's heightfield created once with data spanning
+its whole range and replaced in place.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import pybullet as p
+
+from .. import units
+from ..config import DisplayConfig, SensingConfig
+from ..display import BallSpec, BallState, Display
+from ..sensing import CameraSensor
+from .skin import Skin
+
+_cbt_in_force: list[float | None] = [None]  # PyBullet's process-global contactBreakingThreshold
+
+
+class SimDisplay(Display):
+    """A simulated soft shape display. Each instance owns its own PyBullet physics client."""
+
+    def __init__(self, config: DisplayConfig, balls: Sequence[BallSpec], sensing: SensingConfig | None = None):
+        if not balls:
+            raise ValueError("a display needs at least one ball")
+        self.config = config
+        self.balls = tuple(balls)
+        self.sensing = sensing or SensingConfig()
+        self.skin = Skin(config.rows, config.cols, config.skin_vertices_per_pixel, config.skin_interpolation)
+        if self.sensing.enabled:
+            ratio = config.physics_hz / self.sensing.camera_hz
+            if not math.isclose(ratio, round(ratio), abs_tol=1e-6):
+                raise ValueError(f"sensing.camera_hz ({self.sensing.camera_hz}) must divide physics_hz ({config.physics_hz})")
+            self._substeps_per_frame = int(round(ratio))
+        self._camera = CameraSensor(self.sensing) if self.sensing.enabled else None
+
+        c = config
+        self._pitch_m = units.mm_to_m(c.pitch_mm)
+        self._radius_m = units.mm_to_m(c.ball_diameter_mm / 2)
+        self._mass_kg = c.ball_mass_g * 1e-3
+        self._size_m = (c.rows * self._pitch_m, c.cols * self._pitch_m)
+        # Heightfield creation range (mm): holds bicubic over/undershoot of a full-height step.
+        self._z_range_mm = (-0.2 * c.max_height_mm - 5.0, 1.2 * c.max_height_mm + 5.0)
+        steps_per_update = c.substeps // c.skin_updates_per_step
+        dt_update = c.control_period_s / c.skin_updates_per_step
+        self._lag = 1.0 if c.actuator_tau_s == 0 else 1.0 - math.exp(-dt_update / c.actuator_tau_s)
+        self._steps_per_update = steps_per_update
+
+        self._cid = p.connect(p.DIRECT)
+        self._closed = False
+        self._command = np.zeros(c.shape)
+        self._actual = np.zeros(c.shape)
+        self._gains = np.ones(c.shape)
+        self._step_count = 0
+        self._state: BallState | None = None
+        diagonal = np.linspace(1.5, min(c.rows, c.cols) - 1.5, len(self.balls))
+        self.reset(np.stack([diagonal, diagonal], axis=1))
+
+    # -- Display interface -------------------------------------------------------------------
+    def reset(self, positions_px: np.ndarray, seed: int | None = None) -> BallState:
+        positions_px = np.asarray(positions_px, dtype=float)
+        if positions_px.shape != (self.n_balls, 2):
+            raise ValueError(f"positions_px must have shape ({self.n_balls}, 2), got {positions_px.shape}")
+        rng = np.random.default_rng(seed)
+        c = self.config
+        self._gains = np.clip(1.0 + c.gain_spread * rng.standard_normal(c.shape), 0.0, None) if c.gain_spread else np.ones(c.shape)
+        self._command[:] = 0.0
+        self._actual[:] = 0.0
+        self._step_count = 0
+        self._build_world(positions_px)
+        self._replace_skin()
+        if self._camera is not None:
+            true_p, true_v = self._true_state()
+            self._camera.reset(np.random.default_rng(rng.integers(2**63)), 0.0, true_p, true_v)
+        self._state = self._read_state()
+        return self._state
+
+    def command(self, heights_mm: np.ndarray) -> None:
+        self._command[:] = heights_mm
+
+    def advance(self) -> BallState:
+        self._check_open()
+        self._apply_contact_threshold()
+        target = np.clip(self._gains * self._command, 0.0, self.config.max_height_mm)
+        cid, step = self._cid, p.stepSimulation
+        camera = self._camera
+        for u in range(self.config.skin_updates_per_step):
+            self._actual += self._lag * (target - self._actual)
+            self._replace_skin()
+            if camera is None:
+                for _ in range(self._steps_per_update):
+                    step(physicsClientId=cid)
+            else:
+                for k in range(u * self._steps_per_update + 1, (u + 1) * self._steps_per_update + 1):
+                    step(physicsClientId=cid)
+                    if k % self._substeps_per_frame == 0:
+                        self._sample_camera(k)
+        self._step_count += 1
+        self._state = self._read_state()
+        return self._state
+
+    def state(self) -> BallState:
+        assert self._state is not None
+        return self._state
+
+    def heights_mm(self) -> np.ndarray:
+        return self._actual.copy()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._command[:] = 0.0
+            p.disconnect(physicsClientId=self._cid)
+            self._closed = True
+
+    # -- extras of the simulator ---------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return self._step_count * self.config.control_period_s
+
+    def skin_vertices_mm(self) -> np.ndarray:
+        """Heights (nx, ny) mm of the skin's vertices as the physics sees them now."""
+        return self.skin.vertices_mm(self._actual)
+
+    def ball_heights_mm(self) -> np.ndarray:
+        """(n,) height of each ball's centre above the flat skin, mm (for energy checks)."""
+        return np.array([units.m_to_mm(p.getBasePositionAndOrientation(b, physicsClientId=self._cid)[0][2] - self._radius_m) for b in self._ball_ids])
+
+    def set_actual_heights_mm(self, heights_mm: np.ndarray) -> None:
+        """Move the actuators to ``heights_mm`` at once (no lag), e.g. to start on a shaped surface."""
+        self._actual[:] = np.clip(heights_mm, 0.0, self.config.max_height_mm)
+        self._command[:] = self._actual
+        self._replace_skin()
+
+    # -- internals -----------------------------------------------------------------------------
+    def _check_open(self):
+        if self._closed:
+            raise RuntimeError("SimDisplay is closed")
+
+    def _apply_contact_threshold(self):
+        cbt = self.config.contact_breaking_threshold_m
+        if _cbt_in_force[0] != cbt:
+            p.setPhysicsEngineParameter(contactBreakingThreshold=cbt, physicsClientId=self._cid)
+            _cbt_in_force[0] = cbt
+
+    def _build_world(self, positions_px: np.ndarray):
+        c, cid = self.config, self._cid
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0, 0, -units.G_M_S2, physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=1.0 / c.physics_hz,
+            numSubSteps=0,
+            numSolverIterations=c.solver_iterations,
+            useSplitImpulse=1,
+            splitImpulsePenetrationThreshold=0.0,
+            contactERP=0.8,
+            contactBreakingThreshold=c.contact_breaking_threshold_m,
+            physicsClientId=cid,
+        )
+        _cbt_in_force[0] = c.contact_breaking_threshold_m
+        nx, ny = self.skin.shape
+        lo, hi = (units.mm_to_m(z) for z in self._z_range_mm)
+        data = np.zeros((nx, ny))
+        data[0, 0], data[-1, -1] = lo, hi
+        self._mesh_scale = [self._size_m[0] / (nx - 1), self._size_m[1] / (ny - 1), 1.0]
+        self._skin_shape = p.createCollisionShape(
+            p.GEOM_HEIGHTFIELD, meshScale=self._mesh_scale, heightfieldData=data.T.ravel().tolist(),
+            numHeightfieldRows=nx, numHeightfieldColumns=ny, physicsClientId=cid)
+        skin = p.createMultiBody(0, self._skin_shape, basePosition=[self._size_m[0] / 2, self._size_m[1] / 2, (lo + hi) / 2],
+                                 useMaximalCoordinates=True, physicsClientId=cid)
+        # Ball-skin friction combines as product (lateral) and rolling_ball x friction_skin: skin at 1.
+        p.changeDynamics(skin, -1, lateralFriction=1.0, restitution=0.0, rollingFriction=0.0, spinningFriction=0.0, physicsClientId=cid)
+        if c.rim:
+            self._build_rim()
+        self._ball_ids = [self._make_ball(spec, xy) for spec, xy in zip(self.balls, positions_px)]
+
+    def _make_ball(self, spec: BallSpec, xy_px: np.ndarray) -> int:
+        c, cid = self.config, self._cid
+        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=self._radius_m, physicsClientId=cid)
+        pos = [units.px_to_m(xy_px[0], c.pitch_mm), units.px_to_m(xy_px[1], c.pitch_mm), self._radius_m]
+        if spec.static:
+            body = p.createMultiBody(0, shape, basePosition=pos, useMaximalCoordinates=True, physicsClientId=cid)
+            p.changeDynamics(body, -1, lateralFriction=c.lateral_friction, restitution=0.0, physicsClientId=cid)
+            return body
+        inertia = (2.0 / 3.0) * self._mass_kg * self._radius_m**2  # hollow sphere
+        body = p.createMultiBody(self._mass_kg, shape, basePosition=pos, useMaximalCoordinates=True, physicsClientId=cid)
+        damping = 1.0 - math.exp(-c.dissipation.damping_per_s)  # Bullet: v *= (1 - d)^dt
+        p.changeDynamics(
+            body, -1, mass=self._mass_kg, localInertiaDiagonal=[inertia] * 3,
+            lateralFriction=c.lateral_friction, restitution=0.0,
+            rollingFriction=units.mm_to_m(c.dissipation.rolling_resistance_mm), spinningFriction=0.0,
+            linearDamping=damping, angularDamping=damping, physicsClientId=cid)
+        return body
+
+    def _build_rim(self):
+        c, cid = self.config, self._cid
+        w, h = self._size_m
+        t, z = 0.02, units.mm_to_m(c.rim_height_mm)
+        walls = [((-t / 2, h / 2), (t / 2, h / 2 + t)), ((w + t / 2, h / 2), (t / 2, h / 2 + t)),
+                 ((w / 2, -t / 2), (w / 2 + t, t / 2)), ((w / 2, h + t / 2), (w / 2 + t, t / 2))]
+        for (x, y), (hx, hy) in walls:
+            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[hx, hy, z / 2], physicsClientId=cid)
+            body = p.createMultiBody(0, shape, basePosition=[x, y, z / 2], useMaximalCoordinates=True, physicsClientId=cid)
+            p.changeDynamics(body, -1, lateralFriction=1.0, restitution=0.0, physicsClientId=cid)
+
+    def _replace_skin(self):
+        z_m = units.mm_to_m(self.skin.vertices_mm(self._actual))
+        nx, ny = self.skin.shape
+        p.createCollisionShape(
+            p.GEOM_HEIGHTFIELD, meshScale=self._mesh_scale, heightfieldData=z_m.T.ravel().tolist(),
+            numHeightfieldRows=nx, numHeightfieldColumns=ny, replaceHeightfieldIndex=self._skin_shape,
+            physicsClientId=self._cid)
+
+    def _true_state(self) -> tuple[np.ndarray, np.ndarray]:
+        cid, pitch = self._cid, self.config.pitch_mm
+        pos = np.empty((self.n_balls, 2))
+        vel = np.empty((self.n_balls, 2))
+        for i, b in enumerate(self._ball_ids):
+            pos[i] = p.getBasePositionAndOrientation(b, physicsClientId=cid)[0][:2]
+            vel[i] = p.getBaseVelocity(b, physicsClientId=cid)[0][:2]
+        return units.m_to_px(pos, pitch), units.m_to_px(vel, pitch)
+
+    def _sample_camera(self, substep: int):
+        t = (self._step_count + substep / self.config.substeps) * self.config.control_period_s
+        self._camera.sample(t, *self._true_state())
+
+    def _read_state(self) -> BallState:
+        if self._camera is None:
+            pos, vel = self._true_state()
+            t = self.time_s
+        else:
+            pos, vel, t = self._camera.read()
+        return BallState(pos, vel, t, np.ones(self.n_balls, dtype=bool))

@@ -1,0 +1,25 @@
+"""Tasks by name. Each is a pure description of goals and rewards over ball states."""
+
+from .base import Task
+from .limit_cycle import LimitCycleTask
+from .obstacle import ObstacleTask
+from .position import PAPER_GOAL, PAPER_START, PositionTask, goal_reward
+from .velocity_field import VelocityFieldTask
+
+TASKS: dict[str, type[Task]] = {
+    cls.name: cls for cls in (PositionTask, ObstacleTask, VelocityFieldTask, LimitCycleTask)
+}
+
+
+def make_task(name: str, rows: int = 10, cols: int = 10, n_agents: int = 1, **kwargs) -> Task:
+    """Build a task by name with keyword parameters; unknown names or parameters raise ValueError."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}")
+    try:
+        return TASKS[name](rows=rows, cols=cols, n_agents=n_agents, **kwargs)
+    except TypeError as e:
+        raise ValueError(f"bad parameters for task {name!r}: {e}") from None
+
+
+__all__ = ["Task", "TASKS", "make_task", "PositionTask", "ObstacleTask", "VelocityFieldTask", "LimitCycleTask",
+           "PAPER_START", "PAPER_GOAL", "goal_reward"]

@@ -1,0 +1,56 @@
+"""Limit-cycle trajectory (the paper's Experiment 3, Eq. 18): orbit (5, 5) in the band 2.5-3.5 pixel.
+
+The ball starts at rest at a random radius inside the band. Reward: -|x_dot - x_des| (pixel/s)
+minus 1 for each step outside the band. ``info`` reports the orbit radius and whether it is in band.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..fields import limit_cycle_field
+from .base import Task
+
+
+class LimitCycleTask(Task):
+    name = "limit_cycle"
+
+    def __init__(self, rows=10, cols=10, n_agents=1, obstacles=(), centre=(5.0, 5.0), r_inner=2.5, r_outer=3.5,
+                 gamma=1.0, band_tolerance_px=0.0):
+        super().__init__(rows, cols, n_agents, obstacles)
+        if not 0 < r_inner <= r_outer:
+            raise ValueError("need 0 < r_inner <= r_outer")
+        self.centre = np.asarray(centre, dtype=float)
+        self.r_inner, self.r_outer, self.gamma = r_inner, r_outer, gamma
+        self.band_tolerance_px = band_tolerance_px
+
+    def reset(self, rng, options=None):
+        start = self._option_points(options, "start", None)
+        if start is None:
+            r = rng.uniform(self.r_inner, self.r_outer, self.n_agents)
+            a = rng.uniform(0, 2 * np.pi, self.n_agents)
+            start = self.centre + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+        return start
+
+    def desired_velocity(self, positions):
+        return limit_cycle_field(positions, self.centre, self.r_inner, self.r_outer, self.gamma)
+
+    def max_desired_speed(self):
+        # |f| grows with distance from the centre: its maximum is at a corner of the extended square.
+        corners = np.array([[-2, -2], [-2, self.cols + 2], [self.rows + 2, -2], [self.rows + 2, self.cols + 2]], float)
+        return float(np.linalg.norm(self.desired_velocity(corners), axis=-1).max())
+
+    def radius(self, positions):
+        return np.linalg.norm(positions - self.centre, axis=-1)
+
+    def in_band(self, positions):
+        r = self.radius(positions)
+        tol = self.band_tolerance_px
+        return (r >= self.r_inner - tol) & (r <= self.r_outer + tol)
+
+    def reward(self, positions, velocities):
+        err = np.linalg.norm(velocities - self.desired_velocity(positions), axis=-1)
+        return -err - (~self.in_band(positions))
+
+    def metrics(self, positions, velocities):
+        return {"orbit_radius": self.radius(positions), "in_band": self.in_band(positions)}
