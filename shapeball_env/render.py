@@ -43,8 +43,8 @@ class TopViewRenderer:
         surf = self._wx @ np.asarray(heights_mm, dtype=float) @ self._wy.T  # (x, y)
         img = _colour_map(surf.T[::-1] / self.max_height_mm).copy()
         s = self.scale
-        img[:, ::s] = img[:, ::s] // 2 + 20  # actuator borders
-        img[::s, :] = img[::s, :] // 2 + 20
+        img[:, ::s] = img[:, ::s] // 2 + 70  # actuator borders
+        img[::s, :] = img[::s, :] // 2 + 70
         for centre, radius, rgb in rings:
             self._annulus(img, centre, radius - 0.03, radius + 0.03, rgb)
         for xy, rgb in goals:
