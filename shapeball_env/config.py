@@ -41,8 +41,8 @@ class Dissipation:
         (v' = -c v between contacts events).
     """
 
-    rolling_resistance_mm: float = 0.5
-    damping_per_s: float = 0.5
+    rolling_resistance_mm: float = 0.05
+    damping_per_s: float = 1.5
 
     def __post_init__(self):
         _check(self.rolling_resistance_mm >= 0, "dissipation.rolling_resistance_mm must be >= 0")

@@ -67,12 +67,13 @@ def limit_cycle(centre=(5.0, 5.0), r_inner: float = 2.5, r_outer: float = 3.5, g
     return lambda positions: limit_cycle_field(positions, centre, r_inner, r_outer, gamma)
 
 
-def custom(fn: Callable[[np.ndarray], np.ndarray]) -> Field:
-    """Wrap a user callable from one position (2,) or many (n, 2) to desired velocity as a Field."""
+def custom(fn: Callable[[np.ndarray], np.ndarray], vectorised: bool = False) -> Field:
+    """Wrap a user field as a Field: ``fn`` maps one position (2,) to a velocity (2,), or with
+    ``vectorised=True`` positions (n, 2) to velocities (n, 2)."""
     def field(positions: np.ndarray) -> np.ndarray:
-        positions = np.asarray(positions, float)
-        out = np.asarray(fn(positions), float)
+        positions = np.asarray(positions, float).reshape(-1, 2)
+        out = np.asarray(fn(positions), float) if vectorised else np.stack([np.asarray(fn(q), float) for q in positions])
         if out.shape != positions.shape:
-            out = np.stack([np.asarray(fn(p), float) for p in positions])
+            raise ValueError(f"custom field returned shape {out.shape}, expected {positions.shape}")
         return out
     return field
