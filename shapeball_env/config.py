@@ -73,7 +73,7 @@ class DisplayConfig:
     actuator_tau_s: float = 0.03
     gain_spread: float = 0.0
     physics_hz: float = 2080.0
-    skin_vertices_per_pixel: int = 6
+    skin_vertices_per_pixel: int = 4
     skin_interpolation: str = "catmull-rom"
     skin_updates_per_step: int = 1
     ball_diameter_mm: float = 40.0
@@ -162,9 +162,9 @@ class SensingConfig:
 
 # Named fidelity presets: skin resolution and physics rate. Figures in README (benchmarks/results).
 PRESETS: dict[str, dict[str, Any]] = {
-    "fast": dict(skin_vertices_per_pixel=4, physics_hz=1040.0),
-    "default": dict(skin_vertices_per_pixel=6, physics_hz=2080.0),
-    "precise": dict(skin_vertices_per_pixel=10, physics_hz=4160.0, skin_updates_per_step=2),
+    "fast": dict(skin_vertices_per_pixel=3, physics_hz=1040.0),
+    "default": dict(skin_vertices_per_pixel=4, physics_hz=2080.0),
+    "precise": dict(skin_vertices_per_pixel=8, physics_hz=4160.0, skin_updates_per_step=2),
 }
 
 
