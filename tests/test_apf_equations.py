@@ -124,3 +124,18 @@ def test_params_validate():
         APFParams(offset="printed")
     with pytest.raises(ValueError, match="h_rep_ratio"):
         APFParams(h_rep_ratio=1.0)
+
+
+@pytest.mark.parametrize("params", [TABLE_I, TABLE_I.replace(offset="literal"), TABLE_II.replace(alpha=0.0)])
+def test_controller_equals_the_composition_of_the_reference_equations(params):
+    rng = np.random.default_rng(3)
+    g = Geometry()
+    ctrl = APFController(g, params)
+    for n in (1, 3, 10):
+        pos, vel, des = rng.uniform(0.5, 9.5, (n, 2)), rng.normal(0, 3, (n, 2)), rng.normal(0, 6, (n, 2))
+        x_req = ppf.required_velocity(des, vel)
+        h_req = ppf.required_height_mm(np.linalg.norm(x_req, axis=1), g.pitch_mm, params.h_req_max_mm)
+        x_rep = ppf.repulsor_position(pos, vel, x_req, h_req, params)
+        ref = ppf.gaussian_surface_mm(x_rep, ppf.repulsor_peak_mm(h_req, params.h_rep_ratio), params.sigma2, 10, 10)
+        expected = np.minimum(ppf.compose_max(ref), g.max_height_mm)
+        np.testing.assert_allclose(ctrl.surface(pos, vel, des), expected, rtol=1e-12, atol=1e-12)

@@ -6,6 +6,9 @@ All functions are vectorised over n balls.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 from shapeball_env import units
@@ -35,10 +38,9 @@ def repulsor_offset_px(h_req_mm: np.ndarray, params: APFParams) -> np.ndarray:
     "consistent" (default, NOTES.md item 2): sqrt(-2 sigma^2 ln(h_req/h_rep)), the distance at which
     the Gaussian of Eq. (9) equals h_req (about 0.67 pixel with Table I). "literal": the printed
     sqrt(-2 sigma^2 ln(h_req/13)). Zero where h_req = 0 (no bump)."""
-    h = np.asarray(h_req_mm, float)
     if params.offset == "consistent":
-        value = -2.0 * params.sigma2 * np.log(1.0 / params.h_rep_ratio)
-        return np.where(h > 0, np.sqrt(value), 0.0)
+        return (np.asarray(h_req_mm) > 0) * math.sqrt(-2.0 * params.sigma2 * math.log(1.0 / params.h_rep_ratio))
+    h = np.asarray(h_req_mm, float)
     with np.errstate(divide="ignore"):
         ratio = np.where(h > 0, h / params.literal_reference_mm, 1.0)
         return np.sqrt(-2.0 * params.sigma2 * np.log(ratio))
@@ -47,19 +49,25 @@ def repulsor_offset_px(h_req_mm: np.ndarray, params: APFParams) -> np.ndarray:
 def repulsor_position(position: np.ndarray, velocity: np.ndarray, x_req: np.ndarray, h_req_mm: np.ndarray,
                       params: APFParams) -> np.ndarray:
     """Eq. (11): x_rep = x_ball - offset * x_req/|x_req| + alpha x_ball (pixel)."""
-    speed = np.linalg.norm(x_req, axis=-1, keepdims=True)
-    unit = np.divide(x_req, speed, out=np.zeros_like(x_req, dtype=float), where=speed > 0)
-    return np.asarray(position, float) - repulsor_offset_px(h_req_mm, params)[..., None] * unit + params.alpha * np.asarray(velocity, float)
+    x_req = np.asarray(x_req, float)
+    speed = np.sqrt((x_req * x_req).sum(axis=-1))
+    scale = repulsor_offset_px(h_req_mm, params) / np.where(speed > 0, speed, 1.0)  # offset / |x_req|
+    return position - scale[..., None] * x_req + params.alpha * velocity
 
 
 def gaussian_surface_mm(x_rep: np.ndarray, h_rep_mm: np.ndarray, sigma2: float, rows: int, cols: int) -> np.ndarray:
     """Eq. (9) sampled at the actuator centres (i + 0.5, j + 0.5): (n, rows, cols) heights in mm."""
     x_rep = np.asarray(x_rep, float).reshape(-1, 2)
-    cx = np.arange(rows) + 0.5
-    cy = np.arange(cols) + 0.5
-    gx = np.exp(-((cx[None, :] - x_rep[:, 0:1]) ** 2) / (2.0 * sigma2))  # (n, rows)
-    gy = np.exp(-((cy[None, :] - x_rep[:, 1:2]) ** 2) / (2.0 * sigma2))  # (n, cols)
-    return np.asarray(h_rep_mm, float).reshape(-1, 1, 1) * gx[:, :, None] * gy[:, None, :]
+    k = -0.5 / sigma2
+    gx = np.exp(k * (_centres(rows) - x_rep[:, 0:1]) ** 2)  # (n, rows), separable Gaussian
+    gy = np.exp(k * (_centres(cols) - x_rep[:, 1:2]) ** 2)  # (n, cols)
+    return (np.asarray(h_rep_mm, float).reshape(-1, 1) * gx)[:, :, None] * gy[:, None, :]
+
+
+@functools.lru_cache(maxsize=8)
+def _centres(n: int) -> np.ndarray:
+    """Actuator centres i + 0.5 along one axis (pixel)."""
+    return np.arange(n) + 0.5
 
 
 def compose_max(surfaces_mm: np.ndarray) -> np.ndarray:
