@@ -73,6 +73,11 @@ class Display(ABC):
     def heights_mm(self) -> np.ndarray:
         """Actual (rows, cols) actuator heights in mm (measured where the device reports them)."""
 
+    def extra_info(self) -> dict:
+        """Backend-specific entries merged into every step's ``info`` (e.g. a hardware display's
+        deadline misses). A non-empty ``"truncated_reason"`` string truncates the episode."""
+        return {}
+
     def flatten(self) -> None:
         """Command every actuator to 0 mm."""
         self.command(np.zeros(self.config.shape))

@@ -99,6 +99,7 @@ class BallEpisode:
         if self.task.goals is not None:
             info["goals"] = self.task.goals.copy()
         info.update(self.task.metrics(pos, vel))
+        info.update(self.display.extra_info())
         return info
 
     def render(self, scale: int) -> np.ndarray:

@@ -107,7 +107,8 @@ class ShapeBallEnv(gym.Env):
         info["ball_lost_now"] = bool(newly_lost[0])
         obs = self._observation()
         terminated = bool(self.episode.lost[0])
-        return obs, self._reward(obs, rewards, info), terminated, False, info
+        truncated = bool(info.get("truncated_reason"))
+        return obs, self._reward(obs, rewards, info), terminated, truncated, info
 
     def _reward(self, obs, rewards, info) -> float:
         return float(rewards[0])
