@@ -18,10 +18,28 @@ ENV_IDS = {
     "ShapeBallObstacle-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
     "ShapeBallVelocityField-v0": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
     "ShapeBallLimitCycle-v0": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "limit_cycle"}, 520),
+    # several balls, one centralised controller (shapeball_env.envs.multi_ball; PettingZoo: envs.parallel)
+    "ShapeBallMulti-v0": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "position", "n_balls": 3}, 260),
+    "ShapeBallMultiObstacle-v0": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "obstacle", "n_balls": 2}, 260),
+    "ShapeBallFormation-v0": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "formation", "n_balls": 3}, 260),
 }
 
 for _id, (_entry, _kwargs, _steps) in ENV_IDS.items():
     if _id not in registry:
         register(id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps)
 
-__all__ = ["ENV_IDS", "BallSpec", "BallState", "Display", "DisplayConfig", "Dissipation", "SensingConfig", "display_config"]
+# The physical display (shapeball_env.hardware, the `hardware` extra): the same envs on a
+# HardwareDisplay, real time; gym.make(id, hardware="config.json"). Not deterministic.
+HARDWARE_ENV_IDS = {
+    "ShapeBallHardware-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "position"}, 260),
+    "ShapeBallHardwareObstacle-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "obstacle"}, 260),
+    "ShapeBallHardwareVelocityField-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "velocity_field"}, 104),
+    "ShapeBallHardwareLimitCycle-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "limit_cycle"}, 520),
+    "ShapeBallHardwareMulti-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "position", "n_balls": 2}, 260),
+}
+
+for _id, (_entry, _kwargs, _steps) in HARDWARE_ENV_IDS.items():
+    if _id not in registry:
+        register(id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps, nondeterministic=True)
+
+__all__ = ["ENV_IDS", "HARDWARE_ENV_IDS", "BallSpec", "BallState", "Display", "DisplayConfig", "Dissipation", "SensingConfig", "display_config"]

@@ -1,13 +1,14 @@
 """Tasks by name. Each is a pure description of goals and rewards over ball states."""
 
 from .base import Task
+from .formation import FormationTask
 from .limit_cycle import LimitCycleTask
 from .obstacle import ObstacleTask
 from .position import PAPER_GOAL, PAPER_START, PositionTask, goal_reward
 from .velocity_field import VelocityFieldTask
 
 TASKS: dict[str, type[Task]] = {
-    cls.name: cls for cls in (PositionTask, ObstacleTask, VelocityFieldTask, LimitCycleTask)
+    cls.name: cls for cls in (PositionTask, ObstacleTask, VelocityFieldTask, LimitCycleTask, FormationTask)
 }
 
 
@@ -22,4 +23,5 @@ def make_task(name: str, rows: int = 10, cols: int = 10, n_agents: int = 1, **kw
 
 
 __all__ = ["Task", "TASKS", "make_task", "PositionTask", "ObstacleTask", "VelocityFieldTask", "LimitCycleTask",
+           "FormationTask",
            "PAPER_START", "PAPER_GOAL", "goal_reward"]

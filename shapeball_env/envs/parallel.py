@@ -1,0 +1,191 @@
+"""PettingZoo env: every controlled ball is an agent (``ball_0``, ``ball_1``, ...), each with a colour.
+
+``parallel_env(task, n_balls, config, render_mode, display, max_cycles, reward_mix, ...)`` builds the
+ParallelEnv; ``env(...)`` the AEC version (``pettingzoo.utils.parallel_to_aec``, order-enforcing).
+
+Actions: each live agent proposes ``Box(0, max_height_mm, (rows, cols), float32)`` heights in mm.
+The display gets the element-wise maximum of the proposals (Eq. 23), clipped to [0, max_height_mm],
+and the physics advances **once** per step (one control period). A missing action for a live agent,
+an action for an unknown or finished agent, a non-dict, or a malformed proposal (shape, NaN, inf)
+raises ``ValueError`` naming the agent. ``infos[agent]["action_clipped"]`` counts its clipped entries.
+
+Observation of agent i (float32 vector): its ball's position (pixel) and velocity (pixel/s), its
+goal (goal tasks) or desired velocity (field tasks), the other controlled balls' positions and
+velocities in index order, the static obstacles' positions, the actual heights (mm, row-major) if
+``observe_heights``. ``state()`` is the global vector of ``MultiBallEnv`` (all balls, all goals,
+obstacles, heights) in ``state_space``.
+
+Rewards: r_i = (1 - reward_mix) * own_i + reward_mix * mean_j own_j over the agents live at the
+step, where own_i is the task's reward for ball i minus ``ball_collision_penalty`` while closer than
+``ball_clearance_px`` to another ball, minus ``off_surface_penalty`` when lost (failure tasks).
+``reward_mix`` = 0: individual rewards; 1: fully shared.
+
+A ball leaving the surface terminates **its agent** (removed from ``agents``); the others go on.
+With ``lost_ball_ends_episode=True`` the first loss terminates every agent. All live agents are
+truncated after ``max_cycles`` steps. ``display`` plugs in any backend exactly as in ``MultiBallEnv``.
+SuperSuit's ``pettingzoo_env_to_vec_env_v1`` needs agents that never drop out alone: use
+``lost_ball_ends_episode=True`` there (or SuperSuit's ``black_death``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+from gymnasium import logger, spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec
+
+from ..display import Display
+from .env_config import EnvConfig
+from .episode import validate_heights
+from .multi_ball import MultiBallCore
+
+
+class ShapeBallParallelEnv(ParallelEnv):
+    metadata = {"name": "shapeball_v0", "render_modes": ["rgb_array"], "render_fps": 26, "is_parallelizable": True}
+
+    def __init__(self, task: str = "position", n_balls: int | None = None, config: EnvConfig | dict | None = None,
+                 render_mode: str | None = None, display: Display | None = None, max_cycles: int = 260,
+                 reward_mix: float = 0.0, lost_ball_ends_episode: bool = False, ball_clearance_px: float = 1.0,
+                 ball_collision_penalty: float = 1.0):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not 0.0 <= reward_mix <= 1.0:
+            raise ValueError(f"reward_mix must be in [0, 1], got {reward_mix}")
+        if int(max_cycles) < 1:
+            raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
+        self.render_mode, self.max_cycles = render_mode, int(max_cycles)
+        self.reward_mix, self.lost_ball_ends_episode = float(reward_mix), bool(lost_ball_ends_episode)
+        self.core = MultiBallCore(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
+        self.config, self.task, self.display = self.core.config, self.core.task, self.core.display
+        dcfg = self.core.dcfg
+        self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
+        self.possible_agents = [f"ball_{i}" for i in range(self.core.n)]
+        self.agents: list[str] = []
+        self.agent_colours = dict(zip(self.possible_agents, self.core.colours))
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        obs_space = self.core.agent_space()
+        self.observation_spaces = {a: obs_space if i == 0 else _copy_box(obs_space) for i, a in enumerate(self.possible_agents)}
+        self.action_spaces = {a: spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32) for a in self.possible_agents}
+        self.state_space = self.core.global_space()
+        self._max_mm = float(dcfg.max_height_mm)
+        self._rng: np.random.Generator | None = None
+        self._cycles = 0
+
+    # -- spaces -----------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[self._check_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[self._check_agent(agent)]
+
+    def _check_agent(self, agent) -> str:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        return agent
+
+    # -- PettingZoo API -----------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode. ``seed`` seeds the task's draws, the display and the agents' spaces;
+        ``options`` go to the task (e.g. ``start``, ``goal`` arrays for all balls)."""
+        if seed is not None or self._rng is None:
+            self._rng, _ = seeding.np_random(seed)
+        if seed is not None:
+            for i, a in enumerate(self.possible_agents):
+                self.action_spaces[a].seed(seed + i)
+                self.observation_spaces[a].seed(seed + i)
+        info = self.core.reset(self._rng, options)
+        self.agents = list(self.possible_agents)
+        self._cycles = 0
+        zero = np.zeros(self.core.n)
+        return self._observations(self.agents), self._infos(self.agents, info, zero, zero, {a: 0 for a in self.agents})
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            raise RuntimeError("no live agents: call reset() before step()")
+        proposals, clipped = self._validate(actions)
+        heights = np.max(np.stack(proposals), axis=0)  # Eq. (23); each proposal already clipped
+        own, newly_lost, info = self.core.step(heights, int(sum(clipped.values())))
+        live = np.array([self._index[a] for a in self.agents])
+        shared = float(own[live].mean())
+        mixed = (1.0 - self.reward_mix) * own + self.reward_mix * shared
+        self._cycles += 1
+        lost = self.core.episode.lost
+        end_all = self.lost_ball_ends_episode and bool(newly_lost.any())
+        terminations = {a: bool(lost[self._index[a]] or end_all) for a in self.agents}
+        truncations = {a: self._cycles >= self.max_cycles and not terminations[a] for a in self.agents}
+        rewards = {a: float(mixed[self._index[a]]) for a in self.agents}
+        stepped = list(self.agents)
+        obs = self._observations(stepped)
+        infos = self._infos(stepped, info, own, np.full(self.core.n, shared), clipped)
+        self.agents = [a for a in stepped if not (terminations[a] or truncations[a])]
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised training: ``MultiBallEnv``'s observation vector."""
+        return self.core.global_vector()
+
+    def render(self):
+        if self.render_mode is None:
+            logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        return self.core.episode.render(self.config.render_scale)
+
+    def close(self):
+        self.display.close()
+
+    # -- internals -----------------------------------------------------------------------------------
+    def _validate(self, actions) -> tuple[list[np.ndarray], dict[str, int]]:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict agent -> (rows, cols) heights in mm, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self._index]
+        if unknown:
+            raise ValueError(f"actions for unknown agent(s) {unknown}; agents are {self.possible_agents}")
+        finished = [a for a in actions if a not in self.agents]
+        if finished:
+            raise ValueError(f"actions for finished agent(s) {finished}; live agents are {self.agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing action(s) for live agent(s) {missing}")
+        proposals, clipped = [], {}
+        for a in self.agents:
+            h, n = validate_heights(actions[a], self.action_spaces[a].shape, self._max_mm, what=f"action of {a}")
+            proposals.append(h)
+            clipped[a] = n
+        return proposals, clipped
+
+    def _observations(self, agents: list[str]) -> dict[str, np.ndarray]:
+        vecs = self.core.agent_vectors()
+        return {a: vecs[self._index[a]] for a in agents}
+
+    def _infos(self, agents, info, own, shared, clipped) -> dict[str, dict]:
+        """Per agent: its colour, own and shared reward, lost flag, success, goal, clipped count;
+        ``episode`` is the episode-wide info dict (one object shared by all agents)."""
+        out = {}
+        for a in agents:
+            i = self._index[a]
+            d = {"colour": self.agent_colours[a], "reward_own": float(own[i]), "reward_shared": float(shared[i]),
+                 "lost": bool(info["balls_lost"][i]), "clearance": float(info["ball_clearance"][i]),
+                 "action_clipped": clipped.get(a, 0), "episode": info}
+            if "success_per_ball" in info:
+                d["is_success"] = bool(info["success_per_ball"][i])
+            if "goals" in info:
+                d["goal"] = info["goals"][i]
+            out[a] = d
+        return out
+
+
+def _copy_box(box: spaces.Box) -> spaces.Box:
+    return spaces.Box(box.low.copy(), box.high.copy(), dtype=box.dtype)
+
+
+def parallel_env(**kwargs) -> ShapeBallParallelEnv:
+    """The ParallelEnv; keyword arguments as ``ShapeBallParallelEnv``."""
+    return ShapeBallParallelEnv(**kwargs)
+
+
+def env(**kwargs):
+    """The AEC env: ``parallel_to_aec(parallel_env(**kwargs))`` (order-enforcing wrapper included)."""
+    return parallel_to_aec(parallel_env(**kwargs))

@@ -1,0 +1,101 @@
+"""Formation control (the paper's Sec. II-G, Eqs. 24-25, Fig. 2d): three balls form an equilateral
+triangle about their centroid.
+
+The balls start at rest near three of the four corners (which three, their order and a small
+jitter are drawn per episode; option ``start`` (3, 2) fixes them). Rewards from the triangle's side
+lengths s_01, s_12, s_20 (pixel) against ``target_side_px``:
+  ball i (individual): -mean(|s_ij - target|) over its own two sides, pixel;
+  the mean of the individual rewards is the shared reward -mean over all three sides.
+Success of ball i: both its sides within ``side_tolerance_px`` of the target. ``info`` reports
+``side_lengths`` (3,) pixel, ``triangle_area`` pixel^2, ``side_error`` (max |s - target|, pixel)
+and ``centroid`` (2,) pixel.
+
+Default target: the equilibrium of the Table II formation field (Eq. 25 with c_v = 1.5, r_v = 150,
+sigma_v^2 = 1.96), side about 4.12 pixel (area 7.36 pixel^2), NOTES.md item 5; the paper reports
+3.8 pixel (``PAPER_SIDE_PX``) and area 6.25 pixel^2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import Task
+
+PAPER_SIDE_PX = 3.8
+PAPER_AREA_PX2 = 6.25
+
+
+def equilateral_side(c_v: float, r_v: float, sigma_v2: float) -> float:
+    """Side (pixel) of the equilateral triangle at rest in the three-ball field of Eq. (25).
+
+    At a vertex the centroid attractor (Eq. 24) pulls in by 2 c_v s / sqrt(3) and the two repulsors
+    (Eqs. 20-21) push out by sqrt(3) s r_v exp(-s^2 / (2 sigma_v^2)) / sigma_v^2; they balance at
+    s^2 = -2 sigma_v^2 ln(2 c_v sigma_v^2 / (3 r_v))."""
+    ratio = 2.0 * c_v * sigma_v2 / (3.0 * r_v)
+    if not 0.0 < ratio < 1.0:
+        raise ValueError(f"no equilibrium triangle: need 0 < 2 c_v sigma_v^2 / (3 r_v) < 1, got {ratio:.4g}")
+    return math.sqrt(-2.0 * sigma_v2 * math.log(ratio))
+
+
+FORMATION_SIDE_PX = equilateral_side(1.5, 150.0, 1.96)  # Table II, ~4.124 pixel
+
+
+def side_lengths(positions: np.ndarray) -> np.ndarray:
+    """(..., 3) side lengths |p0 - p1|, |p1 - p2|, |p2 - p0| (pixel) of triangles (..., 3, 2)."""
+    p = np.asarray(positions, dtype=float)
+    return np.linalg.norm(p - np.roll(p, -1, axis=-2), axis=-1)
+
+
+def triangle_area(positions: np.ndarray) -> np.ndarray:
+    """(...) area (pixel^2) of triangles (..., 3, 2)."""
+    p = np.asarray(positions, dtype=float)
+    a, b = p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :]
+    return 0.5 * np.abs(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
+
+
+class FormationTask(Task):
+    name = "formation"
+    n_agents_required = 3
+
+    def __init__(self, rows=10, cols=10, n_agents=3, obstacles=(), target_side_px=FORMATION_SIDE_PX,
+                 side_tolerance_px=0.5, corner_margin_px=1.5, jitter_px=0.25, start=None):
+        if n_agents != self.n_agents_required:
+            raise ValueError(f"the formation task needs exactly 3 balls, got {n_agents}")
+        super().__init__(rows, cols, n_agents, obstacles)
+        if target_side_px <= 0 or side_tolerance_px <= 0:
+            raise ValueError("target_side_px and side_tolerance_px must be > 0")
+        if not 0 <= jitter_px < corner_margin_px:
+            raise ValueError("need 0 <= jitter_px < corner_margin_px (starts stay on the surface)")
+        self.target_side_px, self.side_tolerance_px = float(target_side_px), float(side_tolerance_px)
+        self.corner_margin_px, self.jitter_px, self.start = corner_margin_px, jitter_px, start
+
+    def corners(self) -> np.ndarray:
+        """(4, 2) the start corners, ``corner_margin_px`` in from each edge (pixel)."""
+        m = self.corner_margin_px
+        return np.array([[m, m], [self.rows - m, m], [self.rows - m, self.cols - m], [m, self.cols - m]])
+
+    def reset(self, rng, options=None):
+        start = self._option_points(options, "start", self.start)
+        if start is None:
+            chosen = rng.permutation(4)[:3]
+            start = self.corners()[chosen] + rng.uniform(-self.jitter_px, self.jitter_px, (3, 2))
+        return start
+
+    def side_errors(self, positions) -> np.ndarray:
+        """(3,) |s - target| per side (pixel), side k joining balls k and k+1 (mod 3)."""
+        return np.abs(side_lengths(positions) - self.target_side_px)
+
+    def reward(self, positions, velocities):
+        e = self.side_errors(positions)
+        # ball i owns sides i (to i+1) and i-1 (from i-1)
+        return -0.5 * (e + np.roll(e, 1))
+
+    def success(self, positions, velocities):
+        ok = self.side_errors(positions) < self.side_tolerance_px
+        return ok & np.roll(ok, 1)
+
+    def metrics(self, positions, velocities):
+        return {"side_lengths": side_lengths(positions), "triangle_area": float(triangle_area(positions)),
+                "side_error": float(self.side_errors(positions).max()), "centroid": np.mean(positions, axis=0)}
