@@ -200,7 +200,8 @@ class MultiBallEnv(gym.Env):
         info["reward_per_ball"] = rewards
         lost = self.core.episode.lost
         terminated = bool(lost.any() if self.task.lost_is_failure else lost.all())
-        return self.core.global_vector(), float(rewards.mean()), terminated, False, info
+        truncated = bool(info.get("truncated_reason")) and not terminated  # the display gave up (hardware)
+        return self.core.global_vector(), float(rewards.mean()), terminated, truncated, info
 
     def state(self) -> np.ndarray:
         """The global state vector (the observation)."""

@@ -115,7 +115,8 @@ class ShapeBallParallelEnv(ParallelEnv):
         lost = self.core.episode.lost
         end_all = self.lost_ball_ends_episode and bool(newly_lost.any())
         terminations = {a: bool(lost[self._index[a]] or end_all) for a in self.agents}
-        truncations = {a: self._cycles >= self.max_cycles and not terminations[a] for a in self.agents}
+        give_up = bool(info.get("truncated_reason"))  # the display gave up (hardware)
+        truncations = {a: (self._cycles >= self.max_cycles or give_up) and not terminations[a] for a in self.agents}
         rewards = {a: float(mixed[self._index[a]]) for a in self.agents}
         stepped = list(self.agents)
         obs = self._observations(stepped)

@@ -1,0 +1,112 @@
+"""``shapeball calibrate``: compute and save the homography and the colour ranges.
+
+From a live camera (``--camera SOURCE``: index, device, file or stream URL; the newest frame after
+``--settle-s``) or a still image (``--image PATH``). Reference points: the four corner ArUco
+markers (see ``hardware.calibration``) or ``--points "u,v=x,y;..."`` (image pixel = surface pixel,
+at least 4). Colours: one ball of each ``--colours`` name must be visible. Writes the config (merged
+into ``--base`` if given) to ``--out`` and a check image (surface grid drawn back, reference points,
+ball positions) to ``--check-image`` (default: next to ``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("calibrate", help="compute the camera homography and ball colour ranges",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--camera", help="camera index, device path, video file or stream URL")
+    src.add_argument("--image", help="a still image of the display")
+    p.add_argument("--out", required=True, help="hardware config JSON to write")
+    p.add_argument("--base", help="hardware config to start from (port, camera, lens model, ...)")
+    p.add_argument("--colours", default="orange", help="comma-separated ball colours visible in the image")
+    p.add_argument("--points", help="manual reference points 'u,v=x,y;...' instead of the markers")
+    p.add_argument("--check-image", help="where to write the check image (PNG)")
+    p.add_argument("--settle-s", type=float, default=0.5, help="live camera: wait this long before grabbing")
+    p.set_defaults(func=run)
+    return p
+
+
+def _grab(args, cam_cfg) -> np.ndarray:
+    import cv2
+
+    if args.image:
+        frame = cv2.imread(args.image)
+        if frame is None:
+            raise ValueError(f"cannot read image {args.image}")
+        return frame
+    from .camera import CameraReader
+
+    reader = CameraReader(args.camera, cam_cfg.width, cam_cfg.height, cam_cfg.fps, cam_cfg.fourcc,
+                          open_timeout_s=cam_cfg.open_timeout_s, read_timeout_s=cam_cfg.read_timeout_s)
+    try:
+        time.sleep(args.settle_s)
+        return reader.latest(max(cam_cfg.max_frame_age_s, 1.0))[0].copy()
+    finally:
+        reader.close()
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except ModuleNotFoundError as e:
+        if e.name not in ("cv2", "serial"):
+            raise
+        print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    import cv2
+
+    from .calibration import calibrate_colour, calibrate_homography, check_image
+    from .hardware_config import load_hardware_config, save_hardware_config
+    from .homography import apply_homography, undistort_points
+
+    base = load_hardware_config(args.base) if args.base else load_hardware_config({})
+    dcfg = base.display_config()
+    cam = base.camera
+    K = None if cam.camera_matrix is None else np.array(cam.camera_matrix, float)
+    D = None if cam.dist_coeffs is None else np.array(cam.dist_coeffs, float)
+    names = [c.strip() for c in args.colours.split(",") if c.strip()]
+    print(f"shapeball calibrate: looking for {'the given points' if args.points else 'corner markers 0-3 (DICT_4X4_50)'} "
+          f"and one ball each of {', '.join(names)} on the flat display", file=sys.stderr)
+    try:
+        frame = _grab(args, cam)
+        points = None
+        if args.points:
+            points = [([float(v) for v in a.split(",")], [float(v) for v in b.split(",")])
+                      for a, b in (pair.split("=") for pair in args.points.split(";"))]
+        H, rms, ref = calibrate_homography(frame, dcfg.rows, dcfg.cols, points, K, D)
+        colours, areas, balls = {}, [], []
+        for name in names:
+            rng, area, uv = calibrate_colour(frame, name)
+            colours[name] = rng.to_list()
+            areas.append(area)
+            balls.append((name, uv, apply_homography(H, undistort_points(uv[None], K, D))[0]))
+    except ValueError as e:
+        print(f"shapeball calibrate: {e}", file=sys.stderr)
+        return 1
+    d = base.to_dict()
+    if args.camera and not args.base:
+        d["camera"]["source"] = args.camera
+    d["calibration"]["homography"] = H.tolist()
+    if areas:
+        d["calibration"]["ball_area_px"] = float(np.median(areas))
+    d["colours"] = {**d["colours"], **colours}
+    cfg = load_hardware_config(d)
+    save_hardware_config(cfg, args.out)
+    check = args.check_image or str(Path(args.out).with_suffix(".check.png"))
+    cv2.imwrite(check, check_image(frame, H, dcfg.rows, dcfg.cols, balls, ref, K, D))
+    print(json.dumps({"out": args.out, "check_image": check, "reference_points": len(ref), "rms_px": rms,
+                      "balls": {n: [round(float(v), 3) for v in xy] for n, _, xy in balls},
+                      "ball_area_px": d["calibration"]["ball_area_px"]}))
+    return 0

@@ -1,0 +1,72 @@
+"""``shapeball emulate``: run the device emulator until Ctrl-C / SIGTERM (or ``--seconds``).
+
+Prints one JSON line on stdout: the pty path (``port``), the camera stream URL, and the control
+URLs (GET ``status``; POST JSON to ``fault`` {"kind", "count", "duration_s", "index"} or ``place``
+{"positions"}). ``--write-config PATH`` saves a host hardware config for it with the emulator's true
+camera calibration (``shapeball calibrate`` recovers it from the markers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("emulate", help="run a device emulator: serial protocol on a pty + MJPEG camera on 127.0.0.1",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--balls", type=int, default=1, help="controlled balls (colours in config.BALL_COLOURS order)")
+    p.add_argument("--obstacles", type=int, default=0, help="static white obstacle balls after them")
+    p.add_argument("--start", type=str, default=None, help="ball positions in pixel, 'x,y;x,y' (default: on the diagonal)")
+    p.add_argument("--preset", default="fast", help="simulator fidelity preset")
+    p.add_argument("--frames-per-control", type=int, default=2, help="camera frames per control period (26 Hz)")
+    p.add_argument("--max-slew-mm", type=float, default=8.0, help="device slew limit per control period, mm")
+    p.add_argument("--watchdog-s", type=float, default=0.25, help="device watchdog period, s")
+    p.add_argument("--noise", type=float, default=0.0, help="camera pixel noise std (0-255 scale)")
+    p.add_argument("--k1", type=float, default=0.0, help="radial lens distortion k1")
+    p.add_argument("--tilt", type=float, default=0.04, help="camera keystone (0: straight down)")
+    p.add_argument("--size", type=str, default="480x400", help="camera frame WIDTHxHEIGHT")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    p.add_argument("--write-config", type=str, default=None, help="save a host hardware config (JSON) here")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except ModuleNotFoundError as e:
+        if e.name not in ("cv2", "serial"):
+            raise
+        print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    from .emulator.device import DeviceEmulator, EmulatorConfig, host_config
+    from .hardware_config import load_hardware_config, save_hardware_config
+
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    start = [[float(v) for v in pt.split(",")] for pt in args.start.split(";")] if args.start else None
+    emu = DeviceEmulator(EmulatorConfig(
+        n_balls=args.balls, n_obstacles=args.obstacles, start_px=start, preset=args.preset,
+        frames_per_control=args.frames_per_control, max_slew_mm=args.max_slew_mm, watchdog_s=args.watchdog_s,
+        noise_std=args.noise, k1=args.k1, tilt=args.tilt, width=width, height=height))
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        if args.write_config:
+            save_hardware_config(load_hardware_config(host_config(emu)), args.write_config)
+        base = emu.server.url
+        print(json.dumps({"port": emu.port, "stream_url": emu.stream_url, "status_url": f"{base}/status",
+                          "fault_url": f"{base}/fault", "place_url": f"{base}/place", "config": args.write_config}), flush=True)
+        stop.wait(args.seconds)
+    finally:
+        emu.close()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    print(json.dumps({"stopped": True, **{k: v for k, v in emu.status().items() if not isinstance(v, list)}}), file=sys.stderr)
+    return 0

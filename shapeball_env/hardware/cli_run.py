@@ -1,0 +1,97 @@
+"""``shapeball run --hardware CONFIG --policy apf|MODEL --task TASK``: run a policy on the display.
+
+The env is the registered hardware env (the simulated env's class on a ``HardwareDisplay``);
+``--n-balls`` picks the multi-ball env. ``--policy`` is anything ``evaluation.policies.load_policy``
+accepts (``apf``, a ``shapeball train`` run folder, an SB3 zip). Each episode prints one JSON line
+(steps, return, success, final distance, deadline misses, truncation reason); Ctrl-C stops the run,
+flattening the surface first. ``--reset-mode`` overrides the config's (apf / wait / none).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+
+import numpy as np
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("run", help="run a policy on a physical (or emulated) display",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--hardware", required=True, help="hardware config JSON (port, camera, calibration, colours)")
+    p.add_argument("--policy", default="apf", help="apf, a shapeball train run folder, or an SB3 model zip")
+    p.add_argument("--task", default="position", help="task name (position, obstacle, velocity_field, limit_cycle, ...)")
+    p.add_argument("--n-balls", type=int, default=None, help="controlled balls (multi-ball env); default: single-ball env")
+    p.add_argument("--task-params", default="{}", help="task parameters as JSON, e.g. '{\"goal\": [[6, 4]]}'")
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--steps", type=int, default=260, help="control periods per episode (26 Hz)")
+    p.add_argument("--reset-mode", choices=("apf", "wait", "none"), default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+    return p
+
+
+def _jsonable(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    return x
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except ModuleNotFoundError as e:
+        if e.name not in ("cv2", "serial"):
+            raise
+        print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    from ..evaluation.policies import load_policy
+    from .envs import make_hardware_env
+    from .hardware_config import load_hardware_config
+
+    hw = load_hardware_config(args.hardware)
+    if args.reset_mode:
+        d = hw.to_dict()
+        d["reset"]["mode"] = args.reset_mode
+        hw = load_hardware_config(d)
+    try:
+        env = make_hardware_env(hw, args.task, {"task_params": json.loads(args.task_params)}, n_balls=args.n_balls)
+    except (RuntimeError, ValueError) as e:  # no device, no camera, mismatching config
+        print(f"shapeball run: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    previous = signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        policy = load_policy(args.policy, env)
+        for ep in range(args.episodes):
+            obs, info = env.reset(seed=args.seed + ep)
+            total, steps, truncated, terminated = 0.0, 0, False, False
+            for steps in range(1, args.steps + 1):
+                action, _ = policy.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, info = env.step(action)
+                total += float(reward)
+                if terminated or truncated:
+                    break
+            hwinfo = info.get("hardware", {})
+            print(json.dumps({
+                "episode": ep, "steps": steps, "return": total, "is_success": _jsonable(info.get("is_success")),
+                "distance_to_goal": _jsonable(info.get("distance_to_goal")), "terminated": terminated, "truncated": truncated,
+                "truncated_reason": info.get("truncated_reason"), "deadline_misses": hwinfo.get("deadline_misses"),
+                "worst_lateness_s": hwinfo.get("worst_lateness_s"), "device_faults": hwinfo.get("device_faults"),
+                "camera_fps": hwinfo.get("camera_fps")}), flush=True)
+    except KeyboardInterrupt:
+        print("shapeball run: interrupted; surface flattened", file=sys.stderr)
+        return 130
+    except RuntimeError as e:  # link, camera, device faults and failed resets carry their reason
+        print(f"shapeball run: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    finally:
+        env.close()
+        signal.signal(signal.SIGTERM, previous)
+    return 0

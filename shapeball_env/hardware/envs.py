@@ -1,0 +1,84 @@
+"""The hardware envs: the simulator's env classes on a ``HardwareDisplay``.
+
+``make_hardware_env(hardware=CONFIG, task=..., n_balls=None, config=...)`` builds the same env class
+as in simulation (``ShapeBallGoalEnv`` / ``ShapeBallEnv`` for one ball, ``MultiBallEnv`` when
+``n_balls`` is given) with ``display=HardwareDisplay(...)``, so spaces, validation and rewards are
+identical. The display's diagnostics reach ``info["hardware"]`` and its ``"truncated_reason"``
+(a ball lost from view) truncates the episode through the ``Display.extra_info`` hook of
+``BallEpisode``, in every env kind. ``ParallelHardwareInfo`` copies the diagnostics to the top of
+each PettingZoo agent's info.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from ..envs.env_config import env_config
+from ..envs.episode import ball_specs
+from ..tasks import make_task
+from .hardware_config import load_hardware_config
+from .hardware_display import HardwareDisplay
+
+
+class ParallelHardwareInfo(BaseParallelWrapper):
+    """PettingZoo: the display's diagnostics at the top of every agent's info (the env keeps them
+    under ``info[agent]["episode"]``)."""
+
+    def reset(self, seed=None, options=None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        extra = self.env.unwrapped.display.extra_info()
+        return obs, {a: {**i, **extra} for a, i in infos.items()}
+
+    def step(self, actions):
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
+        extra = self.env.unwrapped.display.extra_info()
+        return obs, rewards, terms, truncs, {a: {**i, **extra} for a, i in infos.items()}
+
+    def state(self):
+        return self.env.state()
+
+
+def _display(hw, task: str, n_balls: int, cfg) -> HardwareDisplay:
+    dcfg = hw.display_config()
+    probe = make_task(task, dcfg.rows, dcfg.cols, n_balls, **cfg.task_params)
+    return HardwareDisplay(hw, ball_specs(n_balls, len(probe.obstacles)))
+
+
+def make_hardware_env(hardware: Any = None, task: str = "position", config: Any = None, render_mode: str | None = None,
+                      n_balls: int | None = None, **multi_kwargs):
+    """A hardware Gymnasium env. ``hardware``: config file path, dict or HardwareConfig;
+    ``n_balls``: None for the single-ball env, else the multi-ball env with that many balls."""
+    from ..envs.single_ball import ShapeBallEnv, ShapeBallGoalEnv
+
+    if hardware is None:
+        raise ValueError("a hardware env needs hardware=<config file> (see shapeball_env.hardware.hardware_config)")
+    hw, cfg = load_hardware_config(hardware), env_config(config)
+    display = _display(hw, task, n_balls or 1, cfg)
+    try:
+        if n_balls is None:
+            probe = make_task(task, display.config.rows, display.config.cols, 1, **cfg.task_params)
+            cls = ShapeBallGoalEnv if probe.goal_conditioned else ShapeBallEnv
+            return cls(task, cfg, render_mode=render_mode, display=display)
+        from ..envs.multi_ball import MultiBallEnv
+
+        return MultiBallEnv(task, n_balls, cfg, render_mode=render_mode, display=display, **multi_kwargs)
+    except BaseException:
+        display.close()
+        raise
+
+
+def hardware_parallel_env(hardware: Any = None, task: str = "position", n_balls: int = 2, config: Any = None, **kwargs):
+    """The PettingZoo ParallelEnv (``envs.parallel.ShapeBallParallelEnv``) on the hardware."""
+    from ..envs.parallel import ShapeBallParallelEnv
+
+    if hardware is None:
+        raise ValueError("a hardware env needs hardware=<config file>")
+    hw, cfg = load_hardware_config(hardware), env_config(config)
+    display = _display(hw, task, n_balls, cfg)
+    try:
+        return ParallelHardwareInfo(ShapeBallParallelEnv(task, n_balls, cfg, display=display, **kwargs))
+    except BaseException:
+        display.close()
+        raise

@@ -1,0 +1,139 @@
+"""The hardware config file (JSON): serial port, camera, calibration, colours, safety, reset.
+
+``load_hardware_config(path | dict)`` builds a ``HardwareConfig``; unknown keys raise ValueError
+naming them. ``display`` holds ``DisplayConfig`` overrides for the physical display (rows, cols,
+pitch_mm, max_height_mm, control_period_s, ball_diameter_mm); the device's HELLO reply is checked
+against them. ``colours`` maps a ball colour name (``config.BALL_COLOURS``) to HSV boxes
+``[[[h, s, v], [h, s, v]], ...]`` (OpenCV scale); a colour without an entry uses
+``tracker.default_range``. Units in field names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..config import DisplayConfig, display_config, from_dict
+
+
+@dataclass(frozen=True)
+class SerialConfig:
+    """port: device path or pyserial URL. Timeouts and reconnection: see ``serial_link``."""
+
+    port: str = ""
+    baudrate: int = 1_000_000
+    write_timeout_s: float = 0.05
+    reply_timeout_s: float = 0.1
+    retries: int = 2
+    reconnect_attempts: int = 2
+    reconnect_delay_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """source: index, device path, video file or stream URL. Requested width/height/fps (None: the
+    driver's); max_frame_age_s: a newer frame must exist by then; camera_matrix (3x3) and
+    dist_coeffs (OpenCV order k1 k2 p1 p2 [k3]) for undistortion (None: no lens model)."""
+
+    source: Any = 0
+    width: int | None = None
+    height: int | None = None
+    fps: float | None = None
+    fourcc: str | None = "MJPG"
+    max_frame_age_s: float = 0.25
+    open_timeout_s: float = 5.0
+    read_timeout_s: float = 1.0
+    camera_matrix: list | None = None
+    dist_coeffs: list | None = None
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """homography: 3x3 undistorted image pixel -> surface pixel (``shapeball calibrate``).
+    camera_xy_px / camera_height_mm: the camera's optical centre over the surface (pixel) and above
+    the flat skin (mm) for parallax correction (None: uncorrected). ball_area_px: a ball's area in
+    image pixels; area_tolerance: accepted relative deviation of a blob's area."""
+
+    homography: list = field(default_factory=lambda: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    camera_xy_px: list | None = None
+    camera_height_mm: float | None = None
+    ball_area_px: float = 300.0
+    area_tolerance: float = 0.5
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """max_slew_mm: largest change of an actuator's command per control period (the device's own
+    limit is used when lower); heartbeat_s: idle time after which the host sends a heartbeat
+    (None: a quarter of the device's watchdog period)."""
+
+    max_slew_mm: float = 6.0
+    heartbeat_s: float | None = None
+
+
+@dataclass(frozen=True)
+class ResetConfig:
+    """mode: "apf" drives each controlled ball to its start with the APF, "wait" waits for a person
+    to place them, "none" starts wherever they are. A ball counts as placed within tolerance_px of
+    its start at below max_speed_px_s; timeout_s bounds the whole reset."""
+
+    mode: str = "apf"
+    tolerance_px: float = 0.5
+    max_speed_px_s: float = 1.0
+    timeout_s: float = 20.0
+
+    def __post_init__(self):
+        if self.mode not in ("apf", "wait", "none"):
+            raise ValueError(f"reset.mode must be 'apf', 'wait' or 'none', got {self.mode!r}")
+
+
+@dataclass(frozen=True)
+class HardwareConfig:
+    """ball_missing_timeout_s: a ball unseen this long truncates the episode. late_tolerance_s: a
+    control period ending later than this past its deadline counts as a deadline miss."""
+
+    serial: SerialConfig = field(default_factory=SerialConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    colours: dict = field(default_factory=dict)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    reset: ResetConfig = field(default_factory=ResetConfig)
+    display: dict = field(default_factory=dict)
+    ball_missing_timeout_s: float = 0.5
+    late_tolerance_s: float = 0.005
+
+    def __post_init__(self):
+        for name, cls in (("serial", SerialConfig), ("camera", CameraConfig), ("calibration", CalibrationConfig),
+                          ("safety", SafetyConfig), ("reset", ResetConfig)):
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                object.__setattr__(self, name, from_dict(cls, value))
+        self.display_config()
+
+    def display_config(self) -> DisplayConfig:
+        """The physical display's DisplayConfig (its physics fields are unused on hardware; the
+        physics rate follows the control period so that any period validates)."""
+        overrides = dict(self.display)
+        if "control_period_s" in overrides and "physics_hz" not in overrides:
+            overrides["physics_hz"] = 80.0 / float(overrides["control_period_s"])
+        return display_config("default", **overrides)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def load_hardware_config(source: str | Path | Mapping | HardwareConfig) -> HardwareConfig:
+    """From a JSON file path, a dict, or a HardwareConfig."""
+    if isinstance(source, HardwareConfig):
+        return source
+    if isinstance(source, (str, Path)):
+        with open(source) as f:
+            source = json.load(f)
+    return from_dict(HardwareConfig, source)
+
+
+def save_hardware_config(config: HardwareConfig, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(config.to_dict(), indent=2) + "\n")

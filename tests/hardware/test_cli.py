@@ -1,0 +1,90 @@
+"""The three commands together: ``shapeball emulate`` as its own process, ``shapeball calibrate``
+from its camera stream, then ``shapeball run`` with the calibrated config and the APF."""
+
+import json
+import select
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from shapeball_env.cli import main
+from shapeball_env.hardware.homography import apply_homography
+
+
+@pytest.fixture
+def emulator_process(tmp_path):
+    cfg = tmp_path / "emulator.json"
+    proc = subprocess.Popen([sys.executable, "-m", "shapeball_env.cli", "emulate", "--balls", "2", "--start", "4,6;8,8",
+                             "--noise", "2", "--seconds", "60", "--write-config", str(cfg)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 30.0)
+        assert ready, "emulator did not start within 30 s"
+        info = json.loads(proc.stdout.readline())
+        yield proc, info, cfg
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5.0)
+
+
+def _status(info):
+    with urllib.request.urlopen(info["status_url"], timeout=5.0) as r:
+        return json.loads(r.read())
+
+
+def test_emulate_calibrate_run(emulator_process, tmp_path, capsys):
+    proc, info, true_cfg = emulator_process
+    out = tmp_path / "calibrated.json"
+    assert main(["calibrate", "--camera", info["stream_url"], "--base", str(true_cfg), "--colours", "orange,blue",
+                 "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["reference_points"] == 16 and (tmp_path / "calibrated.check.png").stat().st_size > 1000
+    truth, cal = json.loads(true_cfg.read_text()), json.loads(out.read_text())
+    H_true, H_cal = truth["calibration"]["homography"], cal["calibration"]["homography"]
+    grid = np.stack(np.meshgrid(np.linspace(0, 10, 11), np.linspace(0, 10, 11)), -1).reshape(-1, 2)
+    img = apply_homography(np.linalg.inv(H_true), grid)
+    assert np.abs(apply_homography(H_cal, img) - grid).max() < 0.02  # surface pixels (1.2 mm)
+    assert set(cal["colours"]) == {"orange", "blue"}
+    assert np.hypot(*(np.array(report["balls"]["orange"]) - [4, 6])) < 0.1  # before parallax correction
+
+    # one controlled ball (orange); the blue ball is a bystander the tracker ignores
+    params = json.dumps({"start": [[3.5, 6.5]], "goal": [[6.5, 3.5]]})
+    t = time.monotonic()
+    assert main(["run", "--hardware", str(out), "--policy", "apf", "--task", "position", "--task-params", params,
+                 "--steps", "70"]) == 0
+    assert time.monotonic() - t < 25.0
+    episode = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert episode["is_success"] and episode["distance_to_goal"][0] < 0.5 and episode["steps"] == 70
+    s = _status(info)
+    assert s["violations"] == 0 and s["frames_received"] > 70
+    assert np.hypot(*(np.array(s["ball_positions"][0]) - [6.5, 3.5])) < 0.6
+
+
+def test_run_reports_a_missing_device(tmp_path, capsys):
+    cfg = tmp_path / "bad.json"
+    cfg.write_text(json.dumps({"serial": {"port": str(tmp_path / "no-such-tty")}}))
+    assert main(["run", "--hardware", str(cfg), "--policy", "apf"]) == 1
+    assert "cannot open serial port" in capsys.readouterr().err
+
+
+def test_core_package_and_cli_work_without_the_hardware_extra():
+    script = (
+        "import sys; sys.modules['cv2'] = None; sys.modules['serial'] = None\n"
+        "import gymnasium as gym, shapeball_env\n"
+        "from shapeball_env.cli import main\n"
+        "env = gym.make('ShapeBall-v0'); env.reset(seed=0); env.close()\n"
+        "assert gym.spec('ShapeBallHardware-v0').nondeterministic\n"
+        "sys.exit(main(['emulate', '--seconds', '0']))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "install the hardware extra" in out.stderr
