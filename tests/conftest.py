@@ -13,9 +13,3 @@ def frictionless_display():
     d = SimDisplay(display_config("default", dissipation=NO_DISSIPATION, actuator_tau_s=0.0), [BallSpec()])
     yield d
     d.close()
-
-
-def slope_heights(deg: float, rows: int = 10, cols: int = 10, pitch_mm: float = 60.0) -> np.ndarray:
-    """Actuator heights (mm) of a plane rising along x at ``deg`` degrees, 0 mm at the first column."""
-    rise = np.tan(np.radians(deg)) * np.arange(rows) * pitch_mm
-    return np.repeat(rise[:, None], cols, axis=1)

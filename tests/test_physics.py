@@ -9,9 +9,14 @@ from shapeball_env import units
 from shapeball_env.config import Dissipation, NO_DISSIPATION, display_config
 from shapeball_env.display import BallSpec
 from shapeball_env.sim.sim_display import SimDisplay
-from conftest import slope_heights
 
 G = units.G_M_S2
+
+
+def slope_heights(deg: float, rows: int = 10, cols: int = 10, pitch_mm: float = 60.0) -> np.ndarray:
+    """Actuator heights (mm) of a plane rising along x at ``deg`` degrees, 0 mm at the first column."""
+    rise = np.tan(np.radians(deg)) * np.arange(rows) * pitch_mm
+    return np.repeat(rise[:, None], cols, axis=1)
 
 
 def _roll(display, steps):
