@@ -51,6 +51,10 @@ class Dissipation:
 
 NO_DISSIPATION = Dissipation(0.0, 0.0)
 
+# Named dissipation models, usable as DisplayConfig(dissipation="none") or {"display": {"dissipation": "none"}}.
+# "none" is the best fit to the paper's step-response rise times (benchmarks/results/calibration.md).
+DISSIPATION_PRESETS: dict[str, Dissipation] = {"default": Dissipation(), "none": NO_DISSIPATION}
+
 
 @dataclass(frozen=True)
 class DisplayConfig:
@@ -86,6 +90,10 @@ class DisplayConfig:
     solver_iterations: int = 10
 
     def __post_init__(self):
+        if isinstance(self.dissipation, str):
+            _check(self.dissipation in DISSIPATION_PRESETS,
+                   f"unknown dissipation preset {self.dissipation!r}; choose one of {sorted(DISSIPATION_PRESETS)}")
+            object.__setattr__(self, "dissipation", DISSIPATION_PRESETS[self.dissipation])
         if isinstance(self.dissipation, Mapping):
             object.__setattr__(self, "dissipation", from_dict(Dissipation, self.dissipation))
         _check(self.rows >= 3 and self.cols >= 3, "rows and cols must be >= 3 (bicubic skin)")

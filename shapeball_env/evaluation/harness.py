@@ -1,0 +1,351 @@
+"""Run any number of policies on identical seeded episodes and score them (the library behind
+``shapeball evaluate``).
+
+Stable entry point::
+
+    from shapeball_env.evaluation import evaluate
+    result = evaluate(["apf", "runs/sac.zip", my_policy], "ShapeBall-v0", episodes=10, seed=0)
+    result.summary["apf"]["time_to_goal"]      # mean over episodes
+    result.save("out/")                        # results.md, results.csv, summary.csv, results.json, plots
+
+Episode ``i`` of every policy is reset with ``seed + i`` and the same ``options``, so all policies
+face the same starts, goals, fields and simulator noise. Same seeds give the same numbers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from . import metrics as M
+from .policies import RandomPolicy, load_policy, policy_name
+from .trajectory import Trajectory, _jsonable, save_all
+
+OptionsSpec = Mapping[str, Any] | Sequence[Mapping[str, Any] | None] | Callable[[int], Mapping[str, Any] | None] | None
+_TASK_FIELDS = {"v": "field_speed", "unit": "field_direction", "centre": "centre", "r_inner": "r_inner",
+                "r_outer": "r_outer", "gamma": "gamma", "success_radius": "success_radius",
+                "clearance_px": "clearance_px", "target_side": "target_side", "target_area": "target_area",
+                "target_side_px": "target_side", "side_tolerance_px": "formation_tolerance_px"}
+
+
+@dataclass
+class EvaluationResult:
+    """rows: one dict per (policy, episode) of scalar metrics; trajectories: policy -> episodes;
+    bundle: policy -> metrics over all its episodes (path_spread, direction_error_deg of the mean
+    trajectory, success_rate)."""
+
+    env_id: str
+    seed: int
+    episodes: int
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    trajectories: dict[str, list[Trajectory]] = field(default_factory=dict)
+    bundle: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    @property
+    def policies(self) -> list[str]:
+        return list(self.trajectories)
+
+    def metric_names(self) -> list[str]:
+        names: list[str] = []
+        for r in self.rows:
+            names += [k for k in r if k not in ("policy", "episode", "seed") and k not in names]
+        return names
+
+    @property
+    def summary(self) -> dict[str, dict[str, float]]:
+        """policy -> metric -> mean over episodes (nan ignored), with ``<metric>_std``,
+        ``<metric>_median`` and the bundle metrics."""
+        out = {}
+        for p in self.policies:
+            rows = [r for r in self.rows if r["policy"] == p]
+            s: dict[str, float] = {}
+            for k in self.metric_names():
+                vals = np.array([r.get(k, math.nan) for r in rows], float)
+                ok = vals[np.isfinite(vals)]
+                s[k] = float(ok.mean()) if len(ok) else math.nan
+                s[k + "_std"] = float(ok.std()) if len(ok) else math.nan
+                s[k + "_median"] = float(np.median(ok)) if len(ok) else math.nan
+            s.update(self.bundle.get(p, {}))
+            out[p] = s
+        return out
+
+    def table_markdown(self, metrics: Sequence[str] | None = None) -> str:
+        """One row per policy: mean +- std over episodes of each metric, and the bundle metrics."""
+        names = list(metrics) if metrics else self.metric_names()
+        bundle_names = sorted({k for b in self.bundle.values() for k in b})
+        head = ["policy"] + names + bundle_names
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        summ = self.summary
+        for p in self.policies:
+            s = summ[p]
+            cells = [p] + [f"{_fmt(s[k])} ± {_fmt(s[k + '_std'])}" for k in names] + [_fmt(s.get(k, math.nan)) for k in bundle_names]
+            lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def save(self, out_dir: str | Path, plots: bool = True, trajectories: bool = True) -> Path:
+        """Write results.md, results.csv (per episode; nan = undefined), summary.csv, results.json
+        (undefined as null), trajectories/*.npz and PNG plots into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        names = self.metric_names()
+        with open(out / "results.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, ["policy", "episode", "seed"] + names)
+            w.writeheader()
+            w.writerows(self.rows)
+        summ = self.summary
+        keys = sorted({k for s in summ.values() for k in s})
+        with open(out / "summary.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["policy"] + keys)
+            for p in self.policies:
+                w.writerow([p] + [summ[p].get(k, math.nan) for k in keys])
+        (out / "results.json").write_text(json.dumps(_nan_to_none(_jsonable({
+            "env_id": self.env_id, "seed": self.seed, "episodes": self.episodes, "summary": summ,
+            "episodes_detail": self.rows})), indent=1, allow_nan=False))
+        md = [f"# Evaluation on {self.env_id}", "",
+              f"{self.episodes} episode(s) per policy, seeds {self.seed}..{self.seed + self.episodes - 1}; "
+              "mean ± std over episodes. Metric definitions: shapeball_env/evaluation/metrics.py.", "",
+              self.table_markdown(), ""]
+        if plots:
+            from .plots import plot_result
+
+            for png in plot_result(self, out):
+                md.append(f"![{png.stem}]({png.name})")
+        (out / "results.md").write_text("\n".join(md) + "\n")
+        if trajectories:
+            for p, trajs in self.trajectories.items():
+                save_all(trajs, out / "trajectories", _safe(p))
+        return out
+
+
+def evaluate(policies: Any, env: str | gym.Env | Callable[[], gym.Env], episodes: int = 10, seed: int = 0, *,
+             options: OptionsSpec = None, env_kwargs: Mapping[str, Any] | None = None, max_steps: int | None = None,
+             deterministic: bool = True, progress: bool = True, policy_kwargs: Mapping[str, Any] | None = None,
+             names: Sequence[str] | None = None) -> EvaluationResult:
+    """Run each policy for ``episodes`` episodes; episode i uses ``reset(seed=seed + i, options=...)``.
+
+    policies: one spec or a list/tuple of specs, or a dict name -> spec; a spec is anything
+        ``load_policy`` takes ("apf", "random", "zero", "model.zip", "sac:model.zip", an object with
+        ``predict``, a callable obs -> action).
+    env: a registered id (``gym.make(id, **env_kwargs)``, one fresh env per policy), a factory
+        ``() -> env``, or an env instance (used for every policy and not closed).
+    options: reset options: one dict for every episode, a list (one per episode) or ``f(i)``.
+    max_steps: stop an episode after this many steps (default: the env's own time limit).
+    Returns an :class:`EvaluationResult`.
+    """
+    specs = _policy_specs(policies, names)
+    env_id = env if isinstance(env, str) else getattr(getattr(env, "spec", None), "id", None) or type(env).__name__
+    result = EvaluationResult(str(env_id), seed, episodes)
+    bar = _progress(len(specs) * episodes, progress)
+    for name, spec in specs.items():
+        e, owned = _make_env(env, env_kwargs)
+        try:
+            policy = load_policy(spec, e, **dict(policy_kwargs or {}))
+            trajs = []
+            for i in range(episodes):
+                opts = _options(options, i)
+                traj = record_episode(e, policy, seed + i, opts, deterministic=deterministic, max_steps=max_steps,
+                                      meta={"policy": name, "env_id": str(env_id), "episode": i})
+                trajs.append(traj)
+                result.rows.append({"policy": name, "episode": i, "seed": seed + i, **M.trajectory_metrics(traj)})
+                if bar is not None:
+                    bar.update(1)
+            result.trajectories[name] = trajs
+            result.bundle[name] = bundle_metrics(trajs)
+        finally:
+            if owned:
+                e.close()
+    if bar is not None:
+        bar.close()
+    return result
+
+
+def record_episode(env: gym.Env, policy, seed: int, options: Mapping[str, Any] | None = None, *,
+                   deterministic: bool = True, max_steps: int | None = None,
+                   meta: Mapping[str, Any] | None = None) -> Trajectory:
+    """Run one episode of ``policy`` on ``env`` from ``reset(seed=seed, options=options)`` and record it.
+
+    Before the episode a ``RandomPolicy`` is seeded with ``seed`` and a policy's ``reset()`` (if it has
+    one, e.g. the APF's velocity filter) is called; ``predict`` gets ``episode_start=[True]`` on the
+    first step. The episode ends on termination, truncation or after ``max_steps`` steps."""
+    if isinstance(policy, RandomPolicy):
+        policy.seed(seed)
+    if hasattr(policy, "reset") and callable(policy.reset):
+        policy.reset()
+    obs, info = env.reset(seed=seed, options=dict(options) if options else None)
+    base = env.unwrapped
+    task = base.task
+    m = int(getattr(task, "n_agents", 1))
+    rec = _Recorder(m)
+    rec.add_state(info, task)
+    state, start = None, np.ones((1,), dtype=bool)
+    steps = 0
+    while True:
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=deterministic)
+        start = np.zeros((1,), dtype=bool)
+        obs, reward, terminated, truncated, info = env.step(action)
+        episode = getattr(base, "episode", None)
+        command = getattr(episode, "command", None)
+        rec.add_step(action, command if command is not None else action, reward)
+        rec.add_state(info, task)
+        steps += 1
+        if terminated or truncated or (max_steps is not None and steps >= max_steps):
+            break
+    cfg = base.display.config
+    task_meta = task_metadata(task)
+    full_meta = {**(meta or {}), "seed": seed, "options": options or {}, "task": task_meta,
+                 "control_period_s": cfg.control_period_s, "rows": cfg.rows, "cols": cfg.cols,
+                 "max_height_mm": cfg.max_height_mm, "n_agents": m, "has_success": rec.has_success,
+                 "terminated": bool(terminated), "truncated": bool(truncated),
+                 "truncated_reason": str(info.get("truncated_reason") or "")}
+    return rec.finish(task, full_meta)
+
+
+def task_metadata(task) -> dict[str, Any]:
+    """Name and the parameters of ``task`` that the metrics need (JSON-able)."""
+    out: dict[str, Any] = {"name": getattr(task, "name", type(task).__name__)}
+    for attr, key in _TASK_FIELDS.items():
+        if hasattr(task, attr):
+            value = getattr(task, attr)
+            if value is not None and not callable(value):
+                out[key] = _jsonable(np.asarray(value) if isinstance(value, (list, tuple)) else value)
+    return out
+
+
+def bundle_metrics(trajs: Sequence[Trajectory]) -> dict[str, float]:
+    """Metrics over all episodes of one policy: success_rate; for goal tasks the path_spread of the
+    paths up to the goal (agent 0; pixel); for the velocity field the direction error of the
+    normalised mean trajectory (degrees), where all episodes share the field's direction. The spread
+    is only given where the episodes share the goal and start within 1 pixel (a bundle of trials)."""
+    out: dict[str, float] = {}
+    if not trajs:
+        return out
+    if trajs[0].meta.get("has_success"):
+        out["success_rate"] = float(np.mean([np.all(t.success[-1] & ~t.lost[-1]) for t in trajs]))
+    task = trajs[0].task
+    if len(trajs[0].goals) and not task.get("target_side") and len(trajs) > 1 and _same_start_and_goal(trajs):
+        r = task.get("success_radius", 0.5)
+        out["path_spread"] = M.path_spread([M.path_until(t.agent_positions[:, 0], t.goals[0], r) for t in trajs])
+    if "field_direction" in task and len(trajs) > 1:
+        dirs = np.array([t.task["field_direction"] for t in trajs])
+        if np.allclose(dirs, dirs[0]):
+            out["mean_direction_error_deg"] = M.direction_error_deg([t.agent_positions[:, 0] for t in trajs], dirs[0])
+    return out
+
+
+def _same_start_and_goal(trajs: Sequence[Trajectory], start_tol_px: float = 1.0) -> bool:
+    """All episodes share agent 0's goal and start within ``start_tol_px`` (a bundle of trials)."""
+    goals = np.array([t.goals[0] for t in trajs])
+    starts = np.array([t.agent_positions[0, 0] for t in trajs])
+    return bool(np.allclose(goals, goals[0]) and np.linalg.norm(starts - starts[0], axis=1).max() <= start_tol_px)
+
+
+class _Recorder:
+    def __init__(self, m: int):
+        self.m = m
+        self.t, self.pos, self.vel, self.vis, self.h, self.lost, self.succ, self.des = ([] for _ in range(8))
+        self.actions, self.commands, self.rewards = [], [], []
+        self.goals = None
+        self.has_success = False
+
+    def add_state(self, info, task):
+        pos = np.asarray(info["ball_positions"], float)
+        self.t.append(float(info["time_s"]))
+        self.pos.append(pos)
+        self.vel.append(np.asarray(info["ball_velocities"], float))
+        self.vis.append(np.asarray(info.get("ball_visible", np.ones(len(pos), bool)), bool))
+        self.h.append(np.asarray(info["heights"], float))
+        self.lost.append(np.asarray(info.get("balls_lost", np.zeros(self.m, bool)), bool)[: self.m])
+        succ = info.get("success_per_ball")
+        self.has_success = self.has_success or succ is not None
+        self.succ.append(np.asarray(succ, bool)[: self.m] if succ is not None else np.zeros(self.m, bool))
+        des = task.desired_velocity(pos[: self.m]) if hasattr(task, "desired_velocity") else None
+        self.des.append(np.asarray(des, float).reshape(self.m, 2) if des is not None else np.full((self.m, 2), np.nan))
+        if self.goals is None and info.get("goals") is not None:
+            self.goals = np.asarray(info["goals"], float).reshape(-1, 2)
+
+    def add_step(self, action, command, reward):
+        self.actions.append(np.asarray(action, np.float32))
+        self.commands.append(np.asarray(command, float))
+        r = np.asarray(reward, float).ravel()
+        self.rewards.append(np.broadcast_to(r if r.size == self.m else r.sum(), (self.m,)).copy())
+
+    def finish(self, task, meta) -> Trajectory:
+        obstacles = np.asarray(getattr(task, "obstacles", np.zeros((0, 2))), float).reshape(-1, 2)
+        goals = self.goals if self.goals is not None else np.zeros((0, 2))
+        meta["task"]["goals"] = goals.tolist()
+        meta["task"]["obstacles"] = obstacles.tolist()
+        st = lambda xs: np.stack(xs) if xs else np.zeros((0,))
+        return Trajectory(time_s=np.array(self.t), positions=st(self.pos), velocities=st(self.vel), visible=st(self.vis),
+                          heights_mm=st(self.h), actions=st(self.actions), commands_mm=st(self.commands),
+                          rewards=st(self.rewards), lost=st(self.lost), success=st(self.succ),
+                          desired_velocity=st(self.des), goals=goals, obstacles=obstacles, meta=meta)
+
+
+def _policy_specs(policies, names) -> dict[str, Any]:
+    if isinstance(policies, Mapping):
+        return dict(policies)
+    if isinstance(policies, (str, bytes)) or not isinstance(policies, (list, tuple)):
+        policies = [policies]
+    out: dict[str, Any] = {}
+    for k, spec in enumerate(policies):
+        name = names[k] if names else policy_name(spec)
+        base, n = name, 2
+        while name in out:
+            name, n = f"{base}-{n}", n + 1
+        out[name] = spec
+    return out
+
+
+def _make_env(env, env_kwargs):
+    if isinstance(env, str):
+        import shapeball_env  # noqa: F401  (registers the ids)
+
+        return gym.make(env, **dict(env_kwargs or {})), True
+    if isinstance(env, gym.Env):
+        return env, False
+    return env(), True
+
+
+def _options(options: OptionsSpec, i: int):
+    if options is None:
+        return None
+    if callable(options):
+        return options(i)
+    if isinstance(options, Mapping):
+        return options
+    return options[i]
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="episodes", unit="ep")
+
+
+def _nan_to_none(x):
+    """Undefined metrics (nan, e.g. a goal never reached) as JSON null."""
+    if isinstance(x, dict):
+        return {k: _nan_to_none(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_nan_to_none(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
+def _fmt(x: float) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    return f"{x:.3g}"
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)

@@ -1,0 +1,212 @@
+"""Resolve a policy spec to an object with SB3's ``predict(obs, state, episode_start, deterministic)``.
+
+``load_policy(spec, env)`` accepts:
+
+- ``"apf"`` (or ``"apf:table2"``): the paper's controller, ``baselines.apf.APFPolicy.from_env(env)``
+  (Table I); on a multi-ball env ``baselines.apf.multi_policy.CentralAPFPolicy`` (Table II on formation).
+- ``"random"``: uniform samples of the env's action space (seeded per episode by the harness).
+- ``"zero"``: a flat surface (the action space's low bound = 0 mm).
+- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up):
+  ``agents.loader.load_agent``, which replays the run's observation scaling and action map.
+- ``"path/to/model.zip"``: a Stable-Baselines3 / sb3-contrib model; the algorithm is read from the
+  zip's ``data`` (its policy class's module, or for PPO / A2C / TRPO their saved hyperparameters) or given as ``"sac:path/to/model.zip"``. A VecNormalize
+  pickle next to it (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``) is applied to observations.
+  Actions are rescaled linearly from the model's Box to the env's Box where they differ (a model
+  trained under ``RescaleAction(env, -1, 1)``), and Dict observations flattened where the model
+  expects a Box (trained under ``FlattenObservation``).
+- any object with ``predict`` (returned as is), or a plain callable ``obs -> action`` (wrapped).
+
+SB3 and sb3-contrib are imported only when a ``.zip`` is loaded.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from gymnasium import spaces
+
+# module segment of the saved policy class -> (package, class name)
+_ALGOS = {
+    "ppo": ("stable_baselines3", "PPO"), "sac": ("stable_baselines3", "SAC"), "td3": ("stable_baselines3", "TD3"),
+    "a2c": ("stable_baselines3", "A2C"), "ddpg": ("stable_baselines3", "DDPG"), "dqn": ("stable_baselines3", "DQN"),
+    "tqc": ("sb3_contrib", "TQC"), "trpo": ("sb3_contrib", "TRPO"), "ars": ("sb3_contrib", "ARS"),
+    "qrdqn": ("sb3_contrib", "QRDQN"), "ppo_recurrent": ("sb3_contrib", "RecurrentPPO"),
+    "recurrentppo": ("sb3_contrib", "RecurrentPPO"), "ppo_mask": ("sb3_contrib", "MaskablePPO"),
+    "crossq": ("sb3_contrib", "CrossQ"),
+}
+BUILTIN = ("apf", "random", "zero")
+
+
+class RandomPolicy:
+    """Uniform random actions from ``action_space``; ``seed(s)`` makes a run reproducible."""
+
+    def __init__(self, action_space: spaces.Space, seed: int | None = None):
+        self.action_space = copy.deepcopy(action_space)  # its own RNG: seeding it leaves the env's alone
+        self.seed(seed)
+
+    def seed(self, seed: int | None) -> None:
+        self.action_space.seed(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self.action_space.sample(), state
+
+
+class ZeroPolicy:
+    """Always the action space's low bound: a flat surface (0 mm) on shapeball envs."""
+
+    def __init__(self, action_space: spaces.Box):
+        self.action = np.asarray(action_space.low, dtype=action_space.dtype).copy()
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self.action.copy(), state
+
+
+class CallablePolicy:
+    """Wrap ``fn(obs) -> action`` as an SB3-style policy."""
+
+    def __init__(self, fn: Callable[[Any], Any]):
+        self.fn = fn
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.asarray(self.fn(observation)), state
+
+
+class SB3Policy:
+    """An SB3 model adapted to a shapeball env's spaces (observation flattening / normalisation,
+    linear action rescaling from the model's Box to the env's Box)."""
+
+    def __init__(self, model, env_observation_space: spaces.Space, env_action_space: spaces.Box, obs_normalizer=None):
+        self.model, self.obs_normalizer = model, obs_normalizer
+        self.env_obs_space, self.env_action_space = env_observation_space, env_action_space
+        self.flatten = isinstance(env_observation_space, spaces.Dict) and not isinstance(model.observation_space, spaces.Dict)
+        ma = model.action_space
+        if ma.shape != env_action_space.shape and int(np.prod(ma.shape)) != int(np.prod(env_action_space.shape)):
+            raise ValueError(f"the model acts in a {ma.shape} space, the env in {env_action_space.shape}: it was trained "
+                             "through an action map (agents/); load its run folder, with its config.yml")
+        self.rescale = isinstance(ma, spaces.Box) and isinstance(env_action_space, spaces.Box) and not (
+            np.allclose(ma.low, env_action_space.low) and np.allclose(ma.high, env_action_space.high))
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = spaces.flatten(self.env_obs_space, observation) if self.flatten else observation
+        if self.obs_normalizer is not None:
+            obs = self.obs_normalizer.normalize_obs(obs)
+        action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        if self.rescale:
+            ma, ea = self.model.action_space, self.env_action_space
+            a = np.clip(np.asarray(action, dtype=np.float64), ma.low, ma.high)
+            action = (ea.low + (a - ma.low) * (ea.high - ea.low) / (ma.high - ma.low)).astype(ea.dtype)
+        return np.asarray(action).reshape(self.env_action_space.shape), state
+
+
+def policy_name(spec: Any) -> str:
+    """A short display name for a spec: ``"apf"``, the zip's stem, or the object's class name."""
+    if isinstance(spec, str):
+        if spec.lower().split(":")[0] in BUILTIN:
+            return spec.lower()
+        path = Path(spec.split(":", 1)[1] if _has_algo_prefix(spec) else spec)
+        if path.stem in ("model", "best_model") or path.parent.name == "checkpoints":  # a file of a training run
+            run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+            return f"{run.name}.{path.stem}"
+        return path.stem
+    return getattr(spec, "name", type(spec).__name__)
+
+
+def load_policy(spec: Any, env, **kwargs):
+    """An object with ``predict`` for ``env`` (see the module docstring for what ``spec`` may be).
+
+    ``kwargs`` go to ``APFPolicy.from_env`` for ``"apf"`` and to the algorithm's ``load`` for zips."""
+    if hasattr(spec, "predict"):
+        return spec
+    if callable(spec) and not isinstance(spec, str):
+        return CallablePolicy(spec)
+    if not isinstance(spec, str):
+        raise TypeError(f"a policy must be a name, a .zip path, an object with predict, or a callable; got {type(spec).__name__}")
+    name = spec.lower()
+    if name == "apf" or name.startswith("apf:"):
+        return _apf(env, name.split(":", 1)[1] if ":" in name else None, **kwargs)
+    if name == "random":
+        return RandomPolicy(env.action_space)
+    if name == "zero":
+        return ZeroPolicy(env.action_space)
+    algo, path = (spec.split(":", 1) if _has_algo_prefix(spec) else (None, spec))
+    path = Path(path)
+    if not path.exists() and path.with_suffix(".zip").exists():
+        path = path.with_suffix(".zip")
+    if not path.exists():
+        raise FileNotFoundError(f"policy {spec!r}: no such file (and not one of {BUILTIN})")
+    if _is_agents_run(path):
+        from agents.loader import load_agent  # a run of ``shapeball train``: replays its wrappers
+
+        return load_agent(path, env)
+    algo = (algo or algorithm_of(path)).lower()
+    if algo not in _ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r} for {path}; give it as one of {sorted(_ALGOS)}:path.zip")
+    package, cls_name = _ALGOS[algo]
+    import importlib
+
+    cls = getattr(importlib.import_module(package), cls_name)
+    if algo in ("sac", "td3", "ddpg", "dqn", "tqc", "qrdqn", "crossq") and "custom_objects" not in kwargs:
+        # inference only: skip the replay buffer (HER's would need the training env)
+        from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+
+        dict_obs = isinstance(env.observation_space, spaces.Dict)
+        kwargs["custom_objects"] = {"buffer_size": 1, "replay_buffer_kwargs": {},
+                                    "replay_buffer_class": DictReplayBuffer if dict_obs else ReplayBuffer}
+    model = cls.load(str(path), device="cpu", **kwargs)
+    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(path))
+
+
+def algorithm_of(path: str | Path) -> str:
+    """The algorithm of an SB3 zip, from the module of its saved ``policy_class`` (e.g. ``sac``)."""
+    with zipfile.ZipFile(path) as z:
+        data = json.loads(z.read("data").decode())
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    parts = module.split(".")  # e.g. stable_baselines3.sac.policies, sb3_contrib.ppo_recurrent.policies
+    for part in parts[1:]:
+        if part in _ALGOS:
+            return part
+    # on-policy algorithms share stable_baselines3.common.policies: tell them by their saved hyperparameters
+    if "recurrent" in module:
+        return "ppo_recurrent"
+    for algo, key in (("trpo", "cg_max_steps"), ("ppo", "clip_range"), ("a2c", "gae_lambda")):
+        if key in data:
+            return algo
+    raise ValueError(f"{path}: cannot tell the algorithm from policy class module {module!r}; pass 'algo:{path}'")
+
+
+def _is_agents_run(path: Path) -> bool:
+    """A folder or zip written by ``shapeball train`` (agents/): it has ``config.yml`` beside it."""
+    folders = [path] if path.is_dir() else [path.parent, path.parent.parent]
+    return any((f / "config.yml").exists() for f in folders)
+
+
+def _has_algo_prefix(spec: str) -> bool:
+    head = spec.split(":", 1)[0].lower()
+    return ":" in spec and head in _ALGOS
+
+
+def _vecnormalize(path: Path):
+    for candidate in (path.with_name(path.stem + "_vecnormalize.pkl"), path.with_name("vecnormalize.pkl")):
+        if candidate.exists():
+            with open(candidate, "rb") as f:
+                vn = pickle.load(f)
+            vn.training = False
+            return vn
+    return None
+
+
+def _apf(env, preset: str | None, **kwargs):
+    base = env.unwrapped
+    if hasattr(base, "core"):  # a multi-ball env: the centralised APF (Table II by default on formation)
+        from baselines.apf.multi_policy import CentralAPFPolicy
+
+        return CentralAPFPolicy.from_env(env, params=preset, **kwargs)
+    from baselines.apf import APFPolicy
+
+    return APFPolicy.from_env(env, params=preset or "table1", **kwargs)
