@@ -259,4 +259,6 @@ def test_sensing_noise_and_the_velocity_filter_change_what_is_observed():
     err = np.abs(o2["observation"][:2] - 5)
     assert 0 < err.max() < 0.3
     assert np.abs(o2["observation"][2:4]).max() > 0.05  # filtered noise shows up as velocity
+    *_, info = noisy.step(np.zeros((10, 10)))
+    np.testing.assert_allclose(info["true_ball_positions"], [[5, 5]], atol=1e-3)  # the truth beside the estimate
     clean.close(), noisy.close()

@@ -115,6 +115,13 @@ class SimDisplay(Display):
     def heights_mm(self) -> np.ndarray:
         return self._actual.copy()
 
+    def extra_info(self) -> dict:
+        """With camera-like sensing on, the true ball state beside the sensed one (for metrics)."""
+        if self._camera is None:
+            return {}
+        pos, vel = self._true_state()
+        return {"true_ball_positions": pos, "true_ball_velocities": vel}
+
     def close(self) -> None:
         if not self._closed:
             self._command[:] = 0.0
