@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 import shapeball_env  # noqa: F401  (registers the env ids)

@@ -7,3 +7,19 @@ positions from images), ``calibration``, ``hardware_config``, ``hardware_display
 ``envs`` (the registered hardware envs), ``emulator`` (a device stand-in over a pty and an MJPEG
 stream) and the ``shapeball emulate | run | calibrate`` commands (``cli_*``).
 """
+
+import sys
+
+
+def needs_hardware_extra(run):
+    """Wrap a ``shapeball`` subcommand so a missing cv2/pyserial gives a clear message and exit 2."""
+    def guarded(args) -> int:
+        try:
+            return run(args)
+        except ModuleNotFoundError as e:
+            if e.name not in ("cv2", "serial"):
+                raise
+            print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'",
+                  file=sys.stderr)
+            return 2
+    return guarded

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import needs_hardware_extra
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("calibrate", help="compute the camera homography and ball colour ranges",
@@ -54,17 +56,8 @@ def _grab(args, cam_cfg) -> np.ndarray:
         reader.close()
 
 
+@needs_hardware_extra
 def run(args) -> int:
-    try:
-        return _run(args)
-    except ModuleNotFoundError as e:
-        if e.name not in ("cv2", "serial"):
-            raise
-        print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'", file=sys.stderr)
-        return 2
-
-
-def _run(args) -> int:
     import cv2
 
     from .calibration import calibrate_colour, calibrate_homography, check_image

@@ -14,6 +14,8 @@ import signal
 import sys
 import threading
 
+from . import needs_hardware_extra
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("emulate", help="run a device emulator: serial protocol on a pty + MJPEG camera on 127.0.0.1",
@@ -35,17 +37,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+@needs_hardware_extra
 def run(args) -> int:
-    try:
-        return _run(args)
-    except ModuleNotFoundError as e:
-        if e.name not in ("cv2", "serial"):
-            raise
-        print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'", file=sys.stderr)
-        return 2
-
-
-def _run(args) -> int:
     from .emulator.device import DeviceEmulator, EmulatorConfig, host_config
     from .hardware_config import load_hardware_config, save_hardware_config
 

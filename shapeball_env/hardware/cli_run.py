@@ -16,6 +16,8 @@ import sys
 
 import numpy as np
 
+from . import needs_hardware_extra
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("run", help="run a policy on a physical (or emulated) display",
@@ -41,17 +43,8 @@ def _jsonable(x):
     return x
 
 
+@needs_hardware_extra
 def run(args) -> int:
-    try:
-        return _run(args)
-    except ModuleNotFoundError as e:
-        if e.name not in ("cv2", "serial"):
-            raise
-        print(f"shapeball {args.command}: needs {e.name!r}; install the hardware extra: pip install -e '.[hardware]'", file=sys.stderr)
-        return 2
-
-
-def _run(args) -> int:
     from ..evaluation.policies import load_policy
     from .envs import make_hardware_env
     from .hardware_config import load_hardware_config
