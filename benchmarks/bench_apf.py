@@ -45,11 +45,12 @@ def main() -> None:
         vel = rng.normal(0, 2, (n, 2))
         goals = rng.uniform(1, 9, (n, 2))
 
-        def decide():
-            desired = kpf.multi_agent(pos, goals, pos, 1.5, 100.0, 0.25)
+        def decide():  # one ball: the attractor (Eq. 5); several: Eq. 19-21 with mutual repulsion
+            desired = kpf.attractor(pos, goals, 1.5) if n == 1 else kpf.multi_agent(pos, goals, pos, 1.5, 100.0, 0.25)
             return ctrl.surface(pos, vel, desired)
 
-        rows.append({"what": f"APFController, {n} ball(s) (KPF Eq. 19-21 + PPF)", "us": per_call(decide, args.repeats) * 1e6})
+        kpf_eq = "Eq. 5" if n == 1 else "Eq. 19-21"
+        rows.append({"what": f"KPF ({kpf_eq}) + PPF for {n} ball(s)", "us": per_call(decide, args.repeats) * 1e6})
     env = gym.make("ShapeBall-v0", config={"display": {"rim": True}}, max_episode_steps=10**9)
     policy = APFPolicy.from_env(env)
     obs, _ = env.reset(seed=0)

@@ -45,18 +45,28 @@ class APFController:
         self.geometry, self.params = geometry, params
         # Eq. (7): h_req [mm] = k_h |x_req|^2 with |x_req| in pixel/s
         self._k_h = 5.0 / (6.0 * units.G_M_S2) * (geometry.pitch_mm * 1e-3) ** 2 * 1e3
-        self._k_g = -0.5 / params.sigma2
-        self._cx = np.arange(geometry.rows) + 0.5
-        self._cy = np.arange(geometry.cols) + 0.5
+        # Eq. (9) factorised per axis: exp(k (c - x)^2) = exp(k c^2) * exp(-2 k c x) * exp(k x^2)
+        k = -0.5 / params.sigma2
+        self._k_g = k
+        cx, cy = np.arange(geometry.rows) + 0.5, np.arange(geometry.cols) + 0.5
+        self._ex, self._mx = np.exp(k * cx * cx), -2.0 * k * cx
+        self._ey, self._my = np.exp(k * cy * cy), -2.0 * k * cy
+        self._offset = float(ppf.repulsor_offset_px(1.0, params)) if params.offset == "consistent" else None
+
+    def _offset_px(self, h_req_mm: float) -> float:
+        """Eq. (11)'s [.]^(1/2) term for one ball (as ppf.repulsor_offset_px)."""
+        if self._offset is not None:
+            return self._offset
+        return math.sqrt(-2.0 * self.params.sigma2 * math.log(h_req_mm / self.params.literal_reference_mm))
 
     def surface(self, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """(rows, cols) heights in mm driving each ball n from velocities[n] toward desired[n]."""
-        state = np.concatenate([np.asarray(a, dtype=float).reshape(-1, 2) for a in (positions, velocities, desired)], axis=1)
-        if not np.isfinite(state).all():
-            raise ValueError(f"APF got non-finite input (x, y, vx, vy, x_des, y_des per ball): {state.tolist()}")
         g, p = self.geometry, self.params
-        out = np.zeros((g.rows, g.cols))
-        for x, y, vx, vy, dx, dy in state.tolist():
+        balls = [np.asarray(a, dtype=float).reshape(-1, 2).tolist() for a in (positions, velocities, desired)]
+        out = None
+        for (x, y), (vx, vy), (dx, dy) in zip(*balls):
+            if not all(map(math.isfinite, (x, y, vx, vy, dx, dy))):
+                raise ValueError(f"APF got non-finite input (positions, velocities, desired velocities): {balls}")
             if not (0.0 <= x <= g.rows and 0.0 <= y <= g.cols):
                 continue  # a ball off the surface gets no bump
             rx, ry = dx - vx, dy - vy  # Eq. (6)
@@ -65,9 +75,11 @@ class APFController:
             if h_req <= 0.0:
                 continue
             h_rep = p.h_rep_ratio * h_req  # Eq. (10)
-            back = float(ppf.repulsor_offset_px(h_req, p)) / speed  # Eq. (11) offset along -x_req/|x_req|
+            back = self._offset_px(h_req) / speed  # Eq. (11) offset along -x_req/|x_req|
             xr, yr = x - back * rx + p.alpha * vx, y - back * ry + p.alpha * vy
-            gx = np.exp(self._k_g * (self._cx - xr) ** 2)  # Eq. (9) at the actuator centres
-            gy = np.exp(self._k_g * (self._cy - yr) ** 2)
-            np.maximum(out, np.multiply.outer(h_rep * gx, gy), out=out)  # Eq. (23)
+            scale = h_rep * math.exp(self._k_g * (xr * xr + yr * yr))  # Eq. (9) at the actuator centres
+            bump = np.multiply.outer(scale * self._ex * np.exp(self._mx * xr), self._ey * np.exp(self._my * yr))
+            out = bump if out is None else np.maximum(out, bump, out=out)  # Eq. (23)
+        if out is None:
+            return np.zeros((g.rows, g.cols))
         return np.minimum(out, g.max_height_mm, out=out)

@@ -37,6 +37,8 @@ class APFPolicy:
             raise ValueError("a field task's observation must carry the desired velocity, or pass field=")
         self.estimate_velocity, self.control_hz = estimate_velocity, control_hz
         self._filters: list[WeightedVelocityFilter] = []
+        lo, hi = action_space.low, action_space.high
+        self._action_is_mm = bool(np.all(lo == 0) and np.allclose(hi, geometry.max_height_mm))
 
     @classmethod
     def from_env(cls, env, params: APFParams | str = TABLE_I, **kwargs) -> "APFPolicy":
@@ -62,8 +64,9 @@ class APFPolicy:
         n = len(vecs)
         if self.estimate_velocity:
             self._sync_filters(n, episode_start)
-        actions = np.stack([self._heights_to_action(self._surface(i, vecs[i], goals)) for i in range(n)])
-        return (actions if batched else actions[0]), state
+        if not batched:
+            return self._heights_to_action(self._surface(0, vecs[0], goals)), state
+        return np.stack([self._heights_to_action(self._surface(i, vecs[i], goals)) for i in range(n)]), state
 
     def __call__(self, observation):
         return self.predict(observation)[0]
@@ -79,7 +82,9 @@ class APFPolicy:
         if self.field is not None:
             desired = self.field(pos)
         elif self.goal_conditioned:
-            desired = kpf.multi_agent(pos, goals[i][None], obstacles, p.a_v, p.r_v, p.sigma_v2)
+            desired = kpf.attractor(pos, goals[i][None], p.a_v)
+            if k:
+                desired = desired + kpf.repulsion(pos, obstacles, p.r_v, p.sigma_v2)
         else:
             desired = vec[4 + 2 * k : 6 + 2 * k][None]
         if self.goal_conditioned and self.field is not None and k:
@@ -87,6 +92,8 @@ class APFPolicy:
         return self.controller.surface(pos, vel, desired)
 
     def _heights_to_action(self, heights_mm: np.ndarray) -> np.ndarray:
+        if self._action_is_mm:
+            return heights_mm.astype(self.action_space.dtype)
         lo, hi = self.action_space.low, self.action_space.high
         scaled = lo + (hi - lo) * (heights_mm / self.geometry.max_height_mm)
         return scaled.astype(self.action_space.dtype)

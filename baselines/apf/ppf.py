@@ -39,7 +39,7 @@ def repulsor_offset_px(h_req_mm: np.ndarray, params: APFParams) -> np.ndarray:
     the Gaussian of Eq. (9) equals h_req (about 0.67 pixel with Table I). "literal": the printed
     sqrt(-2 sigma^2 ln(h_req/13)). Zero where h_req = 0 (no bump)."""
     if params.offset == "consistent":
-        return (np.asarray(h_req_mm) > 0) * math.sqrt(-2.0 * params.sigma2 * math.log(1.0 / params.h_rep_ratio))
+        return (np.asarray(h_req_mm) > 0) * _consistent_offset(params.sigma2, params.h_rep_ratio)
     h = np.asarray(h_req_mm, float)
     with np.errstate(divide="ignore"):
         ratio = np.where(h > 0, h / params.literal_reference_mm, 1.0)
@@ -62,6 +62,11 @@ def gaussian_surface_mm(x_rep: np.ndarray, h_rep_mm: np.ndarray, sigma2: float, 
     gx = np.exp(k * (_centres(rows) - x_rep[:, 0:1]) ** 2)  # (n, rows), separable Gaussian
     gy = np.exp(k * (_centres(cols) - x_rep[:, 1:2]) ** 2)  # (n, cols)
     return (np.asarray(h_rep_mm, float).reshape(-1, 1) * gx)[:, :, None] * gy[:, None, :]
+
+
+@functools.lru_cache(maxsize=64)
+def _consistent_offset(sigma2: float, ratio: float) -> float:
+    return math.sqrt(-2.0 * sigma2 * math.log(1.0 / ratio))
 
 
 @functools.lru_cache(maxsize=8)
