@@ -1,7 +1,7 @@
 """Env throughput per fidelity preset against the raw PyBullet floor, and each preset's accuracy.
 
 Floor: the part of a control step no env can avoid, heightfield replacement + the physics substeps,
-timed on the same display in the same run. Also: a 2-env Gymnasium vector env (sync and async), and
+timed on a display over the same surfaces in the same run. Also: a 2-env Gymnasium vector env (sync and async), and
 each preset's physics accuracy (ball on a 1 degree slope vs (3/5) g sin(theta)).
 
     python benchmarks/bench_throughput.py [--steps 1000]
@@ -54,18 +54,21 @@ def time_env(preset: str, actions) -> float:
     return dt
 
 
-def time_floor(preset: str, n: int) -> float:
+def time_floor(preset: str, actions) -> float:
+    """Heightfield replacement + substeps alone, over the same surfaces as the env run (the skin
+    set straight to each action, so the ball rolls over similar shapes)."""
     d = SimDisplay(display_config(preset, rim=True), [BallSpec()])
     d.reset(np.array([[5.0, 5.0]]), seed=0)
     cid, substeps = d._cid, d.config.substeps
     updates = d.config.skin_updates_per_step
     t0 = time.perf_counter()
-    for _ in range(n):
+    for a in actions:
+        d._actual[:] = a
         for _ in range(updates):
             d._replace_skin()
             for _ in range(substeps // updates):
                 p.stepSimulation(physicsClientId=cid)
-    dt = (time.perf_counter() - t0) / n
+    dt = (time.perf_counter() - t0) / len(actions)
     d.close()
     return dt
 
@@ -108,7 +111,7 @@ def main() -> None:
     rows = []
     for preset in PRESETS:
         env_s = time_env(preset, actions)
-        floor_s = time_floor(preset, args.steps)
+        floor_s = time_floor(preset, actions)
         cfg = display_config(preset)
         rows.append({
             "preset": preset, "skin_vertices": f"{cfg.rows * cfg.skin_vertices_per_pixel + 1}x{cfg.cols * cfg.skin_vertices_per_pixel + 1}",
