@@ -153,9 +153,9 @@ def test_compute_reward_is_vectorised_for_her():
     ag = np.array([[1.0, 1.0], [5.0, 5.0], [5.0, 5.3]])
     dg = np.array([[4.0, 5.0], [5.0, 5.0], [5.0, 5.0]])
     infos = np.array([{"ball_lost_now": False}, {"ball_lost_now": True}, {"ball_lost_now": False}])
-    np.testing.assert_allclose(base.compute_reward(ag, dg, infos), [-5.0, -100.0, -0.3])
+    np.testing.assert_allclose(base.compute_reward(ag, dg, infos), [-5.0, -1000.0, -0.3])
     sparse = gym.make("ShapeBall-v0", config={"task_params": {"reward_type": "sparse"}}).unwrapped
-    np.testing.assert_allclose(sparse.compute_reward(ag, dg, infos), [-1.0, -100.0, 0.0])
+    np.testing.assert_allclose(sparse.compute_reward(ag, dg, infos), [-1.0, -1000.0, 0.0])
     env.close()
 
 

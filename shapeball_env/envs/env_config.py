@@ -3,8 +3,9 @@
 Fields (units in names): ``preset`` a fidelity preset of ``config.PRESETS``; ``display`` overrides of
 ``DisplayConfig`` fields; ``sensing`` fields of ``SensingConfig``; ``task_params`` keyword parameters
 of the task class; ``observe_heights`` appends the 10x10 actual heights (mm) to observations;
-``off_surface_penalty`` is subtracted from the reward of a step in which a ball is lost where the
-task counts that as failure; ``render_scale`` is image pixels per surface pixel.
+``off_surface_penalty`` (1000) is subtracted from the reward of a step in which a ball is lost where
+the task counts that as failure (large enough that dropping the ball early never beats staying on:
+a 10 s episode far from the goal costs about -d x 260, a few hundred to a thousand); ``render_scale`` is image pixels per surface pixel.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ class EnvConfig:
     sensing: dict[str, Any] = field(default_factory=dict)
     task_params: dict[str, Any] = field(default_factory=dict)
     observe_heights: bool = True
-    off_surface_penalty: float = 100.0
+    off_surface_penalty: float = 1000.0
     render_scale: int = 48
 
     def __post_init__(self):

@@ -1,0 +1,78 @@
+# PPO hyperparameters in rl-zoo3's format (one entry per env id; keys as rl-zoo3 reads them).
+# env_wrapper entries are applied in order (first = innermost). ``shapeball train --action`` replaces
+# the ActionMapWrapper's arguments; ``--hyperparams key=value`` overrides any key.
+# Budget note: tuned to learn something in 2e4-3e4 steps on 2 CPU cores, not to the paper's level.
+ShapeBall-v0:
+  n_timesteps: !!float 2e4
+  policy: 'MultiInputPolicy'
+  n_envs: 2
+  env_wrapper:
+    - agents.wrappers.ActionMapWrapper:
+        action: repulsor
+    - agents.wrappers.ScaleObservation
+  env_kwargs:
+    config:
+      observe_heights: false
+      off_surface_penalty: 1000.0
+  n_steps: 512
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+
+ShapeBallObstacle-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MultiInputPolicy'
+  n_envs: 2
+  env_wrapper:
+    - agents.wrappers.ActionMapWrapper:
+        action: repulsor
+    - agents.wrappers.ScaleObservation
+  env_kwargs:
+    config:
+      observe_heights: false
+      off_surface_penalty: 1000.0
+  n_steps: 512
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.99
+  learning_rate: !!float 3e-4
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+
+ShapeBallVelocityField-v0:
+  n_timesteps: !!float 2e4
+  policy: 'MlpPolicy'
+  n_envs: 2
+  env_wrapper:
+    - agents.wrappers.ActionMapWrapper:
+        action: repulsor
+    - agents.wrappers.ScaleObservation
+  env_kwargs:
+    config:
+      observe_heights: false
+  n_steps: 512
+  batch_size: 128
+  gamma: 0.98
+  learning_rate: !!float 3e-4
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+
+ShapeBallLimitCycle-v0:
+  n_timesteps: !!float 3e4
+  policy: 'MlpPolicy'
+  n_envs: 2
+  env_wrapper:
+    - agents.wrappers.ActionMapWrapper:
+        action: repulsor
+    - agents.wrappers.ScaleObservation
+  env_kwargs:
+    config:
+      observe_heights: false
+  n_steps: 512
+  batch_size: 128
+  gamma: 0.98
+  learning_rate: !!float 3e-4
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"

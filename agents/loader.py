@@ -1,0 +1,140 @@
+"""A trained run as a policy on the *unwrapped* shapeball env: SB3's ``predict`` in, heights out.
+
+``load_agent(path, env)`` reads ``config.yml`` beside the model (``path`` is the run folder or a
+model ``.zip`` in it, or in its ``checkpoints/``), and returns a ``TrainedPolicy`` whose
+``predict(obs, state, episode_start, deterministic)`` takes the env's own observations (single or
+batched, as ``evaluate_policy`` and the evaluation harness pass them) and returns actions in the
+env's action space (heights in mm for the plain env). It re-applies the run's observation scaling
+and action map itself, so the env needs no agents wrappers, and it runs on the hardware env too.
+An env that appends the 10x10 heights to its observation while the run did not is accepted (the
+trailing heights are dropped).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from . import hyperparams as hpmod
+from .actions import ActionMap, make_action_map
+from .train import CONFIG_FILE, RunSpec, algo_class, apply_wrappers, load_config
+from .wrappers import ActionMapWrapper, ScaleObservation, heights_to_action, scale_observation
+
+
+def find_run(path: str | Path) -> tuple[Path, Path]:
+    """(run folder, model file) for a run folder or a model zip inside it."""
+    p = Path(path)
+    if p.is_dir():
+        for name in ("model.zip", "best_model.zip"):
+            if (p / name).exists():
+                return p, p / name
+        raise FileNotFoundError(f"{p} has no model.zip or best_model.zip")
+    if p.suffix != ".zip":
+        p = p.with_suffix(".zip")
+    for run in (p.parent, p.parent.parent):
+        if (run / CONFIG_FILE).exists():
+            return run, p
+    raise FileNotFoundError(f"no {CONFIG_FILE} beside {p} (or one folder up)")
+
+
+class TrainedPolicy:
+    def __init__(self, model, spec: RunSpec, env: gym.Env):
+        self.model, self.spec, self.env = model, spec, env
+        self.observation_space, self.action_space = env.observation_space, env.action_space
+        hp = spec.hyperparams
+        ref = apply_wrappers(gym.make(spec.env_id, **(hp.get("env_kwargs") or {})), hp.get("env_wrapper"))
+        self._scales, self._map_spec, self._raw_space = None, None, None
+        w = ref
+        while isinstance(w, gym.Wrapper):
+            if isinstance(w, ScaleObservation):
+                self._scales = w._scales
+            elif isinstance(w, ActionMapWrapper):
+                self._raw_space = w.observation_space
+                self._map_spec = w.map.name
+            elif not isinstance(w, (gym.wrappers.TimeLimit, gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)):
+                raise ValueError(f"the loader does not know how to replay wrapper {type(w).__name__}")
+            w = w.env
+        self._raw_space = self._raw_space or ref.unwrapped.observation_space
+        map_kwargs = next((kw for name, kw in hpmod.wrapper_specs(hp.get("env_wrapper")) if name.endswith("ActionMapWrapper")), {})
+        map_kwargs = {k: v for k, v in map_kwargs.items() if k != "action"}
+        self.map: ActionMap | None = make_action_map(self._map_spec, env, **map_kwargs) if self._map_spec else None
+        self.h_max = float(env.unwrapped.display.config.max_height_mm)
+        ref.close()
+
+    # -- SB3 interface --------------------------------------------------------------------------
+    def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        raws = self._split(observation)
+        batched = isinstance(raws, list)
+        raws = raws if batched else [raws]
+        model_obs = [self._model_obs(r) for r in raws]
+        if isinstance(model_obs[0], dict):
+            stacked = {k: np.stack([o[k] for o in model_obs]) for k in model_obs[0]}
+        else:
+            stacked = np.stack(model_obs)
+        actions, _ = self.model.predict(stacked, deterministic=deterministic)
+        out = []
+        for a, raw in zip(actions, raws):
+            heights = self.map.heights(a, raw) if self.map is not None else a
+            out.append(heights_to_action(heights, self.action_space, self.h_max))
+        out = np.stack(out)
+        return (out if batched else out[0]), state
+
+    def __call__(self, observation):
+        return self.predict(observation)[0]
+
+    def reset(self) -> None:
+        """Stateless (kept for the interface the APF policy also offers)."""
+
+    # -- internals ------------------------------------------------------------------------------
+    def _split(self, observation):
+        """A single raw observation, or a list of them from a batch."""
+        if isinstance(observation, dict):
+            vec = np.asarray(observation["observation"])
+            if vec.ndim == 1:
+                return {k: np.asarray(v) for k, v in observation.items()}
+            return [{k: np.asarray(v)[i] for k, v in observation.items()} for i in range(len(vec))]
+        vec = np.asarray(observation)
+        return vec if vec.ndim == 1 else list(vec)
+
+    def _model_obs(self, raw):
+        raw = self._fit(raw)
+        return scale_observation(self._scales, raw) if self._scales is not None else raw
+
+    def _fit(self, raw):
+        """Drop trailing heights an env appends that the run's env did not observe."""
+        space = self._raw_space
+        want = (space["observation"] if isinstance(space, gym.spaces.Dict) else space).shape[0]
+
+        def cut(v):
+            v = np.asarray(v, np.float32)
+            if v.shape[0] == want:
+                return v
+            extra = v.shape[0] - want
+            if extra == self.env.unwrapped.display.config.rows * self.env.unwrapped.display.config.cols:
+                return v[:want]
+            raise ValueError(f"observation has {v.shape[0]} entries, the model was trained on {want}")
+
+        if isinstance(raw, dict):
+            return {**raw, "observation": cut(raw["observation"])}
+        return cut(raw)
+
+
+def load_agent(path: str | Path, env: gym.Env | None = None) -> TrainedPolicy:
+    """A trained run (folder or model zip) as a ``TrainedPolicy`` for ``env`` (default: the run's env)."""
+    run_dir, model_path = find_run(path)
+    spec = load_config(run_dir)
+    if env is None:
+        env = gym.make(spec.env_id, **(spec.hyperparams.get("env_kwargs") or {}))
+    custom = None
+    if spec.algo != "ppo":  # inference only: no replay buffer (HER's would need the training env)
+        from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+
+        dict_obs = isinstance(env.observation_space, gym.spaces.Dict)
+        custom = {"buffer_size": 1, "replay_buffer_kwargs": {},
+                  "replay_buffer_class": DictReplayBuffer if dict_obs else ReplayBuffer}
+    model = algo_class(spec.algo).load(model_path, device="cpu", custom_objects=custom)
+    return TrainedPolicy(model, spec, env)

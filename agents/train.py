@@ -1,0 +1,311 @@
+"""Train PPO, SAC or TQC on a shapeball env with periodic evaluation, checkpoints and resume.
+
+A run folder holds everything about one run:
+  config.yml            the exact, resolved configuration (algo, env id, seed, hyperparameters,
+                        action map, HER, eval/checkpoint settings, library versions)
+  model.zip             the final model; best_model.zip the best by periodic evaluation
+  evaluations.npz       SB3 EvalCallback log: timesteps, episode returns, lengths, successes
+  monitor/*.csv         training episodes (return r, length l, is_success)
+  checkpoints/          model_<steps>_steps.zip (+ replay buffer for SAC/TQC), for ``resume``
+  logs*/progress.csv    SB3's training diagnostics
+Timesteps count env steps summed over the parallel envs.
+"""
+
+from __future__ import annotations
+
+import copy
+import platform
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import shapeball_env  # noqa: F401  (registers the env ids)
+
+from . import hyperparams as hpmod
+
+CONFIG_FILE = "config.yml"
+HER_KWARGS = "dict(n_sampled_goal=4, goal_selection_strategy='future', copy_info_dict=True)"
+
+
+@dataclass
+class RunSpec:
+    """Everything that defines a run; saved as ``config.yml`` beside the model."""
+
+    algo: str
+    env_id: str = "ShapeBall-v0"
+    seed: int = 0
+    n_timesteps: int | None = None          # None: the YAML's n_timesteps
+    action: str | None = None               # None: the YAML's ActionMapWrapper action
+    action_kwargs: dict[str, Any] = field(default_factory=dict)
+    her: bool = False
+    overrides: dict[str, Any] = field(default_factory=dict)
+    hyperparams_file: str | None = None
+    vec_env: str = "dummy"                  # "dummy" | "subproc"
+    eval_freq: int = 2000                   # env steps between evaluations
+    n_eval_episodes: int = 4
+    checkpoint_freq: int = 5000             # env steps between checkpoints
+    torch_threads: int = 1
+    hyperparams: dict[str, Any] = field(default_factory=dict)  # resolved entry (filled by resolve)
+
+    def resolve(self) -> "RunSpec":
+        """Fill ``hyperparams`` from the YAML, the overrides, ``action`` and ``her``."""
+        hp = hpmod.load(self.algo, self.env_id, self.hyperparams_file)
+        hp.update(copy.deepcopy(self.overrides))
+        if self.n_timesteps is not None:
+            hp["n_timesteps"] = int(self.n_timesteps)
+        hp["n_timesteps"] = int(float(hp["n_timesteps"]))
+        if self.action is not None or self.action_kwargs:
+            hp["env_wrapper"] = _set_action(hp.get("env_wrapper"), self.action, self.action_kwargs)
+        if self.her:
+            if self.algo == "ppo":
+                raise ValueError("HER needs an off-policy algorithm (sac or tqc)")
+            hp["replay_buffer_class"] = "HerReplayBuffer"
+            hp.setdefault("replay_buffer_kwargs", HER_KWARGS)
+        if self.vec_env not in ("dummy", "subproc"):
+            raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {self.vec_env!r}")
+        self.hyperparams = hp
+        return self
+
+    def action_name(self) -> str:
+        for name, kw in hpmod.wrapper_specs(self.hyperparams.get("env_wrapper")):
+            if name.endswith("ActionMapWrapper"):
+                return kw.get("action", "repulsor")
+        return "env"
+
+    def default_dir(self, root: str | Path = "runs") -> Path:
+        tag = self.action_name() + ("_her" if self.her else "")
+        return Path(root) / f"{self.algo}_{self.env_id}_{tag}_s{self.seed}"
+
+
+def _set_action(wrappers, action: str | None, action_kwargs: dict) -> list:
+    specs = hpmod.wrapper_specs(wrappers)
+    out, found = [], False
+    for name, kw in specs:
+        if name.endswith("ActionMapWrapper"):
+            found = True
+            kw = ({"action": action} if action is not None else dict(kw)) | dict(action_kwargs)
+        out.append({name: kw} if kw else name)
+    if not found:
+        kw = {"action": action or "repulsor"} | dict(action_kwargs)
+        out.insert(0, {"agents.wrappers.ActionMapWrapper": kw})
+    return out
+
+
+# -- envs -----------------------------------------------------------------------------------------
+def make_env(env_id: str, env_kwargs: dict | None, wrappers, seed: int | None = None,
+             monitor_file: str | None = None, append_monitor: bool = False, **make_kwargs) -> gym.Env:
+    """gym.make(env_id, **env_kwargs), then the YAML's wrappers in order, then SB3's Monitor."""
+    from stable_baselines3.common.monitor import Monitor
+
+    env = gym.make(env_id, **(env_kwargs or {}), **make_kwargs)
+    env = apply_wrappers(env, wrappers)
+    env = Monitor(env, monitor_file, info_keywords=("is_success",) if _has_success(env) else (),
+                  override_existing=not append_monitor)
+    if seed is not None:
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+    return env
+
+
+def apply_wrappers(env: gym.Env, wrappers) -> gym.Env:
+    for name, kw in hpmod.wrapper_specs(wrappers):
+        env = hpmod.resolve(name)(env, **kw)
+    return env
+
+
+def _has_success(env) -> bool:
+    return getattr(env.unwrapped, "task", None) is not None and env.unwrapped.task.goal_conditioned
+
+
+def make_vec_env(spec: RunSpec, n_envs: int, seed: int, monitor_dir: Path | None, append_monitor: bool = False,
+                 vec_env: str | None = None):
+    """DummyVecEnv or SubprocVecEnv of ``n_envs`` seeded copies (seed + rank)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    hp = spec.hyperparams
+    if monitor_dir is not None:
+        Path(monitor_dir).mkdir(parents=True, exist_ok=True)
+    fns = []
+    for rank in range(n_envs):
+        mon = str(monitor_dir / f"{rank}") if monitor_dir is not None else None
+        fns.append(_EnvFactory(spec.env_id, hp.get("env_kwargs"), hp.get("env_wrapper"), seed + rank, mon, append_monitor))
+    kind = vec_env or spec.vec_env
+    return SubprocVecEnv(fns, start_method="forkserver") if kind == "subproc" and n_envs > 1 else DummyVecEnv(fns)
+
+
+@dataclass
+class _EnvFactory:
+    """Picklable env constructor for SubprocVecEnv."""
+
+    env_id: str
+    env_kwargs: dict | None
+    wrappers: Any
+    seed: int
+    monitor_file: str | None
+    append_monitor: bool
+
+    def __call__(self):
+        import agents.wrappers  # noqa: F401  (a fresh worker process)
+
+        return make_env(self.env_id, self.env_kwargs, self.wrappers, self.seed, self.monitor_file, self.append_monitor)
+
+
+# -- algorithms -----------------------------------------------------------------------------------
+def algo_class(algo: str):
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+        return PPO
+    if algo == "sac":
+        from stable_baselines3 import SAC
+        return SAC
+    if algo == "tqc":
+        from sb3_contrib import TQC
+        return TQC
+    raise ValueError(f"unknown algo {algo!r}; choose one of {list(hpmod.ALGOS)}")
+
+
+class _Progress:
+    """tqdm progress bar as an SB3 callback (SB3's own needs ``rich``)."""
+
+    def __new__(cls, total: int, initial: int):
+        from stable_baselines3.common.callbacks import BaseCallback
+        from tqdm.auto import tqdm
+
+        class Progress(BaseCallback):
+            def _on_training_start(self):
+                self.bar = tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True, mininterval=5.0)
+
+            def _on_step(self):
+                self.bar.update(self.training_env.num_envs)
+                return True
+
+            def _on_training_end(self):
+                self.bar.close()
+
+        return Progress()
+
+
+def _callbacks(spec: RunSpec, run_dir: Path, n_envs: int, done_steps: int, progress: bool, eval_env):
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    ev = EvalCallback(eval_env, n_eval_episodes=spec.n_eval_episodes, eval_freq=max(spec.eval_freq // n_envs, 1),
+                      log_path=str(run_dir), best_model_save_path=str(run_dir), deterministic=True, verbose=0)
+    old = run_dir / "evaluations.npz"
+    if done_steps and old.exists():  # resume: keep the earlier evaluations in the log
+        with np.load(old) as z:
+            ev.evaluations_timesteps = list(z["timesteps"])
+            ev.evaluations_results = [list(r) for r in z["results"]]
+            ev.evaluations_length = [list(r) for r in z["ep_lengths"]]
+            if "successes" in z:
+                ev.evaluations_successes = [list(r) for r in z["successes"]]
+            ev.best_mean_reward = float(np.max(np.mean(z["results"], axis=1))) if len(z["results"]) else -np.inf
+    ck = CheckpointCallback(save_freq=max(spec.checkpoint_freq // n_envs, 1), save_path=str(run_dir / "checkpoints"),
+                            name_prefix="model", save_replay_buffer=spec.algo != "ppo")
+    cbs = [ev, ck]
+    if progress:
+        cbs.append(_Progress(spec.hyperparams["n_timesteps"], done_steps))
+    return cbs
+
+
+def save_config(spec: RunSpec, run_dir: Path) -> Path:
+    import stable_baselines3
+    import torch
+
+    data = asdict(spec)
+    data["versions"] = {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
+                        "torch": str(torch.__version__), "gymnasium": gym.__version__, "shapeball": shapeball_env.__version__}
+    path = run_dir / CONFIG_FILE
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def load_config(run_dir: str | Path) -> RunSpec:
+    data = yaml.safe_load((Path(run_dir) / CONFIG_FILE).read_text())
+    data.pop("versions", None)
+    return RunSpec(**data)
+
+
+def train(spec: RunSpec, run_dir: str | Path | None = None, progress: bool = False, verbose: int = 0):
+    """Train from scratch into ``run_dir`` (default ``runs/<algo>_<env>_<action>_s<seed>``, git-ignored); returns the model."""
+    spec.resolve()
+    run_dir = Path(run_dir) if run_dir is not None else spec.default_dir()
+    if (run_dir / "model.zip").exists() or (run_dir / "checkpoints").exists():
+        raise FileExistsError(f"{run_dir} already holds a run; use resume() / --resume, or another folder")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_config(spec, run_dir)
+    return _learn(spec, run_dir, None, progress, verbose)
+
+
+def latest_checkpoint(run_dir: str | Path) -> tuple[Path, int] | None:
+    best = None
+    for p in (Path(run_dir) / "checkpoints").glob("model_*_steps.zip"):
+        m = re.fullmatch(r"model_(\d+)_steps\.zip", p.name)
+        if m and (best is None or int(m.group(1)) > best[1]):
+            best = (p, int(m.group(1)))
+    return best
+
+
+def resume(run_dir: str | Path, n_timesteps: int | None = None, progress: bool = False, verbose: int = 0):
+    """Continue a run from its latest checkpoint (or its final model) up to ``n_timesteps`` in total
+    (default: the configured total); the replay buffer is restored for SAC/TQC."""
+    run_dir = Path(run_dir)
+    spec = load_config(run_dir)
+    if n_timesteps is not None:
+        spec.n_timesteps = int(n_timesteps)
+        spec.hyperparams["n_timesteps"] = int(n_timesteps)
+        save_config(spec, run_dir)
+    ck = latest_checkpoint(run_dir)
+    final = run_dir / "model.zip"
+    if ck is None and not final.exists():
+        raise FileNotFoundError(f"{run_dir} has no checkpoint or model to resume from")
+    path = ck[0] if ck is not None else final
+    if ck is not None and final.exists() and _zip_timesteps(final) > ck[1]:
+        path = final  # trained past the last checkpoint
+    return _learn(spec, run_dir, path, progress, verbose)
+
+
+def _zip_timesteps(path: Path) -> int:
+    """num_timesteps saved in an SB3 zip (without building the model)."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        return int(json.loads(z.read("data").decode()).get("num_timesteps", 0))
+
+
+def _learn(spec: RunSpec, run_dir: Path, from_path: Path | None, progress: bool, verbose: int):
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    torch.set_num_threads(max(1, spec.torch_threads))
+    hp = spec.hyperparams
+    n_envs = int(hp.get("n_envs", 1))
+    total = int(hp["n_timesteps"])
+    cls = algo_class(spec.algo)
+    done = _zip_timesteps(from_path) if from_path is not None else 0
+    seed = spec.seed + done  # fresh episodes after a resume
+    env = make_vec_env(spec, n_envs, seed, run_dir / "monitor", append_monitor=done > 0)
+    eval_env = make_vec_env(spec, 1, spec.seed + 10_000 + done, run_dir / "monitor_eval", append_monitor=done > 0,
+                            vec_env="dummy")
+    if from_path is None:
+        model = cls(hp["policy"], env, seed=spec.seed, verbose=verbose, device="cpu", **hpmod.algo_kwargs(hp))
+    else:
+        model = cls.load(from_path, env=env, device="cpu")
+        buf = run_dir / "checkpoints" / f"model_replay_buffer_{done}_steps.pkl"
+        if spec.algo != "ppo" and buf.exists():
+            model.load_replay_buffer(buf)
+    model.set_logger(configure(str(run_dir / ("logs" if not done else f"logs_resume_{done}")),
+                               ["csv"] + (["stdout"] if verbose else [])))
+    remaining = total - done
+    if remaining > 0:
+        model.learn(remaining, callback=_callbacks(spec, run_dir, n_envs, done, progress, eval_env),
+                    reset_num_timesteps=from_path is None)
+    model.save(run_dir / "model.zip")
+    env.close()
+    eval_env.close()
+    return model
