@@ -14,6 +14,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from .evaluation.policies import load_policy
 from .tasks import PAPER_GOAL, PAPER_START
 
 
@@ -35,7 +36,7 @@ def run(args) -> int:
 
     steps = max(1, int(round(args.seconds * 26)))
     env = gym.make(args.env, config={"preset": args.preset}, render_mode="rgb_array", max_episode_steps=steps)
-    policy = _load_policy(args.policy, env)
+    policy = load_policy(args.policy, env)
     base = env.unwrapped
     options = None
     if base.task.goal_conditioned and not args.random_start:
@@ -81,20 +82,6 @@ def run(args) -> int:
         written.append(_write_video(out / "demo.mp4", frames, env.metadata["render_fps"]))
     print(_one_line(result) + "  -> " + ", ".join(w for w in written if w))
     return 0
-
-
-def _load_policy(spec: str, env):
-    try:
-        from .evaluation.policies import load_policy
-    except ImportError:
-        load_policy = None
-    if load_policy is not None:
-        return load_policy(spec, env)
-    if spec != "apf":
-        raise SystemExit(f"policy {spec!r} needs shapeball_env.evaluation; only 'apf' is available")
-    from baselines.apf import APFPolicy
-
-    return APFPolicy.from_env(env)
 
 
 def _one_line(r: dict) -> str:
