@@ -41,8 +41,8 @@ def bump_actions(n: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
-def time_env(preset: str, actions) -> float:
-    env = gym.make("ShapeBall-v0", config={"preset": preset, "display": {"rim": True}}, max_episode_steps=10**9)
+def time_steps(env, actions) -> float:
+    """Seconds per ``env.step`` (single or vector env) over ``actions``, after 20 warm-up steps."""
     env.reset(seed=0)
     for a in actions[:20]:
         env.step(a)
@@ -52,6 +52,10 @@ def time_env(preset: str, actions) -> float:
     dt = (time.perf_counter() - t0) / len(actions)
     env.close()
     return dt
+
+
+def make_env(preset: str = "default"):
+    return gym.make("ShapeBall-v0", config={"preset": preset, "display": {"rim": True}}, max_episode_steps=10**9)
 
 
 def time_floor(preset: str, actions) -> float:
@@ -75,17 +79,7 @@ def time_floor(preset: str, actions) -> float:
 
 def time_vector(actions, mode: str) -> float:
     cls = gym.vector.SyncVectorEnv if mode == "sync" else gym.vector.AsyncVectorEnv
-    venv = cls([lambda: gym.make("ShapeBall-v0", config={"display": {"rim": True}}, max_episode_steps=10**9)] * 2)
-    venv.reset(seed=0)
-    batch = [np.stack([a, a]) for a in actions]
-    for a in batch[:20]:
-        venv.step(a)
-    t0 = time.perf_counter()
-    for a in batch:
-        venv.step(a)
-    dt = (time.perf_counter() - t0) / len(batch)
-    venv.close()
-    return dt
+    return time_steps(cls([make_env] * 2), [np.stack([a, a]) for a in actions])
 
 
 def slope_accuracy(preset: str) -> float:
@@ -110,7 +104,7 @@ def main() -> None:
     actions = bump_actions(args.steps)
     rows = []
     for preset in PRESETS:
-        env_s = time_env(preset, actions)
+        env_s = time_steps(make_env(preset), actions)
         floor_s = time_floor(preset, actions)
         cfg = display_config(preset)
         rows.append({

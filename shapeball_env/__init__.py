@@ -24,10 +24,6 @@ ENV_IDS = {
     "ShapeBallFormation-v0": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "formation", "n_balls": 3}, 260),
 }
 
-for _id, (_entry, _kwargs, _steps) in ENV_IDS.items():
-    if _id not in registry:
-        register(id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps)
-
 # The physical display (shapeball_env.hardware, the `hardware` extra): the same envs on a
 # HardwareDisplay, real time; gym.make(id, hardware="config.json"). Not deterministic.
 HARDWARE_ENV_IDS = {
@@ -38,8 +34,9 @@ HARDWARE_ENV_IDS = {
     "ShapeBallHardwareMulti-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "position", "n_balls": 2}, 260),
 }
 
-for _id, (_entry, _kwargs, _steps) in HARDWARE_ENV_IDS.items():
-    if _id not in registry:
-        register(id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps, nondeterministic=True)
+for _ids, _nondeterministic in ((ENV_IDS, False), (HARDWARE_ENV_IDS, True)):
+    for _id, (_entry, _kwargs, _steps) in _ids.items():
+        if _id not in registry:
+            register(id=_id, entry_point=_entry, kwargs=_kwargs, max_episode_steps=_steps, nondeterministic=_nondeterministic)
 
 __all__ = ["ENV_IDS", "HARDWARE_ENV_IDS", "BallSpec", "BallState", "Display", "DisplayConfig", "Dissipation", "SensingConfig", "display_config"]

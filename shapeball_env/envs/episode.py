@@ -47,6 +47,7 @@ class BallEpisode:
         self.cfg = display.config
         self.n = task.n_agents
         self.lost = np.zeros(self.n, dtype=bool)
+        self.newly_lost = np.zeros(self.n, dtype=bool)
         self.state: BallState | None = None
         self.command = np.zeros(self.cfg.shape)
         self._renderer: TopViewRenderer | None = None
@@ -56,24 +57,28 @@ class BallEpisode:
         positions = np.concatenate([starts, self.task.obstacles])
         self.state = self.display.reset(positions, seed=int(rng.integers(2**31)))
         self.lost[:] = False
+        self.newly_lost[:] = False
         self.command[:] = 0.0
         return self.state
 
-    def step(self, heights_mm: np.ndarray, n_clipped: int) -> tuple[np.ndarray, np.ndarray, dict]:
-        """Apply validated heights for one control period: (rewards (n,), newly lost (n,), info)."""
+    def step(self, heights_mm: np.ndarray, n_clipped: int) -> tuple[np.ndarray, dict]:
+        """Apply validated heights for one control period: (newly lost (n,), info)."""
         self.command = heights_mm
         self.display.command(heights_mm)
         self.state = self.display.advance()
-        pos, vel = self.agent_positions(), self.agent_velocities()
-        rewards = self.task.reward(pos, vel).astype(np.float64)
         on = self.state.on_surface(self.cfg.rows, self.cfg.cols)[: self.n]
-        newly_lost = ~on & ~self.lost
+        self.newly_lost = ~on & ~self.lost
         self.lost |= ~on
-        if self.task.lost_is_failure:
-            rewards = rewards - self.penalty * newly_lost
         info = self.info()
         info["action_clipped"] = n_clipped
-        return rewards, newly_lost, info
+        return self.newly_lost, info
+
+    def rewards(self) -> np.ndarray:
+        """(n,) task reward of the last step, minus the loss penalty where the task counts a loss as failure."""
+        rewards = self.task.reward(self.agent_positions(), self.agent_velocities()).astype(np.float64)
+        if self.task.lost_is_failure:
+            rewards = rewards - self.penalty * self.newly_lost
+        return rewards
 
     def agent_positions(self) -> np.ndarray:
         return self.state.positions[: self.n]

@@ -157,7 +157,8 @@ class MultiBallCore:
 
     def step(self, heights_mm: np.ndarray, n_clipped: int) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
         """One control period: (per-ball rewards (n,) with collision penalties, newly lost (n,), info)."""
-        rewards, newly_lost, info = self.episode.step(heights_mm, n_clipped)
+        newly_lost, info = self.episode.step(heights_mm, n_clipped)
+        rewards = self.episode.rewards()
         clearance = self.ball_clearance()
         rewards = rewards - self.collision_penalty * (clearance < self.clearance)
         info["ball_clearance"] = clearance

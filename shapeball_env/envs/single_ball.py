@@ -103,15 +103,15 @@ class ShapeBallEnv(gym.Env):
         if self.episode.state is None:
             raise RuntimeError("call reset() before step()")
         heights, n_clipped = validate_heights(action, self.action_space.shape, float(self.action_space.high.flat[0]))
-        rewards, newly_lost, info = self.episode.step(heights, n_clipped)
+        newly_lost, info = self.episode.step(heights, n_clipped)
         info["ball_lost_now"] = bool(newly_lost[0])
         obs = self._observation()
         terminated = bool(self.episode.lost[0])
         truncated = bool(info.get("truncated_reason"))
-        return obs, self._reward(obs, rewards, info), terminated, truncated, info
+        return obs, self._reward(obs, info), terminated, truncated, info
 
-    def _reward(self, obs, rewards, info) -> float:
-        return float(rewards[0])
+    def _reward(self, obs, info) -> float:
+        return float(self.episode.rewards()[0])
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -125,7 +125,7 @@ class ShapeBallEnv(gym.Env):
 class ShapeBallGoalEnv(ShapeBallEnv):
     """Single ball on a goal task (position, obstacle): goal-conditioned Dict observations."""
 
-    def _reward(self, obs, rewards, info) -> float:
+    def _reward(self, obs, info) -> float:
         # From the float32 goals in the observation, so that compute_reward reproduces it exactly.
         return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
 
