@@ -10,41 +10,22 @@ from collections.abc import Callable
 
 import numpy as np
 
-from shapeball_env.fields import limit_cycle_field, uniform_field  # Eq. (18) and (29): the tasks' own fields
+# Eqs. (4)-(5), (18)-(21), (29): the fields the tasks, their plots and the KPF share
+from shapeball_env.fields import attractor, limit_cycle_field, multi_agent, repulsion, uniform_field
+
+__all__ = [
+    "Field",
+    "attractor",
+    "centroid",
+    "custom",
+    "formation",
+    "limit_cycle",
+    "multi_agent",
+    "repulsion",
+    "uniform",
+]
 
 Field = Callable[[np.ndarray], np.ndarray]
-
-
-def attractor(positions: np.ndarray, goals: np.ndarray, a_v: float) -> np.ndarray:
-    """Eq. (4)-(5), with x_goal for the printed x_aoal: x_des = -2 a_v (x_ball - x_goal)."""
-    return -2.0 * a_v * (np.asarray(positions, float) - np.asarray(goals, float))
-
-
-def repulsion(
-    positions: np.ndarray, others: np.ndarray, r_v: float, sigma_v2: float, exclude_self: bool = True
-) -> np.ndarray:
-    """Eq. (20)-(21): sum over other balls i of (x_n - x_i) R(i) / sigma_v^2,
-    R(i) = r_v exp(-|x_n - x_i|^2 / (2 sigma_v^2)).
-
-    ``others`` (m, 2) are the repelling balls; with ``exclude_self`` a ball at exactly its own
-    position in ``others`` (zero distance) contributes nothing, so ``others`` may include every ball.
-    """
-    positions, others = np.asarray(positions, float), np.asarray(others, float).reshape(-1, 2)
-    if len(others) == 0:
-        return np.zeros_like(positions)
-    d = positions[:, None, :] - others[None, :, :]  # (n, m, 2)
-    d2 = np.einsum("nmk,nmk->nm", d, d)
-    r = r_v * np.exp(-d2 / (2.0 * sigma_v2))
-    if exclude_self:
-        r = np.where(d2 == 0.0, 0.0, r)
-    return np.einsum("nm,nmk->nk", r, d) / sigma_v2
-
-
-def multi_agent(
-    positions: np.ndarray, goals: np.ndarray, others: np.ndarray, a_v: float, r_v: float, sigma_v2: float
-) -> np.ndarray:
-    """Eq. (19)-(21): attractor to each ball's goal plus repulsion from ``others`` (balls, obstacles)."""
-    return attractor(positions, goals, a_v) + repulsion(positions, others, r_v, sigma_v2)
 
 
 def centroid(positions: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..fields import multi_agent  # noqa: E402
 from . import metrics as M  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402
 
@@ -43,9 +44,7 @@ def kpf_error(traj: Trajectory, a_v: float = 1.5, r_v: float = 100.0, sigma_v2: 
     pos, vel = traj.agent_positions[:, 0], traj.agent_velocities[:, 0]
     des = traj.desired_velocity[:, 0]
     if np.all(np.isnan(des)) and len(traj.goals):
-        from baselines.apf import kpf
-
-        des = kpf.multi_agent(pos, np.broadcast_to(traj.goals[0], pos.shape), traj.obstacles, a_v, r_v, sigma_v2)
+        des = multi_agent(pos, np.broadcast_to(traj.goals[0], pos.shape), traj.obstacles, a_v, r_v, sigma_v2)
     return M.velocity_error(vel, des)
 
 
