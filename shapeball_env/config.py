@@ -1,4 +1,5 @@
-"""Configuration as data: the display's physical model, sensing, and named fidelity presets.
+"""Configuration as data: the display every backend shares (``DisplayConfig``), a simulator's physical
+model on top (``SimConfig``), sensing, and named fidelity presets.
 
 Every field carries its unit in its name (``_mm``, ``_s``, ``_hz``, ``_px``). Every field is
 type-checked at construction (``TypeError`` naming the field: a bool must be ``True``/``False``, not
@@ -137,12 +138,12 @@ class Dissipation:
 
 NO_DISSIPATION = Dissipation(0.0, 0.0)
 
-# Named dissipation models, usable as DisplayConfig(dissipation="none") or {"display": {"dissipation": "none"}}.
+# Named dissipation models, usable as SimConfig(dissipation="none") or {"display": {"dissipation": "none"}}.
 # "none" is the lossless contact model (benchmarks/results/calibration.md compares both with the paper).
 DISSIPATION_PRESETS: dict[str, Dissipation] = {"default": Dissipation(), "none": NO_DISSIPATION}
 
 
-# Parameters domain randomisation may vary: display fields, dissipation fields and the sensing latency.
+# Parameters domain randomisation may vary: SimConfig fields, dissipation fields and the sensing latency.
 RANDOMIZABLE = {
     "actuator_tau_s": (0.0, 1.0),
     "actuator_delay_s": (0.0, MAX_LATENCY_S),
@@ -161,7 +162,7 @@ class Randomization:
     """Domain randomisation: per parameter a range [low, high] (its unit is in its name), sampled
     uniformly per episode from the reset seed by the display (``sample``), on both backends.
 
-    ``ranges`` maps names of ``RANDOMIZABLE`` (display fields; ``rolling_resistance_mm`` and
+    ``ranges`` maps names of ``RANDOMIZABLE`` (``SimConfig`` fields; ``rolling_resistance_mm`` and
     ``damping_per_s`` of the dissipation; ``latency_s`` of the sensing) to (low, high). Given as
     ``{"display": {"randomization": {"damping_per_s": [0, 1]}}}``. Empty: off (the default).
     """
@@ -203,7 +204,7 @@ class Randomization:
         return {n: float(rng.uniform(lo, hi)) for n, lo, hi in self.ranges}
 
     @staticmethod
-    def apply(display: DisplayConfig, sensing: SensingConfig, values: Mapping[str, float]):
+    def apply(display: SimConfig, sensing: SensingConfig, values: Mapping[str, float]):
         """(display, sensing) with ``values`` applied (randomisation itself switched off in the copy)."""
         d = {k: v for k, v in values.items() if k not in ("rolling_resistance_mm", "damping_per_s", "latency_s")}
         diss = {k: values[k] for k in ("rolling_resistance_mm", "damping_per_s") if k in values}
@@ -217,20 +218,14 @@ class Randomization:
 
 @dataclass(frozen=True)
 class DisplayConfig:
-    """Physical model of a soft shape display (simulator) and the limits every backend shares.
+    """What every backend (simulator or physical device) shares: geometry, limits, control period, skin shape.
 
-    Geometry: ``rows`` actuators along x, ``cols`` along y, centres at (i + 0.5, j + 0.5) pixel.
-    Actuators (``sim.actuators``, shared by both backends): heights in [0, max_height_mm]; a command
-    takes effect ``actuator_delay_s`` later (whole control periods, 0-0.3 s plausible), then a
-    first-order lag with time constant actuator_tau_s (s, 0.01-0.15) toward it, at most
-    ``actuator_max_rate_mm_s`` (mm/s, 0 = no limit; plausible 50-400) fast; optional per-actuator gain
-    spread (std of a multiplicative gain, drawn from the env's seed). Skin: a heightfield with
-    ``skin_vertices_per_pixel`` vertex intervals per pixel, interpolated from the actuator heights
-    (Catmull-Rom bicubic, bilinear, or ``"square"``: flat pads with a smooth edge of width
-    ``skin_transition_px`` pixel between neighbours, 0.25-1; ``sim.skin``) and replaced in place
-    ``skin_updates_per_step`` times per control period. Physics at ``physics_hz`` (a multiple of the
-    control rate). ``randomization``: ranges sampled per episode from the reset seed
-    (``Randomization``; empty: off).
+    ``rows`` actuators along x, ``cols`` along y, ``pitch_mm`` apart (mm), centres at (i + 0.5, j + 0.5)
+    pixel; heights in [0, max_height_mm] (mm); one height command per ``control_period_s`` (s); balls of
+    ``ball_diameter_mm`` (mm). The skin between actuators (simulated, and drawn for any backend):
+    ``skin_interpolation`` Catmull-Rom bicubic, bilinear, or ``"square"`` (flat pads with a smooth edge
+    of width ``skin_transition_px`` pixel between neighbours, 0.25-1; ``sim.skin``). A hardware config
+    builds one (``HardwareConfig.display_config``); a simulator needs the ``SimConfig`` subclass.
     """
 
     rows: int = 10
@@ -238,16 +233,65 @@ class DisplayConfig:
     pitch_mm: float = 60.0
     max_height_mm: float = 20.0
     control_period_s: float = 1.0 / 26.0
+    ball_diameter_mm: float = 40.0
+    skin_interpolation: str = "catmull-rom"
+    skin_transition_px: float = 0.5
+
+    def __post_init__(self):
+        check_fields(self, "display.")
+        side = MAX_DISPLAY_SIDE
+        check_number("display.rows", self.rows, 3, side, integer=True)  # >= 3: bicubic skin
+        check_number("display.cols", self.cols, 3, side, integer=True)
+        check_number("display.pitch_mm", self.pitch_mm, 0, low_open=True)
+        check_number("display.max_height_mm", self.max_height_mm, 0, low_open=True)
+        check_number("display.control_period_s", self.control_period_s, 0, MAX_CONTROL_PERIOD_S, low_open=True)
+        check_number("display.ball_diameter_mm", self.ball_diameter_mm, 0, low_open=True)
+        _check(
+            self.skin_interpolation in SKIN_INTERPOLATIONS,
+            f"display.skin_interpolation must be one of {SKIN_INTERPOLATIONS}, got {self.skin_interpolation!r}",
+        )
+        check_number("display.skin_transition_px", self.skin_transition_px, MIN_TRANSITION_PX, 1.0)
+
+    @property
+    def control_hz(self) -> float:
+        """Control rate (Hz)."""
+        return 1.0 / self.control_period_s
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) actuators."""
+        return (self.rows, self.cols)
+
+    @property
+    def ball_radius_px(self) -> float:
+        """Ball radius in pixel (actuator pitches)."""
+        return 0.5 * self.ball_diameter_mm / self.pitch_mm
+
+
+@dataclass(frozen=True)
+class SimConfig(DisplayConfig):
+    """A simulated display: the shared ``DisplayConfig`` plus the physical model only a simulator has.
+
+    Actuators (``sim.actuators``, both simulators): a command takes effect ``actuator_delay_s`` (s)
+    later (whole control periods, 0-0.3 s plausible), then a first-order lag with time constant
+    ``actuator_tau_s`` (s, 0.01-0.15) toward it, at most ``actuator_max_rate_mm_s`` (mm/s, 0 = no
+    limit; plausible 50-400) fast; ``gain_spread``: std of a multiplicative per-actuator gain (drawn
+    from the env's seed). Skin: a heightfield with ``skin_vertices_per_pixel`` vertex intervals per
+    pixel, replaced in place ``skin_updates_per_step`` times per control period. Physics at
+    ``physics_hz`` (Hz, a multiple of the control rate). Ball of ``ball_mass_g`` (g), Coulomb
+    ``lateral_friction`` and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
+    surface; PyBullet's ``contact_breaking_threshold_m`` (m) and ``solver_iterations``.
+    ``randomization``: ranges sampled per episode from the reset seed (``Randomization``; empty: off).
+    Build one with ``display_config(preset, **fields)``.
+    """
+
     actuator_tau_s: float = 0.03
     actuator_delay_s: float = 0.0
     actuator_max_rate_mm_s: float = 0.0
     gain_spread: float = 0.0
     physics_hz: float = 2080.0
     skin_vertices_per_pixel: int = 4
-    skin_interpolation: str = "catmull-rom"
-    skin_transition_px: float = 0.5
     skin_updates_per_step: int = 1
-    ball_diameter_mm: float = 40.0
     ball_mass_g: float = 2.7
     lateral_friction: float = 0.8
     dissipation: Dissipation = field(default_factory=Dissipation)
@@ -268,17 +312,10 @@ class DisplayConfig:
             object.__setattr__(self, "dissipation", DISSIPATION_PRESETS[self.dissipation])
         if isinstance(self.dissipation, Mapping):
             object.__setattr__(self, "dissipation", from_dict(Dissipation, self.dissipation))
-        check_fields(self, "display.")
-        side = MAX_DISPLAY_SIDE
-        check_number("display.rows", self.rows, 3, side, integer=True)  # >= 3: bicubic skin
-        check_number("display.cols", self.cols, 3, side, integer=True)
-        check_number("display.pitch_mm", self.pitch_mm, 0, low_open=True)
-        check_number("display.max_height_mm", self.max_height_mm, 0, low_open=True)
-        check_number("display.control_period_s", self.control_period_s, 0, MAX_CONTROL_PERIOD_S, low_open=True)
+        super().__post_init__()
         check_number("display.actuator_tau_s", self.actuator_tau_s, 0)
         check_number("display.actuator_delay_s", self.actuator_delay_s, 0, MAX_LATENCY_S)
         check_number("display.actuator_max_rate_mm_s", self.actuator_max_rate_mm_s, 0)
-        check_number("display.skin_transition_px", self.skin_transition_px, MIN_TRANSITION_PX, 1.0)
         check_number("display.gain_spread", self.gain_spread, 0)
         check_number("display.physics_hz", self.physics_hz, 0, low_open=True)
         _check(
@@ -299,16 +336,11 @@ class DisplayConfig:
             max_vpp,
             integer=True,
         )
-        _check(
-            self.skin_interpolation in SKIN_INTERPOLATIONS,
-            f"display.skin_interpolation must be one of {SKIN_INTERPOLATIONS}, got {self.skin_interpolation!r}",
-        )
         check_number("display.skin_updates_per_step", self.skin_updates_per_step, 1, self.substeps, integer=True)
         _check(
             self.substeps % self.skin_updates_per_step == 0,
             "display.skin_updates_per_step must divide the number of physics substeps per control period",
         )
-        check_number("display.ball_diameter_mm", self.ball_diameter_mm, 0, low_open=True)
         check_number("display.ball_mass_g", self.ball_mass_g, 0, low_open=True)
         check_number("display.lateral_friction", self.lateral_friction, 0, low_open=True)
         check_number("display.rim_height_mm", self.rim_height_mm, 0, low_open=True)
@@ -332,17 +364,21 @@ class DisplayConfig:
         """Physics steps per control period."""
         return int(round(self.physics_hz * self.control_period_s))
 
-    @property
-    def control_hz(self) -> float:
-        return 1.0 / self.control_period_s
 
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (self.rows, self.cols)
+# The SimConfig fields a plain DisplayConfig lacks (a hardware config refuses them).
+SIMULATOR_FIELDS = frozenset(f.name for f in dataclasses.fields(SimConfig)) - {
+    f.name for f in dataclasses.fields(DisplayConfig)
+}
 
-    @property
-    def ball_radius_px(self) -> float:
-        return 0.5 * self.ball_diameter_mm / self.pitch_mm
+
+def require_sim_config(config: Any, who: str) -> SimConfig:
+    """``config`` if it is a ``SimConfig``, else a TypeError saying that simulator ``who`` needs one."""
+    if not isinstance(config, SimConfig):
+        raise TypeError(
+            f"{who} simulates a display and needs a SimConfig (physics rate, actuator model, ...), got a "
+            f"{type(config).__name__}; build one with shapeball_env.config.display_config(preset, **fields)"
+        )
+    return config
 
 
 @dataclass(frozen=True)
@@ -372,7 +408,7 @@ class SensingConfig:
         return self.noise_px > 0 or self.latency_s > 0 or self.velocity_filter
 
 
-# Named fidelity presets: skin resolution and physics rate. Figures in README (benchmarks/results).
+# Named fidelity presets (SimConfig fields): skin resolution and physics rate. Figures in README (benchmarks/results).
 PRESETS: dict[str, dict[str, Any]] = {
     "fast": dict(skin_vertices_per_pixel=3, physics_hz=2080.0),
     "default": dict(skin_vertices_per_pixel=4, physics_hz=2080.0),
@@ -380,7 +416,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-# Named physical models (``EnvConfig(physics=...)``): overrides of DisplayConfig and SensingConfig fields
+# Named physical models (``EnvConfig(physics=...)``): overrides of SimConfig and SensingConfig fields
 # under the fidelity preset and under the env config's own display/sensing overrides. "default" is the
 # model of README "Physical model"; "paper" the fit to the paper's experiments (benchmarks/calibrate_paper.py,
 # benchmarks/results/calibration_paper.md).
@@ -407,11 +443,11 @@ def physics_preset(name: str) -> dict[str, dict[str, Any]]:
     return PHYSICS_PRESETS[name]
 
 
-def display_config(preset: str = "default", **overrides) -> DisplayConfig:
-    """A DisplayConfig from a named preset with field overrides."""
+def display_config(preset: str = "default", **overrides) -> SimConfig:
+    """A simulated display's SimConfig from a named fidelity preset with field overrides."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
-    return from_dict(DisplayConfig, {**PRESETS[preset], **overrides})
+    return from_dict(SimConfig, {**PRESETS[preset], **overrides})
 
 
 def from_dict(cls, values: Mapping[str, Any] | None):

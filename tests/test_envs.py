@@ -195,7 +195,7 @@ def test_random_starts_and_goals_are_on_the_surface_and_apart():
         ({"preset": "ultra"}, "unknown preset"),
         ({"display": {"pitch_mm": -1}}, "pitch_mm"),
         ({"display": {"physics_hz": 1000}}, "whole number of substeps"),
-        ({"display": {"no_such_field": 1}}, "unknown DisplayConfig field"),
+        ({"display": {"no_such_field": 1}}, "unknown SimConfig field"),
         ({"sensing": {"noise_px": -1}}, "noise_px"),
         ({"task_params": {"reward_type": "shaped"}}, "reward_type"),
         ({"bogus": 1}, "unknown EnvConfig field"),

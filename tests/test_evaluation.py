@@ -181,9 +181,9 @@ def test_an_env_instance_or_factory_is_used_as_given():
 
 
 def test_named_dissipation_presets_reach_the_display_config():
-    from shapeball_env.config import NO_DISSIPATION, DisplayConfig, Dissipation, display_config
+    from shapeball_env.config import NO_DISSIPATION, Dissipation, SimConfig, display_config
 
     assert display_config(dissipation="none").dissipation == NO_DISSIPATION
-    assert DisplayConfig(dissipation="default").dissipation == Dissipation()
+    assert SimConfig(dissipation="default").dissipation == Dissipation()
     with pytest.raises(ValueError, match="unknown dissipation preset"):
-        DisplayConfig(dissipation="sticky")
+        SimConfig(dissipation="sticky")

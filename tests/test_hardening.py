@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import shapeball_env  # noqa: F401  (registers the ids)
-from shapeball_env.config import MAX_SKIN_VERTICES, DisplayConfig, SensingConfig
+from shapeball_env.config import MAX_SKIN_VERTICES, SensingConfig, SimConfig
 from shapeball_env.envs import env as aec_env
 from shapeball_env.envs import parallel_env
 from shapeball_env.tasks import make_task
@@ -35,7 +35,7 @@ def test_resolutions_and_rates_beyond_what_pybullet_handles_are_refused(display,
 
 
 def test_the_finest_allowed_skin_stays_within_the_vertex_budget():
-    cfg = DisplayConfig(skin_vertices_per_pixel=72)
+    cfg = SimConfig(skin_vertices_per_pixel=72)
     assert (cfg.rows * 72 + 1) * (cfg.cols * 72 + 1) <= MAX_SKIN_VERTICES < (cfg.rows * 73 + 1) * (cfg.cols * 73 + 1)
 
 
@@ -72,7 +72,7 @@ def test_wrong_types_and_non_finite_values_fail_at_construction_naming_the_field
 
 
 def test_numpy_scalars_and_ints_for_floats_are_accepted():
-    cfg = DisplayConfig(pitch_mm=np.float32(60), rows=np.int64(10), rim=np.bool_(True))
+    cfg = SimConfig(pitch_mm=np.float32(60), rows=np.int64(10), rim=np.bool_(True))
     assert (cfg.pitch_mm, cfg.rows, cfg.rim) == (60.0, 10, True) and type(cfg.rows) is int
     assert SensingConfig(camera_hz=260).camera_hz == 260.0
 
@@ -136,19 +136,19 @@ def test_impossible_position_parameters_fail_at_construction(params, match):
 def test_barely_possible_distances_reset_or_fail_fast_and_never_hang():
     task = make_task("position", min_start_goal_distance=11.0)
     rng = np.random.default_rng(0)
-    start = task.reset(rng)
-    assert np.linalg.norm(start[0] - task.goals[0]) >= 11.0
+    start, episode = task.draw(rng)
+    assert np.linalg.norm(start[0] - episode["goals"][0]) >= 11.0
     with pytest.raises(ValueError, match=r"no goal can be drawn .* from start \[5.0, 5.0\]"):
-        task.reset(rng, {"start": (5, 5)})
+        task.draw(rng, {"start": (5, 5)})
 
 
 def test_default_draws_are_unchanged_by_the_bounds():
     task = make_task("position")
-    start = task.reset(np.random.default_rng(3))
-    assert np.linalg.norm(start - task.goals) >= 3.0
+    start, episode = task.draw(np.random.default_rng(3))
+    assert np.linalg.norm(start - episode["goals"]) >= 3.0
     old = make_task("velocity_field")
-    old.reset(np.random.default_rng(5), {"speed": 4})
-    assert old.v == 4.0
+    _, episode = old.draw(np.random.default_rng(5), {"speed": 4})
+    assert episode["speed"] == 4.0
 
 
 # -- item 9: a failed reset leaves a well-defined env -----------------------------------------------

@@ -13,7 +13,7 @@ skin_velocity_push: off by default, as the PyBullet display (a moving skin carri
     vertically and leaves its horizontal velocity alone). On: a change of the skin's vertical
     velocity under the ball acts as a normal impulse (``dynamics.RollingBall.skin_push``).
 
-The ``DisplayConfig`` fields that only PyBullet uses (physics_hz, skin_vertices_per_pixel,
+The ``SimConfig`` fields that only PyBullet uses (physics_hz, skin_vertices_per_pixel,
 lateral_friction, contact_breaking_threshold_m, solver_iterations, rim_height_mm) are ignored.
 """
 
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import DisplayConfig, SensingConfig, _is_whole
+from ..config import SensingConfig, SimConfig, _is_whole
 
 BACKENDS = ("auto", "numpy", "numba")
 
@@ -50,7 +50,7 @@ class AnalyticConfig:
             return "numpy"
         return "numba"
 
-    def substeps(self, display: DisplayConfig) -> int:
+    def substeps(self, display: SimConfig) -> int:
         """Physics substeps per control period; ValueError unless whole and divisible by the skin updates."""
         n = self.physics_hz * display.control_period_s
         if not _is_whole(n):

@@ -3,7 +3,7 @@
 Positions in m, velocities in m/s, in place on the arrays (2, M), M = worlds x dynamic balls.
 - Off the surface: a ball whose centre leaves [0, rows] x [0, cols] pixel (PyBullet: it falls) is
   frozen where it left, with its last velocity, and reported off the surface.
-- Rim (``DisplayConfig.rim``): walls whose inner faces are the surface's edges stop the ball where
+- Rim (``SimConfig.rim``): walls whose inner faces are the surface's edges stop the ball where
   it touches them (centre a radius r inside), inelastically: the velocity component into the wall
   is removed.
 - Ball-ball: balls are discs of radius r in the horizontal plane (their height difference is

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..config import DisplayConfig, SensingConfig
+from ..config import SensingConfig, SimConfig, require_sim_config
 from ..display import BallSpec, BallState, Display
 from .batch import AnalyticBatch
 from .config import AnalyticConfig
@@ -20,11 +20,12 @@ from .config import AnalyticConfig
 class AnalyticDisplay(Display):
     def __init__(
         self,
-        config: DisplayConfig,
+        config: SimConfig,
         balls: Sequence[BallSpec],
         sensing: SensingConfig | None = None,
         analytic: AnalyticConfig | dict | None = None,
     ):
+        require_sim_config(config, "AnalyticDisplay")
         self.batch = AnalyticBatch(1, config, balls, sensing, analytic)
         self.config, self.balls, self.sensing = config, self.batch.balls, self.batch.sensing
         self._closed = False

@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from .. import units
-from ..config import DisplayConfig
+from ..config import SimConfig
 from .surface import SurfaceSampler
 
 HOLLOW_FACTOR = 3.0 / 5.0  # 1 / (1 + I / (M r^2)), I = (2/3) M r^2
@@ -43,13 +43,13 @@ MIN_CONTACT_DET = 0.25
 class RollingBall:
     """Constants and the substep for M balls at once (each on its own world's skin)."""
 
-    def __init__(self, config: DisplayConfig, dt_s: float):
+    def __init__(self, config: SimConfig, dt_s: float):
         self.r = units.mm_to_m(config.ball_diameter_mm / 2)
         self.dt = dt_s
         self.g = units.G_M_S2
         self.damp, self.k_roll = self.losses(config)
 
-    def losses(self, config: DisplayConfig) -> tuple[float, float]:
+    def losses(self, config: SimConfig) -> tuple[float, float]:
         """(exp(-c dt), (3/5) b / r) of ``config``'s dissipation: the per-substep damping factor and the
         rolling-resistance factor."""
         d = config.dissipation

@@ -16,12 +16,12 @@ import math
 
 import numpy as np
 
-from ..config import DisplayConfig
+from ..config import SimConfig, require_sim_config
 
 
 class Actuators:
-    def __init__(self, num_worlds: int, config: DisplayConfig):
-        self.config = config
+    def __init__(self, num_worlds: int, config: SimConfig):
+        self.config = require_sim_config(config, "Actuators")
         shape = (num_worlds, *config.shape)
         self.command = np.zeros(shape)
         self.actual = np.zeros(shape)
@@ -40,7 +40,7 @@ class Actuators:
         for w in range(num_worlds):
             self.set_world(w, config)
 
-    def set_world(self, w: int, config: DisplayConfig) -> None:
+    def set_world(self, w: int, config: SimConfig) -> None:
         """World ``w``'s lag, rate and delay from ``config`` (e.g. a randomised copy); ValueError if its
         delay exceeds the history this batch keeps."""
         tau = config.actuator_tau_s

@@ -36,7 +36,7 @@ import numpy as np
 import pybullet as p
 
 from .. import units
-from ..config import DisplayConfig, Randomization, SensingConfig
+from ..config import Randomization, SensingConfig, SimConfig, require_sim_config
 from ..display import BallSpec, BallState, Display
 from ..sensing import CameraSensor
 from .actuators import Actuators
@@ -56,7 +56,8 @@ def _disconnect(cid: int) -> None:
 class SimDisplay(Display):
     """A simulated soft shape display. Each instance owns its own PyBullet physics client."""
 
-    def __init__(self, config: DisplayConfig, balls: Sequence[BallSpec], sensing: SensingConfig | None = None):
+    def __init__(self, config: SimConfig, balls: Sequence[BallSpec], sensing: SensingConfig | None = None):
+        require_sim_config(config, "SimDisplay")
         if not balls:
             raise ValueError("a display needs at least one ball")
         self.config = config
@@ -202,13 +203,13 @@ class SimDisplay(Display):
         self._replace_skin()
 
     @property
-    def episode_config(self) -> DisplayConfig:
+    def episode_config(self) -> SimConfig:
         """The physics of the current episode: the config, or its randomised copy drawn at reset."""
         return self._episode
 
     # -- internals -----------------------------------------------------------------------------
     @staticmethod
-    def _make_skin(c: DisplayConfig) -> Skin:
+    def _make_skin(c: SimConfig) -> Skin:
         return Skin(c.rows, c.cols, c.skin_vertices_per_pixel, c.skin_interpolation, c.skin_transition_px)
 
     def _randomize(self, seed: int | None) -> None:

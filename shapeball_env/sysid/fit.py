@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analytic import AnalyticBatch
-from ..config import DisplayConfig, Dissipation, SensingConfig
+from ..config import Dissipation, SensingConfig, SimConfig
 from ..display import BallSpec
 from ..evaluation.trajectory import Trajectory
 from ..sim.actuators import Actuators
@@ -27,7 +27,7 @@ class SysIdResult:
     sigma: dict[str, float]
     residuals: dict[str, float] = field(default_factory=dict)
 
-    def config(self, base: DisplayConfig | None = None) -> dict:
+    def config(self, base: SimConfig | None = None) -> dict:
         """An env config (``gym.make(id, config=...)``) with the fitted physics."""
         v = self.values
         return {
@@ -87,7 +87,7 @@ def _sigma(residual_fn, x, scale) -> np.ndarray:
 class _ActuatorData:
     """The episodes' commands and heights, padded to one length (mask marks the recorded steps)."""
 
-    def __init__(self, trajs: Sequence[Trajectory], base: DisplayConfig):
+    def __init__(self, trajs: Sequence[Trajectory], base: SimConfig):
         T = max(t.n_steps for t in trajs)
         self.base = base
         self.C = np.zeros((T, len(trajs), *base.shape))
@@ -124,7 +124,7 @@ class _ActuatorData:
 
 
 def fit_actuators(
-    trajs: Sequence[Trajectory], base: DisplayConfig, max_delay_steps: int = 6, evals: int = 120
+    trajs: Sequence[Trajectory], base: SimConfig, max_delay_steps: int = 6, evals: int = 120
 ) -> SysIdResult:
     """Stage 1. The top speed is only seen where the recordings drove an actuator at it: a fitted speed
     above 1.2x the fastest recorded motion (``max_observed_rate_mm_s``) is reported as 0 (no limit seen)."""
@@ -172,7 +172,7 @@ def fit_actuators(
 class _BallData:
     """Windows of ``window`` steps of agent 0 replayed under the recorded heights, camera shift L."""
 
-    def __init__(self, trajs: Sequence[Trajectory], base: DisplayConfig, window: int, shift: int, stride: int):
+    def __init__(self, trajs: Sequence[Trajectory], base: SimConfig, window: int, shift: int, stride: int):
         starts = []
         for i, t in enumerate(trajs):
             lost = t.lost[:, 0] if t.lost.size else np.zeros(t.n_steps + 1, bool)
@@ -209,7 +209,7 @@ class _BallData:
 
 def fit_ball(
     trajs: Sequence[Trajectory],
-    base: DisplayConfig,
+    base: SimConfig,
     window_steps: int = 13,
     max_shift_steps: int = 8,
     evals: int = 80,
@@ -243,18 +243,18 @@ def fit_ball(
 
 def fit(
     trajs: Sequence[Trajectory],
-    base: DisplayConfig | None = None,
+    base: SimConfig | None = None,
     window_steps: int = 13,
     max_delay_steps: int = 6,
     max_shift_steps: int = 8,
     evals: int = 100,
 ) -> SysIdResult:
     """Both stages on ``trajs`` (one display geometry); ``base`` the display the recordings came from
-    (skin kernel, size; default ``DisplayConfig()`` with the recordings' rows, cols, period, max height)."""
+    (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height)."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
     m = trajs[0].meta
-    base = base or DisplayConfig(
+    base = base or SimConfig(
         rows=int(m.get("rows", 10)),
         cols=int(m.get("cols", 10)),
         control_period_s=float(m.get("control_period_s", 1 / 26)),

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ...config import display_config
+from ...config import SimConfig, display_config
 from ...display import BallSpec
 from ...envs.episode import ball_specs
 from ...sim.sim_display import SimDisplay
@@ -105,26 +105,24 @@ class EmulatorConfig:
 class DeviceEmulator:
     def __init__(self, config: EmulatorConfig | None = None):
         self.cfg = c = config or EmulatorConfig()
-        tick = c.control_period_s / c.frames_per_control
-        physics_hz = display_config(c.preset).physics_hz
-        self.display_config = display_config(
+        # the simulator inside steps once per camera tick, at the preset's physics rate
+        self.sim_config: SimConfig = display_config(
             c.preset,
             rows=c.rows,
             cols=c.cols,
             max_height_mm=c.max_height_mm,
-            control_period_s=tick,
-            physics_hz=physics_hz,
+            control_period_s=c.control_period_s / c.frames_per_control,
         )
         specs = [BallSpec(**b) for b in c.balls] if c.balls else ball_specs(c.n_balls, c.n_obstacles)
-        self.sim = SimDisplay(self.display_config, specs)
+        self.sim = SimDisplay(self.sim_config, specs)
         self.specs = specs
         if c.start_px is not None:
             self.sim.reset(np.asarray(c.start_px, float))
         self.camera = CameraModel(
             c.rows,
             c.cols,
-            self.display_config.pitch_mm,
-            self.display_config.ball_diameter_mm / 2,
+            self.sim_config.pitch_mm,
+            self.sim_config.ball_diameter_mm / 2,
             c.width,
             c.height,
             c.camera_height_mm,
@@ -374,7 +372,7 @@ class DeviceEmulator:
     def _physics_loop(self) -> None:
         """Real time: one tick and one frame per camera period. Lock-step: the watchdog, and the
         last frame again while the host is idle."""
-        tick = self.display_config.control_period_s
+        tick = self.sim_config.control_period_s
         next_t = time.monotonic() + tick
         while not self._stop.is_set():
             now = time.monotonic()
