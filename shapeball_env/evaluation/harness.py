@@ -275,7 +275,7 @@ def record_episode(
     task = base.task
     m = int(getattr(task, "n_agents", 1))
     rec = _Recorder(m)
-    rec.add_state(info, task)
+    rec.add_state(info)
     if on_step is not None:
         on_step(info)
     state, start = None, np.ones((1,), dtype=bool)
@@ -287,7 +287,7 @@ def record_episode(
         episode = getattr(base, "episode", None)
         command = getattr(episode, "command", None)
         rec.add_step(action, command if command is not None else action, reward)
-        rec.add_state(info, task)
+        rec.add_state(info)
         if on_step is not None:
             on_step(info)
         steps += 1
@@ -360,7 +360,7 @@ class _Recorder:
         self.goals = None
         self.has_success = False
 
-    def add_state(self, info, task):
+    def add_state(self, info):
         pos = np.asarray(info["ball_positions"], float)
         self.t.append(float(info["time_s"]))
         self.pos.append(pos)
@@ -371,7 +371,7 @@ class _Recorder:
         succ = info.get("success_per_ball")
         self.has_success = self.has_success or succ is not None
         self.succ.append(np.asarray(succ, bool)[: self.m] if succ is not None else np.zeros(self.m, bool))
-        des = task.desired_velocity(pos[: self.m]) if hasattr(task, "desired_velocity") else None
+        des = info.get("desired_velocity")
         self.des.append(np.asarray(des, float).reshape(self.m, 2) if des is not None else np.full((self.m, 2), np.nan))
         if self.goals is None and info.get("goals") is not None:
             self.goals = np.asarray(info["goals"], float).reshape(-1, 2)
