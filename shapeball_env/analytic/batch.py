@@ -19,12 +19,12 @@ Units at the interface: pixel, pixel/s, mm, s (SI inside the physics).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import units
 from ..config import Randomization, SensingConfig, SimConfig, from_dict, require_sim_config
-from ..batch_display import BatchDisplay, BatchState
 from ..display import BallSpec
 from ..sim.actuators import Actuators
 from .camera import BatchCamera
@@ -34,7 +34,20 @@ from .dynamics import HOLLOW_FACTOR, MIN_CONTACT_DET, RollingBall
 from .surface import SurfaceSampler, padded_heights
 
 
-class AnalyticBatch(BatchDisplay):
+@dataclass(frozen=True)
+class BatchState:
+    """Ball measurements of N worlds: positions (N, n, 2) pixel, velocities (N, n, 2) pixel/s,
+    timestamps (N,) s since each world's reset, visible (N, n) bool (always True here: the
+    simulated camera sees every ball), on_surface (N, n) bool (ball centre inside the surface)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    timestamps: np.ndarray
+    visible: np.ndarray
+    on_surface: np.ndarray
+
+
+class AnalyticBatch:
     def __init__(
         self,
         num_worlds: int,
@@ -204,17 +217,6 @@ class AnalyticBatch(BatchDisplay):
     def heights_mm(self) -> np.ndarray:
         """Actual (N, rows, cols) actuator heights in mm (a copy)."""
         return self.actuators.actual.copy()
-
-    def extra_info(self) -> dict[str, np.ndarray]:
-        """With camera-like sensing on, the true ball state beside the sensed one (as SimDisplay)."""
-        if self.camera is None:
-            return {}
-        pos, vel = self.true_state()
-        return {"true_ball_positions": pos, "true_ball_velocities": vel}
-
-    def close(self) -> None:
-        """Flatten the command (the worlds hold no outside resources)."""
-        self.actuators.command[:] = 0.0
 
     @property
     def time_s(self) -> np.ndarray:
