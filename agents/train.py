@@ -40,10 +40,10 @@ import numpy as np
 import yaml
 
 import shapeball_env  # noqa: F401  (registers the env ids)
+from shapeball_env.plugins import RUN_CONFIG_FILE as CONFIG_FILE
 
 from . import hyperparams as hpmod
 
-CONFIG_FILE = "config.yml"
 VECNORMALIZE_FILE = "vecnormalize.pkl"
 HER_KWARGS = "dict(n_sampled_goal=4, goal_selection_strategy='future', copy_info_dict=True)"
 

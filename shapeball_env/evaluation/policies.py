@@ -2,12 +2,14 @@
 
 ``load_policy(spec, env)`` accepts:
 
-- ``"apf"`` (or ``"apf:table2"``): the paper's controller, ``baselines.apf.APFPolicy.from_env(env)``
-  (Table I); on a multi-ball env ``baselines.apf.multi_policy.CentralAPFPolicy`` (Table II on formation).
 - ``"random"``: uniform samples of the env's action space (seeded per episode by the harness).
 - ``"zero"``: a flat surface (the action space's low bound = 0 mm).
-- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up):
-  ``agents.loader.load_agent``, which replays the run's observation scaling and action map.
+- a name in ``plugins.POLICIES``, optionally ``"name:arg"``: ``"apf"`` (or ``"apf:table2"``), the
+  paper's controller from baselines (Table I; on a multi-ball env the centralised APF, Table II on
+  formation), or whatever another installed package provides.
+- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up): the
+  "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling
+  and action map.
 - ``"path/to/model.zip"``: a Stable-Baselines3 / sb3-contrib model; the algorithm is read from the
   zip's ``data`` (its policy class's module, or for PPO / A2C / TRPO their saved hyperparameters) or given as
   ``"sac:path/to/model.zip"``. VecNormalize statistics are applied to observations only when named
@@ -39,6 +41,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from ..plugins import POLICIES, RUN_CONFIG_FILE, RUN_LOADERS
+
 # module segment of the saved policy class -> (package, class name)
 _ALGOS = {
     "ppo": ("stable_baselines3", "PPO"),
@@ -56,7 +60,7 @@ _ALGOS = {
     "ppo_mask": ("sb3_contrib", "MaskablePPO"),
     "crossq": ("sb3_contrib", "CrossQ"),
 }
-BUILTIN = ("apf", "random", "zero")
+BUILTIN = ("random", "zero")
 
 
 class RandomPolicy:
@@ -130,7 +134,7 @@ class SB3Policy:
 def policy_name(spec: Any) -> str:
     """A short display name for a spec: ``"apf"``, the zip's stem, or the object's class name."""
     if isinstance(spec, str):
-        if spec.lower().split(":")[0] in BUILTIN:
+        if spec.lower().split(":")[0] in _names():
             return spec.lower()
         path = Path(spec.split(":", 1)[1] if _has_algo_prefix(spec) else spec)
         if path.stem in ("model", "best_model") or path.parent.name == "checkpoints":  # a file of a training run
@@ -147,7 +151,8 @@ def load_policy(
 
     vecnormalize: a VecNormalize pickle to apply to a zip's observations (code: only if trusted).
     allow_list: a ``sha256sum``-format file; every model file read must be listed in it.
-    ``kwargs`` go to ``APFPolicy.from_env`` for ``"apf"`` and to the algorithm's ``load`` for zips."""
+    ``kwargs`` go to the plugin's factory for a name (``APFPolicy.from_env`` for ``"apf"``) and to the
+    algorithm's ``load`` for zips."""
     if hasattr(spec, "predict"):
         return spec
     if callable(spec) and not isinstance(spec, str):
@@ -157,25 +162,21 @@ def load_policy(
             f"a policy must be a name, a .zip path, an object with predict, or a callable; got {type(spec).__name__}"
         )
     name = spec.lower()
-    if name == "apf" or name.startswith("apf:"):
-        return _apf(env, name.split(":", 1)[1] if ":" in name else None, **kwargs)
     if name == "random":
         return RandomPolicy(env.action_space)
     if name == "zero":
         return ZeroPolicy(env.action_space)
+    head, _, arg = name.partition(":")
+    if head in POLICIES.names():
+        return POLICIES.factory(head)(env, arg or None, **kwargs)
     algo, path = spec.split(":", 1) if _has_algo_prefix(spec) else (None, spec)
     path = Path(path)
     if not path.exists() and path.with_suffix(".zip").exists():
         path = path.with_suffix(".zip")
     if not path.exists():
-        raise FileNotFoundError(f"policy {spec!r}: no such file (and not one of {BUILTIN})")
-    if _is_agents_run(path):
-        from agents.loader import find_run, load_agent  # a run of ``shapeball train``: replays its wrappers
-        from agents.train import CONFIG_FILE
-
-        run_dir, model_path = find_run(path)
-        check_allowed([model_path, run_dir / CONFIG_FILE], allow_list)
-        return load_agent(path, env)
+        raise FileNotFoundError(f"policy {spec!r}: no such file (and not one of {', '.join(_names())})")
+    if _is_run(path):
+        return RUN_LOADERS.factory("train")(path, env, allow_list=allow_list)
     check_allowed([path] + ([Path(vecnormalize)] if vecnormalize else []), allow_list)
     algo = (algo or algorithm_of(path)).lower()
     if algo not in _ALGOS:
@@ -222,10 +223,15 @@ def algorithm_of(path: str | Path) -> str:
     raise ValueError(f"{path}: cannot tell the algorithm from policy class module {module!r}; pass 'algo:{path}'")
 
 
-def _is_agents_run(path: Path) -> bool:
-    """A folder or zip written by ``shapeball train`` (agents/): it has ``config.yml`` beside it."""
+def _is_run(path: Path) -> bool:
+    """A folder or zip written by ``shapeball train``: it has ``RUN_CONFIG_FILE`` beside it."""
     folders = [path] if path.is_dir() else [path.parent, path.parent.parent]
-    return any((f / "config.yml").exists() for f in folders)
+    return any((f / RUN_CONFIG_FILE).exists() for f in folders)
+
+
+def _names() -> list[str]:
+    """Every policy name ``load_policy`` takes: the built-in ones and the plugins'."""
+    return [*BUILTIN, *POLICIES.names()]
 
 
 def _has_algo_prefix(spec: str) -> bool:
@@ -264,14 +270,3 @@ def check_allowed(paths, allow_list: str | Path | None) -> None:
                 f"{p}: SHA-256 {digest} is not in the allow-list {allow_list}; model files are code, "
                 "add it only if you trust where it came from"
             )
-
-
-def _apf(env, preset: str | None, **kwargs):
-    base = env.unwrapped
-    if hasattr(base, "core"):  # a multi-ball env: the centralised APF (Table II by default on formation)
-        from baselines.apf.multi_policy import CentralAPFPolicy
-
-        return CentralAPFPolicy.from_env(env, params=preset, **kwargs)
-    from baselines.apf import APFPolicy
-
-    return APFPolicy.from_env(env, params=preset or "table1", **kwargs)
