@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from ..fields import direction
+from ..plugins import BATCHED_POLICIES
 from . import metrics as M
 
 SPEEDS = (2, 3, 4, 5, 6, 7, 8)
@@ -102,10 +103,10 @@ def position_start_options(seed: int, trials: int, jitter_px: float = 0.1) -> li
 
 
 # -- the batched run ------------------------------------------------------------------------------------
-def _rollout(env, policy, steps: int, balls: int = 1):
-    """Step every world ``steps`` times; (t (T+1,), positions (T+1, N, balls, 2), velocities, lost (T+1, N))."""
+def _rollout(env, policy, obs, steps: int, balls: int = 1):
+    """Step every world ``steps`` times from observations ``obs``; (t (T+1,), positions (T+1, N, balls, 2),
+    velocities, lost (T+1, N))."""
     batch = env.unwrapped.batch
-    obs = env._last_obs
     s = batch.state()
     pos, vel, lost = [s.positions[:, :balls].copy()], [s.velocities[:, :balls].copy()], [~s.on_surface[:, 0]]
     gone = lost[0].copy()
@@ -124,21 +125,22 @@ def _rollout(env, policy, steps: int, balls: int = 1):
 
 
 def _reset_groups(env, groups: list[tuple[np.ndarray, dict]], seed: int):
+    """Reset each group's worlds (mask) with its options; the observations of every world after the last."""
     n = env.num_envs
     obs = None
     for k, (mask, options) in enumerate(groups):
         seeds = [seed + 1000 * k + w for w in range(n)]
         obs, _ = env.reset(seed=seeds, options={**options, "reset_mask": mask})
-    env._last_obs = obs
+    return obs
 
 
 def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, trials: dict | None = None) -> dict:
     """Every criterion's value for the env ``config`` (forced onto the analytic backend), the APF of
-    Tables I/II, the paper's trial counts (``trials`` overrides), limit-cycle trials of ``orbit_s``."""
-    from baselines.apf.batched import BatchedAPFPolicy, BatchedCentralAPFPolicy
-
+    Tables I/II (the "apf" of ``plugins.BATCHED_POLICIES``, from baselines), the paper's trial counts
+    (``trials`` overrides), limit-cycle trials of ``orbit_s``."""
     from ..envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
 
+    make_apf = BATCHED_POLICIES.factory("apf")
     tr = {**PAPER_TRIALS, **(trials or {})}
     cfg = {**config, "backend": "analytic"}
     dt = 1.0 / 26.0
@@ -153,8 +155,8 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
         mask = np.zeros(env.num_envs, bool)
         mask[c * k : (c + 1) * k] = True
         groups.append((mask, {"speed": v, "n_theta": n}))
-    _reset_groups(env, groups, seed)
-    t, pos, vel, lost = _rollout(env, BatchedAPFPolicy.from_vector_env(env), int(round(STEP_S / dt)))
+    obs = _reset_groups(env, groups, seed)
+    t, pos, vel, lost = _rollout(env, make_apf(env), obs, int(round(STEP_S / dt)))
     env.close()
     for c, (v, n) in enumerate(conds):
         e = direction(n)
@@ -175,8 +177,8 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
         k = tr[name]
         env = ShapeBallVectorEnv(k, task, cfg)
         opts = position_start_options(seed, k)
-        _reset_groups(env, [(np.arange(k) == w, opts[w]) for w in range(k)], seed)
-        t, pos, _, lost = _rollout(env, BatchedAPFPolicy.from_vector_env(env), int(round(GOAL_S / dt)))
+        obs = _reset_groups(env, [(np.arange(k) == w, opts[w]) for w in range(k)], seed)
+        t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(GOAL_S / dt)))
         obstacles = env.unwrapped.tasks[0].obstacles
         env.close()
         paths = [pos[:, w, 0] for w in range(k)]
@@ -191,10 +193,10 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     # Fig. 5c: the limit cycle
     k = tr["limit_cycle"]
     env = ShapeBallVectorEnv(k, "limit_cycle", cfg)
-    _reset_groups(env, [(np.ones(k, bool), {})], seed)
+    obs = _reset_groups(env, [(np.ones(k, bool), {})], seed)
     task = env.unwrapped.tasks[0]
     centre, r_in, r_out = task.centre, task.r_inner, task.r_outer
-    t, pos, _, lost = _rollout(env, BatchedAPFPolicy.from_vector_env(env), int(round(orbit_s / dt)))
+    t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(orbit_s / dt)))
     env.close()
     values["limit_cycle_in_band"] = float(
         np.mean([time_in_band_alive(pos[:, w, 0], lost[:, w], centre, r_in, r_out) for w in range(k)])
@@ -205,9 +207,9 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     # Fig. 6: formation, three balls, Table II
     k = tr["formation"]
     env = MultiBallVectorEnv(k, "formation", 3, cfg)
-    _reset_groups(env, [(np.ones(k, bool), {})], seed)
+    obs = _reset_groups(env, [(np.ones(k, bool), {})], seed)
     side = env.unwrapped.tasks[0].target_side_px
-    t, pos, _, lost = _rollout(env, BatchedCentralAPFPolicy.from_vector_env(env), int(round(GOAL_S / dt)), balls=3)
+    t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(GOAL_S / dt)), balls=3)
     env.close()
     times = [M.time_to_formation(t, pos[:, w], side) if not lost[-1, w] else math.nan for w in range(k)]
     values["formation_time_s"] = censored_median(times, GOAL_S)
