@@ -4,7 +4,9 @@ The env is the registered hardware env (the simulated env's class on a ``Hardwar
 ``--n-balls`` picks the multi-ball env. ``--policy`` is anything ``evaluation.policies.load_policy``
 accepts (``apf``, a ``shapeball train`` run folder, an SB3 zip). Each episode prints one JSON line
 (steps, return, success, final distance, deadline misses, truncation reason); Ctrl-C stops the run,
-flattening the surface first. ``--reset-mode`` overrides the config's (apf / wait / none).
+flattening the surface first. ``--reset-mode`` overrides the config's (apf / wait / none); "apf"
+drives the balls to their starts with the reset driver ``plugins.RESET_DRIVERS`` has as "apf"
+(baselines' APF), which the display looks up when it is built.
 ``--view`` serves a live view on 127.0.0.1 (``--view-port``, default any free port; the URL is
 logged): the camera image with the tracked balls, their velocities and the goal, the commanded
 surface and the loop timing (``hardware.live_view``); it stops with the run.

@@ -4,7 +4,8 @@ Composition: ``actuator_session.ActuatorSession`` (the host's safety layer: clam
 against every command the device may hold, watchdog heartbeat, flat ramp) above the device adapter
 the config's ``link`` names (``link_adapters``: protocol v1, the ASCII example or a lab's own);
 ``ball_tracking.BallTracking`` (camera + tracker); ``scheduler.ControlScheduler`` (control-period
-deadlines); ``reset_strategies`` (how the balls get to their starts).
+deadlines); ``reset_strategies`` (how the balls get to their starts: in reset mode "apf" the
+``reset_driver`` given, else the "apf" of ``plugins.RESET_DRIVERS``, looked up when the display is built).
 
 Each ``advance`` runs one control period in real time: the command is limited, sent and
 acknowledged, then the display sleeps to the period's deadline and reads the newest tracked ball
@@ -27,11 +28,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..display import BallSpec, BallState, Display
+from ..plugins import RESET_DRIVERS
 from .actuator_session import ActuatorSession, DeviceFault
 from .ball_tracking import BallTracking
 from .hardware_config import HardwareConfig, load_hardware_config
 from .link_adapters import make_link
-from .reset_strategies import STRATEGIES, ResetError, wait_visible
+from .reset_strategies import STRATEGIES, ResetDriver, ResetError, drive_to, wait_visible
 from .scheduler import ControlScheduler
 
 __all__ = ["DeviceFault", "HardwareDisplay", "ResetError"]
@@ -39,12 +41,20 @@ log = logging.getLogger(__name__)
 
 
 class HardwareDisplay(Display):
-    def __init__(self, hardware: HardwareConfig | dict | str, balls: Sequence[BallSpec]):
+    """``reset_driver`` moves the balls to their starts in reset mode "apf" (default: the reset driver
+    registered as "apf", the paper's APF once baselines is installed); other modes need none."""
+
+    def __init__(
+        self, hardware: HardwareConfig | dict | str, balls: Sequence[BallSpec], reset_driver: ResetDriver | None = None
+    ):
         if not balls:
             raise ValueError("a display needs at least one ball")
         self.hw = load_hardware_config(hardware)
         self.config = self.hw.display_config()
         self.balls = tuple(balls)
+        if reset_driver is None and self.hw.reset.mode == "apf":
+            reset_driver = RESET_DRIVERS.factory("apf")(self.config)
+        self.reset_driver = reset_driver
         self._closed = False
         self._command = np.zeros(self.config.shape)
         self._state: BallState | None = None
@@ -90,7 +100,10 @@ class HardwareDisplay(Display):
             deadline = time.monotonic() + r.timeout_s
             self.scheduler.start()
             state = wait_visible(self._period, self.balls, self.config, r, deadline)
-            STRATEGIES[r.mode](self._period, state, positions_px, self.balls, self.config, r, deadline)
+            if r.mode == "apf":
+                drive_to(self._period, state, positions_px, self.balls, self.config, r, deadline, self.reset_driver)
+            else:
+                STRATEGIES[r.mode](self._period, state, positions_px, self.balls, self.config, r, deadline)
             self.steps = 0
             self.scheduler.reset_counters()
             self.tracking.restart()

@@ -4,9 +4,11 @@ Each strategy gets ``period(heights_mm) -> BallState`` (one control period: send
 state after the last period, the targets (pixel, one row per ball), the balls, the display config,
 the ``ResetConfig`` (tolerance pixel, speed pixel/s, timeout s) and the deadline (time.monotonic, s);
 it returns once the balls are placed or raises ``ResetError``. ``wait_visible`` starts every reset
-(flat until the camera sees every ball); then ``STRATEGIES[mode]``: "apf" drives each controlled
-ball to its start with the APF, "wait" holds the surface flat while a person places them, "none"
-starts wherever they are.
+(flat until the camera sees every ball); then the mode's strategy: "apf" (``drive_to``) lets a
+``ResetDriver`` shape the surface until each controlled ball is at its start (the display takes the
+driver from whoever builds it, else the one ``plugins.RESET_DRIVERS`` has as "apf", which baselines
+provides), "wait" (``STRATEGIES``) holds the surface flat while a person places them, "none" starts
+wherever they are.
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ from .hardware_config import ResetConfig
 
 log = logging.getLogger(__name__)
 Period = Callable[[np.ndarray], BallState]
+ResetDriver = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``driver(positions (n, 2) pixel, velocities (n, 2) pixel/s, targets (n, 2) pixel, moving (n,) bool)
+-> heights (rows, cols) mm``: one control period's surface that moves the ``moving`` balls towards
+their targets (the others are static obstacles, already at theirs)."""
 
 
 class ResetError(RuntimeError):
@@ -55,14 +61,10 @@ def drive_to(
     config: DisplayConfig,
     cfg: ResetConfig,
     deadline: float,
+    driver: ResetDriver,
 ) -> BallState:
-    """The APF (Eqs. 5, 19-21 and the PPF) drives each controlled ball to its start; static balls must
-    already be at theirs. Placed for 3 periods in a row counts."""
-    from baselines.apf import kpf
-    from baselines.apf.controller import APFController, Geometry
-    from baselines.apf.params import TABLE_I
-
-    ctrl, p = APFController(Geometry.of(config), TABLE_I), TABLE_I
+    """``driver`` shapes the surface each period until every controlled ball is at its start; static
+    balls must already be at theirs. Placed for 3 periods in a row counts."""
     moving = np.array([not b.static for b in balls])
     idx, fixed = np.flatnonzero(moving), np.flatnonzero(~moving)
     settled = 0
@@ -79,9 +81,7 @@ def drive_to(
                 f"automatic reset: balls not at their starts within {cfg.timeout_s:.1f} s "
                 f"(distances {np.round(d, 2).tolist()} pixel, tolerance {cfg.tolerance_px})"
             )
-        pos = state.positions[idx]
-        desired = kpf.multi_agent(pos, targets[idx], state.positions, p.a_v, p.r_v, p.sigma_v2)
-        state = period(ctrl.surface(pos, state.velocities[idx], desired))
+        state = period(driver(state.positions, state.velocities, targets, moving))
 
 
 def wait_placed(
@@ -111,4 +111,5 @@ def _none(period: Period, state: BallState, *_) -> BallState:
     return state
 
 
-STRATEGIES = {"apf": drive_to, "wait": wait_placed, "none": _none}
+STRATEGIES = {"wait": wait_placed, "none": _none}
+"""The modes that need no driver ("apf" is ``drive_to``, which does)."""
