@@ -21,7 +21,7 @@ from shapeball_env.config import NO_DISSIPATION, SensingConfig, display_config
 from shapeball_env.display import BallSpec
 from shapeball_env.envs.episode import ball_specs
 from shapeball_env.envs.multi_ball import MultiBallEnv
-from shapeball_env.envs.single_ball import ShapeBallGoalEnv
+from shapeball_env.envs.single_ball import ShapeBallEnv, ShapeBallGoalEnv
 from shapeball_env.sensing import CameraSensor
 from shapeball_env.sim.skin import Skin
 
@@ -222,8 +222,8 @@ def test_vector_env_world_equals_the_single_env_on_an_analytic_display(env_id):
     vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", config=cfg)
     obs, info = vec.reset(seed=7)
     assert vec.observation_space.contains(obs) and info["time_s"].shape == (3,)
-    task, n_obstacles = gym.spec(env_id).kwargs["task"], len(vec.unwrapped.tasks[0].obstacles)
-    single = type(vec.unwrapped.single_env)(
+    task, n_obstacles = gym.spec(env_id).kwargs["task"], len(vec.unwrapped.task.obstacles)
+    single = (ShapeBallGoalEnv if vec.unwrapped.task.goal_conditioned else ShapeBallEnv)(
         task, cfg, display=AnalyticDisplay(display_config(gain_spread=0.05), ball_specs(1, n_obstacles))
     )
     s_obs, _ = single.reset(seed=8)
@@ -241,7 +241,7 @@ def test_vector_env_world_equals_the_single_env_on_an_analytic_display(env_id):
     assert (
         reward.dtype == np.float64
         and term.shape == trunc.shape == (3,)
-        and info["ball_positions"].shape == (3, 1 + len(vec.unwrapped.tasks[0].obstacles), 2)
+        and info["ball_positions"].shape == (3, 1 + len(vec.unwrapped.task.obstacles), 2)
     )
 
 

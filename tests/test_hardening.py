@@ -136,19 +136,19 @@ def test_impossible_position_parameters_fail_at_construction(params, match):
 def test_barely_possible_distances_reset_or_fail_fast_and_never_hang():
     task = make_task("position", min_start_goal_distance=11.0)
     rng = np.random.default_rng(0)
-    start = task.reset(rng)
-    assert np.linalg.norm(start[0] - task.goals[0]) >= 11.0
+    start, episode = task.draw(rng)
+    assert np.linalg.norm(start[0] - episode["goals"][0]) >= 11.0
     with pytest.raises(ValueError, match=r"no goal can be drawn .* from start \[5.0, 5.0\]"):
-        task.reset(rng, {"start": (5, 5)})
+        task.draw(rng, {"start": (5, 5)})
 
 
 def test_default_draws_are_unchanged_by_the_bounds():
     task = make_task("position")
-    start = task.reset(np.random.default_rng(3))
-    assert np.linalg.norm(start - task.goals) >= 3.0
+    start, episode = task.draw(np.random.default_rng(3))
+    assert np.linalg.norm(start - episode["goals"]) >= 3.0
     old = make_task("velocity_field")
-    old.reset(np.random.default_rng(5), {"speed": 4})
-    assert old.v == 4.0
+    _, episode = old.draw(np.random.default_rng(5), {"speed": 4})
+    assert episode["speed"] == 4.0
 
 
 # -- item 9: a failed reset leaves a well-defined env -----------------------------------------------

@@ -111,24 +111,27 @@ def test_formation_geometry_rewards_and_success():
     tri = np.array([[0.0, 0.0], [s, 0.0], [s / 2, s * np.sqrt(3) / 2]]) + 3.0
     np.testing.assert_allclose(side_lengths(tri), [s, s, s])
     assert triangle_area(tri) == pytest.approx(np.sqrt(3) / 4 * s * s)
-    np.testing.assert_allclose(task.reward(tri, np.zeros((3, 2))), 0.0, atol=1e-12)
-    assert task.success(tri, np.zeros((3, 2))).all()
+    np.testing.assert_allclose(task.reward({}, tri[None], np.zeros((1, 3, 2))), 0.0, atol=1e-12)
+    assert task.success({}, tri[None], None).all()
     bent = tri.copy()
     bent[2] += [0.0, 1.0]  # only sides 1 (ball 1-2) and 2 (ball 2-0) change
     e = task.side_errors(bent)
     assert e[0] == pytest.approx(0.0) and e[1] > 0.5 and e[2] > 0.5
-    np.testing.assert_allclose(task.reward(bent, None), [-(e[0] + e[2]) / 2, -(e[0] + e[1]) / 2, -(e[1] + e[2]) / 2])
-    assert task.reward(bent, None).mean() == pytest.approx(-e.mean())  # shared = mean of individual
-    assert task.success(bent, None).tolist() == [False, False, False]
-    m = task.metrics(bent, None)
-    assert m["side_error"] == pytest.approx(e.max()) and m["triangle_area"] > 0
+    both = np.stack([tri, bent])  # a batch of two worlds: each scored on its own
+    reward = task.reward({}, both, None)
+    np.testing.assert_allclose(reward[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(reward[1], [-(e[0] + e[2]) / 2, -(e[0] + e[1]) / 2, -(e[1] + e[2]) / 2])
+    assert reward[1].mean() == pytest.approx(-e.mean())  # shared = mean of individual
+    assert task.success({}, both, None).tolist() == [[True] * 3, [False] * 3]
+    m = task.metrics({}, both, None)
+    assert m["side_error"][1] == pytest.approx(e.max()) and m["triangle_area"][1] > 0
 
 
 def test_formation_starts_near_three_corners():
     task = make_task("formation", n_agents=3)
     corners = task.corners()
     for seed in range(5):
-        start = task.reset(np.random.default_rng(seed))
+        start, _ = task.draw(np.random.default_rng(seed))
         d = np.linalg.norm(start[:, None] - corners[None], axis=-1)
         assert len(set(d.argmin(axis=1))) == 3 and d.min(axis=1).max() <= task.jitter_px * np.sqrt(2)
     with pytest.raises(ValueError, match="exactly 3"):

@@ -76,10 +76,10 @@ def test_max_composition_rule():
     _, _, _, _, infos = env.step({"ball_0": p0, "ball_1": p1})
     expected = np.clip(np.maximum(p0, p1), 0.0, 20.0)
     assert not np.array_equal(expected, np.clip(p0, 0, 20)) and not np.array_equal(expected, np.clip(p1, 0, 20))
-    np.testing.assert_array_equal(env.core.episode.command, expected)
+    np.testing.assert_array_equal(env.core.commands[0], expected)
     np.testing.assert_allclose(env.display.heights_mm(), expected)  # no lag: the display reached it
     assert infos["ball_0"]["action_clipped"] == np.count_nonzero((p0 < 0) | (p0 > 20))
-    assert env.core.display._step_count == 1  # the physics advanced once for both proposals
+    assert env.display._step_count == 1  # the physics advanced once for both proposals
 
 
 def test_bad_input():

@@ -19,11 +19,11 @@ Units at the interface: pixel, pixel/s, mm, s (SI inside the physics).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from .. import units
+from ..batch_display import BatchDisplay, BatchState
 from ..config import Randomization, SensingConfig, SimConfig, from_dict, require_sim_config
 from ..display import BallSpec
 from ..sim.actuators import Actuators
@@ -34,20 +34,7 @@ from .dynamics import HOLLOW_FACTOR, MIN_CONTACT_DET, RollingBall
 from .surface import SurfaceSampler, padded_heights
 
 
-@dataclass(frozen=True)
-class BatchState:
-    """Ball measurements of N worlds: positions (N, n, 2) pixel, velocities (N, n, 2) pixel/s,
-    timestamps (N,) s since each world's reset, visible (N, n) bool (always True here: the
-    simulated camera sees every ball), on_surface (N, n) bool (ball centre inside the surface)."""
-
-    positions: np.ndarray
-    velocities: np.ndarray
-    timestamps: np.ndarray
-    visible: np.ndarray
-    on_surface: np.ndarray
-
-
-class AnalyticBatch:
+class AnalyticBatch(BatchDisplay):
     def __init__(
         self,
         num_worlds: int,
@@ -217,6 +204,17 @@ class AnalyticBatch:
     def heights_mm(self) -> np.ndarray:
         """Actual (N, rows, cols) actuator heights in mm (a copy)."""
         return self.actuators.actual.copy()
+
+    def extra_info(self) -> dict[str, np.ndarray]:
+        """With camera-like sensing on, the true ball state beside the sensed one (as SimDisplay)."""
+        if self.camera is None:
+            return {}
+        pos, vel = self.true_state()
+        return {"true_ball_positions": pos, "true_ball_velocities": vel}
+
+    def close(self) -> None:
+        """Flatten the command (the worlds hold no outside resources)."""
+        self.actuators.command[:] = 0.0
 
     @property
     def time_s(self) -> np.ndarray:

@@ -39,6 +39,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseWrapper, parallel_to_aec
 
 from ..display import Display
+from .batch_core import world_info
 from .env_config import EnvConfig
 from .episode import validate_heights
 from .multi_ball import MultiBallCore
@@ -69,21 +70,22 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.render_mode, self.max_cycles = render_mode, int(max_cycles)
         self.reward_mix, self.lost_ball_ends_episode = float(reward_mix), bool(lost_ball_ends_episode)
         self.core = MultiBallCore(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task, self.display = self.core.config, self.core.task, self.core.display
-        dcfg = self.core.dcfg
+        self.config, self.task, self.display = self.core.config, self.core.task, self.core.world_display
+        self.observation_spec = self.core.spec
+        dcfg = self.core.cfg
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
         self.possible_agents = [f"ball_{i}" for i in range(self.core.n)]
         self.agents: list[str] = []
         self.agent_colours = dict(zip(self.possible_agents, self.core.colours))
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        obs_space = self.core.agent_space()
+        obs_space = self.observation_spec.agent_space()
         self.observation_spaces = {
             a: obs_space if i == 0 else _copy_box(obs_space) for i, a in enumerate(self.possible_agents)
         }
         self.action_spaces = {
             a: spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32) for a in self.possible_agents
         }
-        self.state_space = self.core.global_space()
+        self.state_space = self.observation_spec.space()
         self._max_mm = float(dcfg.max_height_mm)
         self._rng: np.random.Generator | None = None
         self._cycles = 0
@@ -104,7 +106,7 @@ class ShapeBallParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode. ``seed`` seeds the task's draws, the display and the agents' spaces;
         ``options`` go to the task (e.g. ``start``, ``goal`` arrays for all balls)."""
-        self.core.episode.check_open()
+        self.core.check_open()
         self.agents = []  # no live agents until this reset succeeds
         if seed is not None or self._rng is None:
             self._rng, _ = seeding.np_random(seed)
@@ -112,24 +114,28 @@ class ShapeBallParallelEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents):
                 self.action_spaces[a].seed(seed + i)
                 self.observation_spaces[a].seed(seed + i)
-        info = self.core.reset(self._rng, options)
+        self.core.reset([0], [self._rng], options)
+        info = world_info(self.core.info(), 0)
         self.agents = list(self.possible_agents)
         self._cycles = 0
         zero = np.zeros(self.core.n)
         return self._observations(self.agents), self._infos(self.agents, info, zero, zero, {a: 0 for a in self.agents})
 
     def step(self, actions: Mapping[str, Any]):
-        self.core.episode.check_open()
+        self.core.check_open()
         if not self.agents:
             raise RuntimeError("no live agents: call reset() before step()")
         proposals, clipped = self._validate(actions)
         heights = np.max(np.stack(proposals), axis=0)  # Eq. (23); each proposal already clipped
-        own, newly_lost, info = self.core.step(heights, int(sum(clipped.values())))
+        newly_lost = self.core.step(heights[None])
+        own, newly_lost = self.core.rewards(newly_lost)[0], newly_lost[0]
+        info = world_info(self.core.info(), 0)
+        info["action_clipped"] = int(sum(clipped.values()))
         live = np.array([self._index[a] for a in self.agents])
         shared = float(own[live].mean())
         mixed = (1.0 - self.reward_mix) * own + self.reward_mix * shared
         self._cycles += 1
-        lost = self.core.episode.lost
+        lost = self.core.lost[0]
         end_all = self.lost_ball_ends_episode and bool(newly_lost.any())
         terminations = {a: bool(lost[self._index[a]] or end_all) for a in self.agents}
         give_up = bool(info.get("truncated_reason"))  # the display gave up (hardware)
@@ -149,10 +155,10 @@ class ShapeBallParallelEnv(ParallelEnv):
         if self.render_mode is None:
             logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        return self.core.episode.render(self.config.render_scale)
+        return self.core.render(0, self.config.render_scale)
 
     def close(self):
-        self.core.episode.close()
+        self.core.close()
 
     # -- internals -----------------------------------------------------------------------------------
     def _validate(self, actions) -> tuple[list[np.ndarray], dict[str, int]]:

@@ -4,16 +4,15 @@ Action: ``Box(0, max_height_mm, (rows, cols), float32)``, the actuator heights i
 NaN or inf raise ``ValueError``; values outside [0, max] are clipped and ``info["action_clipped"]``
 counts them. Wrap with ``gymnasium.wrappers.RescaleAction(env, -1.0, 1.0)`` for RL libraries.
 
-Observation, ``observation`` vector (float32), in this order:
-  ball position x, y (pixel), ball velocity vx, vy (pixel/s),
-  obstacle positions (pixel, 2 per obstacle; obstacle task),
-  desired velocity at the ball (pixel/s, 2; velocity-field and limit-cycle tasks),
-  actual actuator heights (mm, rows*cols, row-major [i, j] = actuator at x=i+0.5, y=j+0.5) if
-  ``observe_heights``.
-Goal tasks (position, obstacle) return a Dict with ``observation``, ``achieved_goal`` (ball x, y)
-and ``desired_goal`` (goal x, y) and have a vectorised ``compute_reward`` for HER. Positions are
-clipped to 2 pixel beyond the surface and velocities to +-50 pixel/s (reached only when a ball falls
-off, on the terminal step).
+Observation: ``shapeball_env.observation.ObservationSpec`` (``env.observation_spec``): the vector
+of ball position x, y (pixel), velocity vx, vy (pixel/s), the desired velocity at the ball (pixel/s;
+velocity-field and limit-cycle tasks), obstacle positions (pixel, 2 each; obstacle task), actual
+actuator heights (mm, row-major) if ``observe_heights``. Goal tasks (position, obstacle) return a
+Dict with ``observation``, ``achieved_goal`` (ball x, y) and ``desired_goal`` (goal x, y) and have a
+vectorised ``compute_reward`` for HER.
+
+A view on a ``BatchCore`` of one world: ``display`` (any ``Display``: a hardware display, an
+``AnalyticDisplay``) or, when None, a new world of ``config.backend``.
 """
 
 from __future__ import annotations
@@ -24,13 +23,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..batch_display import DisplayList
 from ..display import Display
+from ..observation import ObservationSpec
 from ..tasks import make_task
+from .batch_core import BatchCore, world_info
 from .env_config import EnvConfig, env_config
-from .episode import BallEpisode, ball_specs, validate_heights
-
-MAX_SPEED_PX_S = 50.0
-POSITION_MARGIN_PX = 2.0
+from .episode import ball_specs, validate_heights
 
 
 class ShapeBallEnv(gym.Env):
@@ -58,86 +57,50 @@ class ShapeBallEnv(gym.Env):
         if display is None:
             display = self.config.make_display(ball_specs(1, len(self.task.obstacles)))
         self.display = display
-        self.episode = BallEpisode(display, self.task, self.config.off_surface_penalty)
+        self.observation_spec = ObservationSpec.for_task(self.task, dcfg, self.config.observe_heights, dict_goals=True)
+        self.core = BatchCore(DisplayList([display]), self.task, self.observation_spec, self.config.off_surface_penalty)
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
         self.action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
-        self.observation_space = self._make_observation_space(dcfg)
+        self.observation_space = self.observation_spec.space()
 
-    # -- spaces and observations ---------------------------------------------------------------
-    def _make_observation_space(self, dcfg) -> spaces.Space:
-        lo_pos = np.array([-POSITION_MARGIN_PX] * 2)
-        hi_pos = np.array([dcfg.rows, dcfg.cols]) + POSITION_MARGIN_PX
-        lo, hi = [lo_pos, [-MAX_SPEED_PX_S] * 2], [hi_pos, [MAX_SPEED_PX_S] * 2]
-        k = len(self.task.obstacles)
-        lo.append(np.tile(lo_pos, k)), hi.append(np.tile(hi_pos, k))
-        if self.task.max_desired_speed() > 0:
-            vmax = self.task.max_desired_speed()
-            lo.append([-vmax] * 2), hi.append([vmax] * 2)
-        if self.config.observe_heights:
-            lo.append(np.zeros(dcfg.rows * dcfg.cols)), hi.append(np.full(dcfg.rows * dcfg.cols, dcfg.max_height_mm))
-        self._lo_pos, self._hi_pos = lo_pos.astype(np.float32), hi_pos.astype(np.float32)
-        vec = spaces.Box(np.concatenate(lo).astype(np.float32), np.concatenate(hi).astype(np.float32), dtype=np.float32)
-        self._vec_space = vec
-        if not self.task.goal_conditioned:
-            return vec
-        goal = spaces.Box(self._lo_pos, self._hi_pos, dtype=np.float32)
-        return spaces.Dict({"observation": vec, "achieved_goal": goal, "desired_goal": goal})
-
-    def _observation(self):
-        pos = self.episode.agent_positions()[0]
-        vel = self.episode.agent_velocities()[0]
-        parts = [pos, vel, self.task.obstacles.ravel()]
-        desired = self.task.desired_velocity(pos[None])
-        if desired is not None:
-            parts.append(desired[0])
-        if self.config.observe_heights:
-            parts.append(self.display.heights_mm().ravel())
-        vec = np.clip(np.concatenate(parts).astype(np.float32), self._vec_space.low, self._vec_space.high)
-        if not self.task.goal_conditioned:
-            return vec
-        return {
-            "observation": vec,
-            "achieved_goal": vec[:2].copy(),
-            "desired_goal": self.task.goals[0].astype(np.float32),
-        }
+    def _observation(self, batched):
+        if isinstance(batched, dict):
+            return {k: v[0] for k, v in batched.items()}
+        return batched[0]
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        self.episode.check_open()
+        self.core.check_open()
         super().reset(seed=seed)
-        self.episode.reset(self.np_random, options)
-        info = self.episode.info()
+        self.core.reset([0], [self.np_random], options)
+        info = world_info(self.core.info(), 0)
         info["ball_lost_now"] = False
-        return self._observation(), info
+        return self._observation(self.core.observations()), info
 
     def step(self, action):
-        self.episode.check_ready()
+        self.core.check_ready()
         heights, n_clipped = validate_heights(action, self.action_space.shape, float(self.action_space.high.flat[0]))
-        newly_lost, info = self.episode.step(heights, n_clipped)
-        info["ball_lost_now"] = bool(newly_lost[0])
-        obs = self._observation()
-        terminated = bool(self.episode.lost[0])
+        newly_lost = self.core.step(heights[None])
+        batched_obs = self.core.observations()
+        reward = self.core.rewards(newly_lost, batched_obs)
+        info = world_info(self.core.info(), 0)
+        info["action_clipped"] = n_clipped
+        info["ball_lost_now"] = bool(newly_lost[0, 0])
+        terminated = bool(self.core.lost[0, 0])
         truncated = bool(info.get("truncated_reason"))
-        return obs, self._reward(obs, info), terminated, truncated, info
-
-    def _reward(self, obs, info) -> float:
-        return float(self.episode.rewards()[0])
+        return self._observation(batched_obs), float(reward[0, 0]), terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        return self.episode.render(self.config.render_scale)
+        return self.core.render(0, self.config.render_scale)
 
     def close(self):
-        self.episode.close()
+        self.core.close()
 
 
 class ShapeBallGoalEnv(ShapeBallEnv):
     """Single ball on a goal task (position, obstacle): goal-conditioned Dict observations."""
-
-    def _reward(self, obs, info) -> float:
-        # From the float32 goals in the observation, so that compute_reward reproduces it exactly.
-        return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:
         """Goal reward (see the task) minus ``off_surface_penalty`` where info says the ball was lost.

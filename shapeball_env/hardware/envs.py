@@ -4,9 +4,9 @@
 as in simulation (``ShapeBallGoalEnv`` / ``ShapeBallEnv`` for one ball, ``MultiBallEnv`` when
 ``n_balls`` is given) with ``display=HardwareDisplay(...)``, so spaces, validation and rewards are
 identical. The display's diagnostics reach ``info["hardware"]`` and its ``"truncated_reason"``
-(a ball lost from view) truncates the episode through the ``Display.extra_info`` hook of
-``BallEpisode``, in every env kind. ``ParallelHardwareInfo`` copies the diagnostics to the top of
-each PettingZoo agent's info.
+(a ball lost from view) truncates the episode through the ``Display.extra_info`` hook, which the
+batch core merges into every step's info, in every env kind. ``ParallelHardwareInfo`` copies the
+diagnostics to the top of each PettingZoo agent's info.
 """
 
 from __future__ import annotations

@@ -21,11 +21,14 @@ MAX_DRAWS = 10000  # random draws any sampling loop may take before it gives up 
 class Task(ABC):
     """A task over ``n_agents`` controlled balls and fixed ``obstacles`` (k, 2) pixel.
 
-    ``goal_conditioned`` tasks expose ``goals`` (n_agents, 2) pixel after ``reset``; field tasks
-    expose ``desired_velocity``. ``lost_is_failure`` says whether a ball leaving the surface is a
-    failure (penalised) or the natural end of the episode (a ball crossing a uniform field).
-    ``option_keys`` are the ``reset`` options the task accepts; ``reset`` validates every option
-    before it changes any state, so a failed reset leaves the task as it was.
+    A task object holds only its fixed parameters. ``draw`` returns an episode's start positions and
+    its per-episode parameters (``episode``: arrays named in ``episode_shapes``, e.g. ``goals``
+    (n_agents, 2) pixel); the batch core keeps them for B worlds in arrays with a leading B, and
+    every scoring method is a pure function of them and the balls' state (B, n_agents, 2).
+    ``goal_conditioned`` tasks have ``goals``; field tasks a ``desired_velocity``. ``lost_is_failure``
+    says whether a ball leaving the surface is a failure (penalised) or the natural end of the
+    episode (a ball crossing a uniform field). ``option_keys`` are the ``draw`` options the task
+    accepts; ``draw`` validates every option before it draws anything.
     """
 
     name: str = "task"
@@ -37,30 +40,36 @@ class Task(ABC):
         self.rows, self.cols, self.n_agents = rows, cols, n_agents
         self.obstacles = self._points(obstacles, "task_params.obstacles")
         self._check_inside(self.obstacles, "task_params.obstacles")
-        self.goals: np.ndarray | None = None
+
+    def episode_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Name -> shape (without the leading B) of each per-episode parameter ``draw`` returns."""
+        return {}
 
     @abstractmethod
-    def reset(self, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> np.ndarray:
-        """Draw this episode's parameters and return the agents' start positions (n_agents, 2)."""
+    def draw(
+        self, rng: np.random.Generator, options: Mapping[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """One episode: the agents' start positions (n_agents, 2) pixel and its parameters."""
 
     @abstractmethod
-    def reward(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-        """(n_agents,) reward of each agent for the state after a step (before any loss penalty)."""
+    def reward(self, episode: Mapping[str, np.ndarray], positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """(B, n_agents) reward of each agent for the state after a step (before any loss penalty);
+        positions (B, n_agents, 2) pixel, velocities (B, n_agents, 2) pixel/s."""
 
-    def success(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray | None:
-        """(n_agents,) bool, or None where the task has no notion of success."""
+    def success(self, episode, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray | None:
+        """(B, n_agents) bool, or None where the task has no notion of success."""
         return None
 
-    def desired_velocity(self, positions: np.ndarray) -> np.ndarray | None:
-        """The task's desired velocity (n_agents, 2) at ``positions``, or None."""
+    def desired_velocity(self, episode, positions: np.ndarray) -> np.ndarray | None:
+        """The task's desired velocity (B, n_agents, 2) pixel/s at ``positions``, or None."""
         return None
 
     def max_desired_speed(self) -> float:
         """Upper bound of |desired_velocity| over the surface and 2 pixel beyond it (pixel/s)."""
         return 0.0
 
-    def metrics(self, positions: np.ndarray, velocities: np.ndarray) -> dict[str, Any]:
-        """Task-specific numbers for ``info`` (e.g. distance to goal, clearance, orbit radius)."""
+    def metrics(self, episode, positions: np.ndarray, velocities: np.ndarray) -> dict[str, np.ndarray]:
+        """Task-specific numbers for ``info``, each with a leading B (distance to goal, clearance, ...)."""
         return {}
 
     # -- helpers shared by tasks --

@@ -88,30 +88,30 @@ class FormationTask(Task):
         m = self.corner_margin_px
         return np.array([[m, m], [self.rows - m, m], [self.rows - m, self.cols - m], [m, self.cols - m]])
 
-    def reset(self, rng, options=None):
+    def draw(self, rng, options=None):
         start = self._option_points(self._check_options(options), "start", self.start)
         if start is None:
             chosen = rng.permutation(4)[:3]
             start = self.corners()[chosen] + rng.uniform(-self.jitter_px, self.jitter_px, (3, 2))
-        return start
+        return start, {}
 
     def side_errors(self, positions) -> np.ndarray:
-        """(3,) |s - target| per side (pixel), side k joining balls k and k+1 (mod 3)."""
+        """(..., 3) |s - target| per side (pixel), side k joining balls k and k+1 (mod 3)."""
         return np.abs(side_lengths(positions) - self.target_side_px)
 
-    def reward(self, positions, velocities):
+    def reward(self, episode, positions, velocities):
         e = self.side_errors(positions)
         # ball i owns sides i (to i+1) and i-1 (from i-1)
-        return -0.5 * (e + np.roll(e, 1))
+        return -0.5 * (e + np.roll(e, 1, axis=-1))
 
-    def success(self, positions, velocities):
+    def success(self, episode, positions, velocities):
         ok = self.side_errors(positions) < self.side_tolerance_px
-        return ok & np.roll(ok, 1)
+        return ok & np.roll(ok, 1, axis=-1)
 
-    def metrics(self, positions, velocities):
+    def metrics(self, episode, positions, velocities):
         return {
             "side_lengths": side_lengths(positions),
-            "triangle_area": float(triangle_area(positions)),
-            "side_error": float(self.side_errors(positions).max()),
-            "centroid": np.mean(positions, axis=0),
+            "triangle_area": triangle_area(positions),
+            "side_error": self.side_errors(positions).max(axis=-1),
+            "centroid": np.mean(positions, axis=-2),
         }

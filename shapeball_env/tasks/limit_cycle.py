@@ -39,21 +39,25 @@ class LimitCycleTask(Task):
         self.gamma = check_number("task_params.gamma", gamma)
         self.band_tolerance_px = check_number("task_params.band_tolerance_px", band_tolerance_px, 0)
 
-    def reset(self, rng, options=None):
+    def draw(self, rng, options=None):
         start = self._option_points(self._check_options(options), "start", None)
         if start is None:
             r = rng.uniform(self.r_inner, self.r_outer, self.n_agents)
             a = rng.uniform(0, 2 * np.pi, self.n_agents)
             start = self.centre + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-        return start
+        return start, {}
 
-    def desired_velocity(self, positions):
+    def field(self, positions) -> np.ndarray:
+        """Eq. (18) at ``positions`` (..., 2) pixel: desired velocities (..., 2) pixel/s."""
         return limit_cycle_field(positions, self.centre, self.r_inner, self.r_outer, self.gamma)
+
+    def desired_velocity(self, episode, positions):
+        return self.field(positions)
 
     def max_desired_speed(self):
         # |f| grows with distance from the centre: its maximum is at a corner of the extended square.
         corners = np.array([[-2, -2], [-2, self.cols + 2], [self.rows + 2, -2], [self.rows + 2, self.cols + 2]], float)
-        return float(np.linalg.norm(self.desired_velocity(corners), axis=-1).max())
+        return float(np.linalg.norm(self.field(corners), axis=-1).max())
 
     def radius(self, positions):
         return np.linalg.norm(positions - self.centre, axis=-1)
@@ -63,9 +67,9 @@ class LimitCycleTask(Task):
         tol = self.band_tolerance_px
         return (r >= self.r_inner - tol) & (r <= self.r_outer + tol)
 
-    def reward(self, positions, velocities):
-        err = np.linalg.norm(velocities - self.desired_velocity(positions), axis=-1)
+    def reward(self, episode, positions, velocities):
+        err = np.linalg.norm(velocities - self.field(positions), axis=-1)
         return -err - (~self.in_band(positions))
 
-    def metrics(self, positions, velocities):
+    def metrics(self, episode, positions, velocities):
         return {"orbit_radius": self.radius(positions), "in_band": self.in_band(positions)}

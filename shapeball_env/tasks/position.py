@@ -56,7 +56,10 @@ class PositionTask(Task):
             2 * n_agents, self.margin, self.obstacles, max(self.obstacle_gap, 1.0), "starts and goals"
         )
 
-    def reset(self, rng, options=None):
+    def episode_shapes(self):
+        return {"goals": (self.n_agents, 2)}
+
+    def draw(self, rng, options=None):
         options = self._check_options(options)
         start = self._option_points(options, "start", self.start)
         goal = self._option_points(options, "goal", self.goal)
@@ -93,8 +96,7 @@ class PositionTask(Task):
                         f"{self.min_start_goal_distance:g} pixel from start {start[i].tolist()} in "
                         f"{MAX_DRAWS} draws; lower it"
                     )
-        self.goals = goal
-        return start
+        return start, {"goals": goal}
 
     def _far_corner(self, q: np.ndarray) -> float:
         """Distance (pixel) from q to the farthest corner of the sampling area."""
@@ -109,24 +111,26 @@ class PositionTask(Task):
                 f"pixel from {what} (the farthest is {self._far_corner(q):.3g}); give a goal or lower it"
             )
 
-    def distance(self, positions):
-        return np.linalg.norm(positions - self.goals, axis=-1)
+    @staticmethod
+    def distance(episode, positions) -> np.ndarray:
+        """(B, n) distance (pixel) of each ball to its goal."""
+        return np.linalg.norm(positions - episode["goals"], axis=-1)
 
-    def reward(self, positions, velocities):
-        return self.goal_reward(positions, self.goals)
+    def reward(self, episode, positions, velocities):
+        return self.goal_reward(positions, episode["goals"])
 
     def goal_reward(self, achieved, desired) -> np.ndarray:
         """Vectorised reward over leading dimensions (``compute_reward`` for HER relabelling)."""
         return goal_reward(achieved, desired, self.reward_type, self.success_radius)
 
-    def success(self, positions, velocities):
-        return self.distance(positions) < self.success_radius
+    def success(self, episode, positions, velocities):
+        return self.distance(episode, positions) < self.success_radius
 
-    def metrics(self, positions, velocities):
-        out = {"distance_to_goal": self.distance(positions)}
+    def metrics(self, episode, positions, velocities):
+        out = {"distance_to_goal": self.distance(episode, positions)}
         if len(self.obstacles):
-            gaps = np.linalg.norm(positions[:, None, :] - self.obstacles[None, :, :], axis=-1)
-            out["obstacle_clearance"] = gaps.min(axis=1)
+            gaps = np.linalg.norm(positions[..., None, :] - self.obstacles, axis=-1)
+            out["obstacle_clearance"] = gaps.min(axis=-1)
         return out
 
 

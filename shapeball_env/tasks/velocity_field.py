@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ..config import check_number
-from ..fields import direction, uniform_field
+from ..fields import direction
 from .base import Task
 
 
@@ -47,9 +47,11 @@ class VelocityFieldTask(Task):
         half = 0.5 * min(rows, cols)
         self.jitter_px = check_number("task_params.jitter_px", jitter_px, 0, half)
         self.upstream_px = check_number("task_params.upstream_px", upstream_px, 0, half - self.jitter_px)
-        self.v, self.unit = 4.0, np.array([1.0, 0.0])
 
-    def reset(self, rng, options=None):
+    def episode_shapes(self):
+        return {"speed": (), "direction": (2,)}
+
+    def draw(self, rng, options=None):
         options = self._check_options(options)
         v = None
         if "speed" in options:
@@ -64,25 +66,34 @@ class VelocityFieldTask(Task):
         start = self._option_points(options, "start", None)
         # every option is valid: draw the rest (in the order earlier versions drew it) and commit
         drawn = self.speed if self.speed is not None else rng.uniform(*self.speed_range)
-        self.v = float(v if v is not None else drawn)
-        self.unit = unit if unit is not None else direction(rng.uniform(0, 16))
+        v = float(v if v is not None else drawn)
+        unit = unit if unit is not None else direction(rng.uniform(0, 16))
+        unit = unit / np.linalg.norm(unit)
         if start is None:
             centre = np.array([self.rows / 2, self.cols / 2])
-            normal = np.array([-self.unit[1], self.unit[0]])
-            base = centre - self.upstream_px * self.unit
+            normal = np.array([-unit[1], unit[0]])
+            base = centre - self.upstream_px * unit
             start = np.stack(
                 [base + normal * rng.uniform(-self.jitter_px, self.jitter_px) for _ in range(self.n_agents)]
             )
-        return start
+        return start, {"speed": np.float64(v), "direction": unit}
 
-    def desired_velocity(self, positions):
-        return uniform_field(positions, self.v, self.unit)
+    def desired_velocity(self, episode, positions):
+        """Eq. (29): v e at every ball."""
+        v = np.asarray(episode["speed"])[:, None, None] * np.asarray(episode["direction"])[:, None, :]
+        return np.broadcast_to(v, np.shape(positions)).copy()
 
     def max_desired_speed(self):
         return float(self.speed if self.speed is not None else self.speed_range[1])
 
-    def reward(self, positions, velocities):
-        return -np.linalg.norm(velocities - self.desired_velocity(positions), axis=-1) / self.v
+    def reward(self, episode, positions, velocities):
+        err = np.linalg.norm(velocities - self.desired_velocity(episode, positions), axis=-1)
+        return -err / np.asarray(episode["speed"])[:, None]
 
-    def metrics(self, positions, velocities):
-        return {"field_speed": self.v, "field_direction": self.unit.copy(), "speed_along_field": velocities @ self.unit}
+    def metrics(self, episode, positions, velocities):
+        unit = np.asarray(episode["direction"])
+        return {
+            "field_speed": np.asarray(episode["speed"]).copy(),
+            "field_direction": unit.copy(),
+            "speed_along_field": (velocities * unit[:, None, :]).sum(axis=-1),
+        }

@@ -1,0 +1,210 @@
+"""The env logic, once: B worlds of one task on a ``BatchDisplay``.
+
+Every env is a view on a ``BatchCore``: the single-ball, multi-ball and PettingZoo envs (and the
+hardware envs, which are those envs on a ``HardwareDisplay``) on a batch of one, the vector envs on
+N worlds. The core draws each world's episode from that world's generator (start positions, then
+per-episode task parameters kept in arrays with a leading B, then the display seed), steps the
+display, detects balls leaving the surface, scores the task (pure functions of the arrays), builds
+the observations through the ``ObservationSpec`` and the ``info`` arrays. Balls are ordered agents
+first, then the task's static obstacles. Positions in pixels, velocities in pixel/s, heights in mm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..batch_display import BatchDisplay, BatchState
+from ..config import BALL_COLOURS
+from ..observation import ObservationSpec
+from ..render import TopViewRenderer
+from ..tasks import Task
+
+
+class BatchCore:
+    """B worlds of ``task`` on ``display``; ``ball_clearance_px`` (several balls): each step a ball is
+    closer than it to another controlled ball costs ``ball_collision_penalty`` (None: no such term)."""
+
+    def __init__(
+        self,
+        display: BatchDisplay,
+        task: Task,
+        spec: ObservationSpec,
+        off_surface_penalty: float,
+        ball_clearance_px: float | None = None,
+        ball_collision_penalty: float = 0.0,
+    ):
+        n_expected = task.n_agents + len(task.obstacles)
+        if len(display.balls) != n_expected:
+            raise ValueError(f"display has {len(display.balls)} balls, task needs {n_expected}")
+        if ball_clearance_px is not None and (ball_clearance_px < 0 or ball_collision_penalty < 0):
+            raise ValueError("ball_clearance_px and ball_collision_penalty must be >= 0")
+        self.display, self.task, self.spec = display, task, spec
+        self.cfg, self.num_worlds, self.n = display.config, display.num_worlds, task.n_agents
+        self.penalty = off_surface_penalty
+        self.clearance_px, self.collision_penalty = ball_clearance_px, ball_collision_penalty
+        b = self.num_worlds
+        self.episode = {k: np.zeros((b, *shape)) for k, shape in task.episode_shapes().items()}
+        self.lost = np.zeros((b, self.n), dtype=bool)
+        self.commands = np.zeros((b, *self.cfg.shape))  # the last validated heights (mm) each world got
+        self.started = np.zeros(b, dtype=bool)
+        self.state: BatchState | None = None
+        self.closed = False
+        self._renderer: TopViewRenderer | None = None
+
+    # -- episodes ------------------------------------------------------------------------------
+    def reset(self, worlds: Sequence[int], rngs: Sequence[np.random.Generator], options: Mapping | None) -> None:
+        """New episodes in ``worlds`` from their generators ``rngs`` (one each). Every world's draw
+        is validated before any world changes; a failed reset leaves those worlds not started."""
+        self.check_open()
+        worlds = np.asarray(worlds, dtype=np.intp)
+        if not len(worlds):
+            return
+        self.started[worlds] = False
+        draws, seeds = [], []
+        for rng in rngs:
+            draws.append(self.task.draw(rng, options))
+            seeds.append(int(rng.integers(2**31)))
+        positions = np.stack([np.concatenate([start, self.task.obstacles]) for start, _ in draws])
+        for key, values in self.episode.items():
+            values[worlds] = np.stack([params[key] for _, params in draws])
+        self.state = self.display.reset(worlds, positions, seeds)
+        self.lost[worlds] = False
+        self.commands[worlds] = 0.0
+        self.started[worlds] = True
+
+    def step(self, heights_mm: np.ndarray) -> np.ndarray:
+        """Run one control period of every world with validated (B, rows, cols) heights; returns the
+        balls lost in this step (B, n)."""
+        self.commands = np.array(heights_mm, dtype=float)
+        self.state = self.display.step(self.commands)
+        on = self._inside(self.state.positions[:, : self.n])
+        newly_lost = ~on & ~self.lost
+        self.lost |= ~on
+        return newly_lost
+
+    def _inside(self, pos: np.ndarray) -> np.ndarray:
+        x, y = pos[..., 0], pos[..., 1]
+        return (x >= 0) & (x <= self.cfg.rows) & (y >= 0) & (y <= self.cfg.cols)
+
+    def check_open(self) -> None:
+        if self.closed:
+            raise RuntimeError("the env is closed; make a new one")
+
+    def check_ready(self, worlds=slice(None)) -> None:
+        """RuntimeError unless an episode runs in every world (closed env, no successful reset yet)."""
+        self.check_open()
+        if self.state is None or not np.all(self.started[worlds]):
+            raise RuntimeError("call reset() before step() (no reset yet, or the last reset failed)")
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.state = None
+            self.display.close()
+
+    # -- state -------------------------------------------------------------------------------------
+    @property
+    def positions(self) -> np.ndarray:
+        """(B, n) controlled balls' positions (pixel)."""
+        return self.state.positions[:, : self.n]
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self.state.velocities[:, : self.n]
+
+    def desired(self) -> np.ndarray | None:
+        """The task's desired velocities (B, n, 2) pixel/s at the balls, or None."""
+        return self.task.desired_velocity(self.episode, self.positions)
+
+    def clearance(self) -> np.ndarray:
+        """(B, n) distance (pixel) from each ball to the nearest other controlled ball still on the
+        surface (inf when there is none)."""
+        pos, n = self.positions, self.n
+        if n == 1:
+            return np.full((self.num_worlds, 1), np.inf)
+        d = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1)
+        off = self.lost
+        d[np.eye(n, dtype=bool)[None] | off[:, None, :] | off[:, :, None]] = np.inf
+        return d.min(axis=2)
+
+    def observations(self) -> np.ndarray | dict[str, np.ndarray]:
+        """Every world's observation (``ObservationSpec.build``)."""
+        desired = self.desired() if self.spec.task_block == "desired" else None
+        heights = self.display.heights_mm() if self.spec.observe_heights else None
+        goals = self.episode.get("goals")
+        return self.spec.build(self.positions, self.velocities, self.task.obstacles, goals, desired, heights)
+
+    def rewards(self, newly_lost: np.ndarray, observations=None) -> np.ndarray:
+        """(B, n) reward of each ball: the task's, minus the loss penalty where a loss is a failure,
+        minus the collision penalty while too close to another ball. Goal tasks with Dict observations
+        score the float32 goals of ``observations`` (as ``compute_reward`` does for HER)."""
+        if self.spec.goal_dict and observations is not None:
+            reward = self.task.goal_reward(observations["achieved_goal"], observations["desired_goal"])[:, None]
+        else:
+            reward = self.task.reward(self.episode, self.positions, self.velocities)
+        reward = np.asarray(reward, dtype=np.float64)
+        if self.task.lost_is_failure:
+            reward = reward - self.penalty * newly_lost
+        if self.clearance_px is not None:
+            reward = reward - self.collision_penalty * (self.clearance() < self.clearance_px)
+        return reward
+
+    def terminated(self) -> np.ndarray:
+        """(B,) the episode is over: any ball lost where a loss is a failure, else every ball."""
+        return self.lost.any(axis=1) if self.task.lost_is_failure else self.lost.all(axis=1)
+
+    def info(self) -> dict[str, Any]:
+        """The info arrays of every world (leading B): ball states, heights, time, losses, the task's
+        success, goals or desired velocities (pixel/s) and metrics, the ball clearance (several balls)
+        and the display's own entries."""
+        s, pos, vel = self.state, self.positions, self.velocities
+        info: dict[str, Any] = {
+            "ball_positions": s.positions.copy(),
+            "ball_velocities": s.velocities.copy(),
+            "ball_visible": s.visible.copy(),
+            "heights": self.display.heights_mm(),
+            "time_s": np.asarray(s.timestamps, dtype=float).copy(),
+            "balls_lost": self.lost.copy(),
+        }
+        success = self.task.success(self.episode, pos, vel)
+        if success is not None:
+            info["success_per_ball"] = success
+            info["is_success"] = np.all(success & ~self.lost, axis=1)
+        if "goals" in self.episode:
+            info["goals"] = self.episode["goals"].copy()
+        desired = self.desired()
+        if desired is not None:
+            info["desired_velocity"] = desired
+        info.update(self.task.metrics(self.episode, pos, vel))
+        if self.clearance_px is not None:
+            info["ball_clearance"] = self.clearance()
+        info.update(self.display.extra_info())
+        return info
+
+    # -- images ------------------------------------------------------------------------------------
+    def render(self, world: int, scale: int) -> np.ndarray:
+        """Top view of one world (RGB uint8): surface heights, balls, goals, the limit-cycle band."""
+        c = self.cfg
+        if self._renderer is None:
+            self._renderer = TopViewRenderer(c.rows, c.cols, c.max_height_mm, scale, c.skin_interpolation)
+        colours = [BALL_COLOURS[spec.colour] for spec in self.display.balls]
+        balls = list(zip(self.state.positions[world], colours))
+        goals = list(zip(self.episode["goals"][world], colours)) if "goals" in self.episode else []
+        rings = []
+        if hasattr(self.task, "r_inner"):
+            rings = [(self.task.centre, r, (235, 235, 235)) for r in (self.task.r_inner, self.task.r_outer)]
+        return self._renderer.render(self.display.heights_mm()[world], balls, goals, rings, c.ball_radius_px)
+
+
+def world_info(info: Mapping[str, Any], world: int) -> dict[str, Any]:
+    """One world's entries of batched ``info`` (numbers as Python scalars, arrays as arrays)."""
+    out = {}
+    for key, value in info.items():
+        v = value[world]
+        if isinstance(v, np.generic) or (isinstance(v, np.ndarray) and v.ndim == 0):
+            v = v.item()
+        out[key] = v
+    return out
