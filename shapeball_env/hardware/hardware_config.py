@@ -3,9 +3,11 @@ safety, reset.
 
 ``load_hardware_config(path | dict)`` builds a ``HardwareConfig``; a missing or unreadable file,
 invalid JSON, an unknown key or a value of the wrong type raises ``ConfigError`` (a ValueError)
-naming the file and the field. ``display`` holds ``DisplayConfig`` overrides for the physical display (rows, cols,
-pitch_mm, max_height_mm, control_period_s, ball_diameter_mm); the device's HELLO reply is checked
-against them. ``colours`` maps a ball colour name (``config.BALL_COLOURS``) to HSV boxes
+naming the file and the field. ``display`` holds ``DisplayConfig`` fields of the physical display (rows,
+cols, pitch_mm, max_height_mm, control_period_s, ball_diameter_mm, skin_interpolation, skin_transition_px);
+the device's HELLO reply is checked against them. A simulator's setting there (``SimConfig``'s
+physics_hz, actuator model, ...) is refused: the device has its own dynamics and its slew limit is
+``safety``'s. ``colours`` maps a ball colour name (``config.BALL_COLOURS``) to HSV boxes
 ``[[[h, s, v], [h, s, v]], ...]`` (OpenCV scale); a colour without an entry uses
 ``tracker.default_range``. ``link`` picks the device adapter (``link_adapters``): ``{"kind": "v1"}``
 (the default, protocol v1 configured by ``serial``), ``{"kind": "ascii", "port": ..., ...}`` or a
@@ -27,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import DisplayConfig, display_config, from_dict
+from ..config import SIMULATOR_FIELDS, DisplayConfig, from_dict
 
 
 @dataclass(frozen=True)
@@ -155,12 +157,16 @@ class HardwareConfig:
         self.display_config()
 
     def display_config(self) -> DisplayConfig:
-        """The physical display's DisplayConfig (its physics fields are unused on hardware; the
-        physics rate follows the control period so that any period validates)."""
-        overrides = dict(self.display)
-        if "control_period_s" in overrides and "physics_hz" not in overrides:
-            overrides["physics_hz"] = 80.0 / float(overrides["control_period_s"])
-        return display_config("default", **overrides)
+        """The physical display's DisplayConfig from ``display`` (ValueError naming a simulator setting there)."""
+        sim_only = sorted(SIMULATOR_FIELDS.intersection(self.display))
+        if sim_only:
+            what, it = ("is a simulator setting", "it") if len(sim_only) == 1 else ("are simulator settings", "them")
+            raise ValueError(
+                f"{', '.join('display.' + n for n in sim_only)} {what} (SimConfig), not the physical display's: "
+                f"remove {it} from the hardware config (the device has its own dynamics; its slew limit is "
+                "safety.max_slew_mm)"
+            )
+        return from_dict(DisplayConfig, self.display)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -8,14 +8,14 @@ import time
 import numpy as np
 import pytest
 
-from shapeball_env.config import display_config
+from shapeball_env.config import DisplayConfig
 from shapeball_env.hardware.actuator_session import ActuatorSession, DeviceFault
 from shapeball_env.hardware.ascii_link import AsciiActuatorLink, format_line, parse_line
 from shapeball_env.hardware.hardware_config import ConfigError, SafetyConfig, load_hardware_config
 from shapeball_env.hardware.link_adapters import make_link
 from shapeball_env.hardware.link_errors import LinkTimeout
 
-DISPLAY = display_config("default")
+DISPLAY = DisplayConfig()  # a hardware display: no simulator fields
 SAFETY = SafetyConfig(max_slew_mm=6.0)
 
 
