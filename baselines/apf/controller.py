@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapeball_env import units
+from shapeball_env.config import DisplayConfig
 
 from . import ppf
 from .params import TABLE_I, APFParams
@@ -29,7 +30,8 @@ class Geometry:
     max_height_mm: float = 20.0
 
     @classmethod
-    def of(cls, display_config) -> Geometry:
+    def of(cls, display_config: DisplayConfig) -> Geometry:
+        """The geometry of any backend's display (only the shared ``DisplayConfig`` fields)."""
         c = display_config
         return cls(c.rows, c.cols, c.pitch_mm, c.max_height_mm)
 
