@@ -94,12 +94,12 @@ class DisplayList(BatchDisplay):
         return self.state()
 
     def state(self) -> BatchState:
-        if any(s is None for s in self._states):
-            raise RuntimeError("reset every world before reading the state")
-        s = self._states
-        positions = np.stack([x.positions for x in s])
+        """Every world's latest state; a world not reset yet reads as balls at 0 not visible."""
+        n = len(self.balls)
+        blank = BallState(np.zeros((n, 2)), np.zeros((n, 2)), 0.0, np.zeros(n, dtype=bool))
+        s = [blank if x is None else x for x in self._states]
         return BatchState(
-            positions=positions,
+            positions=np.stack([x.positions for x in s]),
             velocities=np.stack([x.velocities for x in s]),
             timestamps=np.array([x.timestamp for x in s], dtype=float),
             visible=np.stack([x.visible for x in s]),

@@ -17,7 +17,9 @@ its last observation and info in ``info["final_obs"]`` / ``info["final_info"]`` 
 ``"_final_obs"``, ``"_final_info"``). ``options={"reset_mask": mask}`` resets only some worlds.
 Truncation after ``max_episode_steps`` (the registered limit under ``make_vec``).
 
-Both are views on a ``BatchCore`` of N worlds on an ``AnalyticBatch``: the same task functions,
+``backend``: ``"analytic"`` (default; an ``AnalyticBatch``, N worlds as arrays) or ``"pybullet"``
+(N PyBullet worlds stepped in turn through a ``DisplayList``: the reference physics for evaluation,
+at the single env's speed per world). Both are views on a ``BatchCore``: the same task functions,
 observation spec (``observation_spec``, per world) and info as the single envs, which are views on a
 core of one world. ``info``: the env's keys as arrays with a leading N (``ball_positions`` (N, n, 2), ``heights``
 (N, rows, cols), ``time_s`` (N,), ``balls_lost`` (N, n), ``action_clipped``, ``is_success``, task
@@ -26,6 +28,7 @@ numbers, ...), each with its ``"_key"`` mask (all True).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -35,10 +38,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..analytic import AnalyticBatch
+from ..batch_display import DisplayList
 from ..observation import ObservationSpec
 from ..tasks import make_task
 from .batch_core import BatchCore
-from .env_config import EnvConfig, env_config
+from .env_config import BACKENDS, EnvConfig, env_config
 from .episode import ball_specs
 from .multi_ball import default_n_balls
 
@@ -55,7 +59,7 @@ def autoreset(mode: str | AutoresetMode) -> AutoresetMode:
 
 
 class BatchVectorEnv(VectorEnv):
-    """Seeding, resets, validation and autoreset over a ``BatchCore`` of N analytic worlds.
+    """Seeding, resets, validation and autoreset over a ``BatchCore`` of N worlds.
 
     ``n_balls`` controlled balls of ``task``; ``multi``: the multi-ball env's layout and rewards (the
     global vector, the mean of the balls' rewards with collision penalties) rather than the
@@ -76,7 +80,10 @@ class BatchVectorEnv(VectorEnv):
         render_mode: str | None,
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
+        backend: str = "analytic",
     ):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if render_mode is not None:
             raise ValueError(f"{type(self).__name__} does not render; use the single env for images")
         if int(num_envs) < 1:
@@ -96,7 +103,11 @@ class BatchVectorEnv(VectorEnv):
         )
         analytic = self.config.analytic if analytic is None else analytic
         specs = ball_specs(n_balls, len(self.task.obstacles))
-        batch = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
+        if backend == "analytic":
+            batch = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
+        else:
+            pybullet = env_config({**dataclasses.asdict(self.config), "backend": "pybullet"})
+            batch = DisplayList([pybullet.make_display(specs) for _ in range(n)])
         clearance = (ball_clearance_px, ball_collision_penalty) if multi else (None, 0.0)
         self.core = BatchCore(batch, self.task, self.observation_spec, self.config.off_surface_penalty, *clearance)
         self.batch = batch
@@ -226,8 +237,11 @@ class ShapeBallVectorEnv(BatchVectorEnv):
         analytic: dict | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
+        backend: str = "analytic",
     ):
-        super().__init__(num_envs, task, 1, False, config, max_episode_steps, analytic, autoreset_mode, render_mode)
+        super().__init__(
+            num_envs, task, 1, False, config, max_episode_steps, analytic, autoreset_mode, render_mode, backend=backend
+        )
 
 
 class MultiBallVectorEnv(BatchVectorEnv):
@@ -245,6 +259,7 @@ class MultiBallVectorEnv(BatchVectorEnv):
         render_mode: str | None = None,
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
+        backend: str = "analytic",
     ):
         m = default_n_balls(task, None) if n_balls is None else int(n_balls)
         if m < 1:
@@ -261,4 +276,5 @@ class MultiBallVectorEnv(BatchVectorEnv):
             render_mode,
             ball_clearance_px,
             ball_collision_penalty,
+            backend,
         )
