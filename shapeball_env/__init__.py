@@ -7,8 +7,10 @@ heights in mm, time in s.
 
 from gymnasium.envs.registration import register, registry
 
-from .config import DisplayConfig, Dissipation, SensingConfig, display_config
+from .batch_display import BatchDisplay, BatchState, DisplayList
+from .config import DisplayConfig, Dissipation, SensingConfig, SimConfig, display_config
 from .display import BallSpec, BallState, Display
+from .observation import ObservationSpec
 
 __version__ = "0.1.0"
 
@@ -74,9 +76,14 @@ __all__ = [
     "HARDWARE_ENV_IDS",
     "BallSpec",
     "BallState",
+    "BatchDisplay",
+    "BatchState",
     "Display",
     "DisplayConfig",
+    "DisplayList",
     "Dissipation",
+    "ObservationSpec",
     "SensingConfig",
+    "SimConfig",
     "display_config",
 ]

@@ -1,7 +1,7 @@
 """One config for every shapeball env (simulated or hardware), passed as ``gym.make(id, config={...})``.
 
 Fields (units in names): ``preset`` a fidelity preset of ``config.PRESETS``; ``display`` overrides of
-``DisplayConfig`` fields; ``sensing`` fields of ``SensingConfig``; ``task_params`` keyword parameters
+``SimConfig`` fields; ``sensing`` fields of ``SensingConfig``; ``task_params`` keyword parameters
 of the task class; ``observe_heights`` appends the 10x10 actual heights (mm) to observations;
 ``off_surface_penalty`` (1000) is subtracted from the reward of a step in which a ball is lost where
 the task counts that as failure (large enough that dropping the ball early never beats staying on:
@@ -22,8 +22,8 @@ from typing import Any
 
 from ..analytic import AnalyticConfig, AnalyticDisplay
 from ..config import (
-    DisplayConfig,
     SensingConfig,
+    SimConfig,
     check_fields,
     check_number,
     display_config,
@@ -62,7 +62,7 @@ class EnvConfig:
         self.sensing_config()
         self.analytic_config()
 
-    def display_config(self) -> DisplayConfig:
+    def display_config(self) -> SimConfig:
         return display_config(self.preset, **{**physics_preset(self.physics)["display"], **self.display})
 
     def sensing_config(self) -> SensingConfig:
