@@ -179,7 +179,7 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
         opts = position_start_options(seed, k)
         obs = _reset_groups(env, [(np.arange(k) == w, opts[w]) for w in range(k)], seed)
         t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(GOAL_S / dt)))
-        obstacles = env.unwrapped.tasks[0].obstacles
+        obstacles = env.unwrapped.task.obstacles
         env.close()
         paths = [pos[:, w, 0] for w in range(k)]
         reached = [np.isfinite(M.time_to_goal(t, p, np.array(GOAL))) and not lost[-1, w] for w, p in enumerate(paths)]
@@ -194,7 +194,7 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     k = tr["limit_cycle"]
     env = ShapeBallVectorEnv(k, "limit_cycle", cfg)
     obs = _reset_groups(env, [(np.ones(k, bool), {})], seed)
-    task = env.unwrapped.tasks[0]
+    task = env.unwrapped.task
     centre, r_in, r_out = task.centre, task.r_inner, task.r_outer
     t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(orbit_s / dt)))
     env.close()
@@ -208,7 +208,7 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     k = tr["formation"]
     env = MultiBallVectorEnv(k, "formation", 3, cfg)
     obs = _reset_groups(env, [(np.ones(k, bool), {})], seed)
-    side = env.unwrapped.tasks[0].target_side_px
+    side = env.unwrapped.task.target_side_px
     t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(GOAL_S / dt)), balls=3)
     env.close()
     times = [M.time_to_formation(t, pos[:, w], side) if not lost[-1, w] else math.nan for w in range(k)]
