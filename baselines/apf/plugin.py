@@ -11,6 +11,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from shapeball_env.envs.multi_ball import MultiBallCore
+from shapeball_env.envs.vector import MultiBallVectorEnv
+
 from . import kpf
 from .batched import BatchedAPFPolicy, BatchedCentralAPFPolicy
 from .controller import APFController, Geometry
@@ -23,21 +26,18 @@ if TYPE_CHECKING:
     from shapeball_env.hardware.reset_strategies import ResetDriver
 
 
-def _multi_ball(env) -> bool:
-    return hasattr(env.unwrapped, "core")  # multi-ball envs (single and batched) keep a MultiBallCore
-
-
 def policy(env, preset: str | None = None, **kwargs):
-    """``APFPolicy.from_env`` (Table I unless ``preset``), or on a multi-ball env
-    ``CentralAPFPolicy.from_env`` (Table II by default on formation); ``kwargs`` go to ``from_env``."""
-    if _multi_ball(env):
+    """``APFPolicy.from_env`` (Table I unless ``preset``), or on a multi-ball env (Gymnasium or
+    PettingZoo: a ``MultiBallCore`` under it) ``CentralAPFPolicy.from_env`` (Table II by default on
+    formation); ``kwargs`` go to ``from_env``."""
+    if isinstance(getattr(env.unwrapped, "core", None), MultiBallCore):
         return CentralAPFPolicy.from_env(env, params=preset, **kwargs)
     return APFPolicy.from_env(env, params=preset or "table1", **kwargs)
 
 
 def batched_policy(vector_env):
     """``BatchedAPFPolicy`` (Table I) or on a multi-ball vector env ``BatchedCentralAPFPolicy``."""
-    cls = BatchedCentralAPFPolicy if _multi_ball(vector_env) else BatchedAPFPolicy
+    cls = BatchedCentralAPFPolicy if isinstance(vector_env.unwrapped, MultiBallVectorEnv) else BatchedAPFPolicy
     return cls.from_vector_env(vector_env)
 
 
