@@ -25,6 +25,8 @@ registry              group                           factory
 ``RUN_LOADERS``       ``shapeball.run_loaders``       ``loader(path, env, allow_list=None)`` -> policy
                                                       for a training run (a folder with
                                                       ``RUN_CONFIG_FILE``, or a model zip in one)
+``COMMANDS``          ``shapeball.commands``          ``add_parser(subparsers)``: a ``shapeball``
+                                                      subcommand (``cli``)
 ====================  ==============================  ===================================================
 """
 
@@ -81,6 +83,7 @@ POLICIES = Registry("shapeball.policies", "policy")
 BATCHED_POLICIES = Registry("shapeball.batched_policies", "batched policy")
 RESET_DRIVERS = Registry("shapeball.reset_drivers", "reset driver")
 RUN_LOADERS = Registry("shapeball.run_loaders", "run loader")
+COMMANDS = Registry("shapeball.commands", "command")
 
 register_policy = POLICIES.register
 policy_factory = POLICIES.factory

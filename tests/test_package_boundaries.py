@@ -106,3 +106,32 @@ def test_the_hardware_reset_drives_with_the_driver_it_is_given(monkeypatch):
             HardwareDisplay(cfg, [BallSpec("orange")])  # fails before it opens the link
     finally:
         emu.close()
+
+
+def test_the_hardware_envs_pass_the_reset_driver_they_are_given():
+    from shapeball_env.hardware.emulator.device import DeviceEmulator, EmulatorConfig, host_config
+    from shapeball_env.hardware.envs import make_hardware_env
+
+    emu = DeviceEmulator(EmulatorConfig(start_px=[[6.0, 6.0]], lockstep=True))
+    try:
+
+        def driver(positions, velocities, targets, moving):
+            return np.zeros((10, 10))
+
+        env = make_hardware_env(hardware=host_config(emu), task="position", reset_driver=driver)
+        try:
+            assert env.display.reset_driver is driver
+        finally:
+            env.close()
+    finally:
+        emu.close()
+
+
+def test_the_cli_finds_train_through_an_entry_point_not_an_import():
+    from shapeball_env.cli import SUBCOMMANDS, build_parser
+    from shapeball_env.plugins import COMMANDS
+
+    assert all(module.startswith("shapeball_env.") for module in SUBCOMMANDS.values())
+    assert "train" in COMMANDS.names()
+    args = build_parser().parse_args(["train", "--task", "ShapeBall-v0"])
+    assert callable(args.func)

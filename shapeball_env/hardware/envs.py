@@ -20,6 +20,7 @@ from ..envs.episode import ball_specs
 from ..tasks import make_task
 from .hardware_config import load_hardware_config
 from .hardware_display import HardwareDisplay
+from .reset_strategies import ResetDriver
 
 
 class ParallelHardwareInfo(BaseParallelWrapper):
@@ -40,10 +41,10 @@ class ParallelHardwareInfo(BaseParallelWrapper):
         return self.env.state()
 
 
-def _display(hw, task: str, n_balls: int, cfg) -> HardwareDisplay:
+def _display(hw, task: str, n_balls: int, cfg, reset_driver: ResetDriver | None) -> HardwareDisplay:
     dcfg = hw.display_config()
     probe = make_task(task, dcfg.rows, dcfg.cols, n_balls, **cfg.task_params)
-    return HardwareDisplay(hw, ball_specs(n_balls, len(probe.obstacles)))
+    return HardwareDisplay(hw, ball_specs(n_balls, len(probe.obstacles)), reset_driver=reset_driver)
 
 
 def make_hardware_env(
@@ -52,16 +53,19 @@ def make_hardware_env(
     config: Any = None,
     render_mode: str | None = None,
     n_balls: int | None = None,
+    reset_driver: ResetDriver | None = None,
     **multi_kwargs,
 ):
     """A hardware Gymnasium env. ``hardware``: config file path, dict or HardwareConfig;
-    ``n_balls``: None for the single-ball env, else the multi-ball env with that many balls."""
+    ``n_balls``: None for the single-ball env, else the multi-ball env with that many balls;
+    ``reset_driver``: what drives the balls to their starts in ``reset.mode: apf`` (None: the
+    ``"apf"`` reset driver of ``plugins.RESET_DRIVERS``)."""
     from ..envs.single_ball import ShapeBallEnv, ShapeBallGoalEnv
 
     if hardware is None:
         raise ValueError("a hardware env needs hardware=<config file> (see shapeball_env.hardware.hardware_config)")
     hw, cfg = load_hardware_config(hardware), env_config(config)
-    display = _display(hw, task, n_balls or 1, cfg)
+    display = _display(hw, task, n_balls or 1, cfg, reset_driver)
     try:
         if n_balls is None:
             probe = make_task(task, display.config.rows, display.config.cols, 1, **cfg.task_params)
@@ -75,14 +79,22 @@ def make_hardware_env(
         raise
 
 
-def hardware_parallel_env(hardware: Any = None, task: str = "position", n_balls: int = 2, config: Any = None, **kwargs):
-    """The PettingZoo ParallelEnv (``envs.parallel.ShapeBallParallelEnv``) on the hardware."""
+def hardware_parallel_env(
+    hardware: Any = None,
+    task: str = "position",
+    n_balls: int = 2,
+    config: Any = None,
+    reset_driver: ResetDriver | None = None,
+    **kwargs,
+):
+    """The PettingZoo ParallelEnv (``envs.parallel.ShapeBallParallelEnv``) on the hardware
+    (``reset_driver`` as in ``make_hardware_env``)."""
     from ..envs.parallel import ShapeBallParallelEnv
 
     if hardware is None:
         raise ValueError("a hardware env needs hardware=<config file>")
     hw, cfg = load_hardware_config(hardware), env_config(config)
-    display = _display(hw, task, n_balls, cfg)
+    display = _display(hw, task, n_balls, cfg, reset_driver)
     try:
         return ParallelHardwareInfo(ShapeBallParallelEnv(task, n_balls, cfg, display=display, **kwargs))
     except BaseException:
