@@ -11,6 +11,7 @@ from baselines.apf.multi_policy import APFAgents, CentralAPFPolicy
 from shapeball_env.config import display_config
 from shapeball_env.envs.multi_ball import MultiBallEnv
 from shapeball_env.envs.parallel import parallel_env
+from shapeball_env.observation import ObservationSpec
 from shapeball_env.tasks.formation import FORMATION_SIDE_PX, PAPER_SIDE_PX, equilateral_side, side_lengths
 
 FAST = {"preset": "fast"}
@@ -45,6 +46,26 @@ def test_per_agent_decisions_composed_by_max_equal_the_centralised_surface(task,
         assert central(gobs).max() > 0.5  # the APF is doing something
         obs, *_ = penv.step(actions)
         gobs, *_ = genv.step(central(gobs))
+
+
+@pytest.mark.parametrize("task,n", [("formation", 3), ("obstacle", 2), ("position", 3), ("limit_cycle", 2)])
+def test_agent_observation_gives_the_central_apf_surface_of_that_ball(task, n):
+    """``APFAgents`` on agent i's vector (``spec.split_agent``) is ball i's own surface (Eqs. 6-11, 9)
+    of the central APF on the global vector (``spec.split``); all agents in one ``__call__``."""
+    penv = parallel_env(task=task, n_balls=n, config=FAST)
+    agents, central = APFAgents.from_env(penv), CentralAPFPolicy.from_env(MultiBallEnv(task, n_balls=n, config=FAST))
+    spec = ObservationSpec.of(penv)
+    obs, _ = penv.reset(seed=2)
+    for _ in range(10):
+        parts = spec.split(penv.state())
+        desired = central.desired(parts)[0]
+        for i, agent in enumerate(penv.possible_agents):
+            ball = central.controller.surface(parts.positions[0, i], parts.velocities[0, i], desired[i])
+            np.testing.assert_allclose(agents.surface(obs[agent]), ball, rtol=0, atol=1e-9)
+        actions = agents(obs)
+        for agent in obs:
+            np.testing.assert_allclose(actions[agent], agents.act(obs[agent]), rtol=0, atol=1e-6)
+        obs, *_ = penv.step(actions)
 
 
 def test_each_agent_shapes_only_its_own_ball():

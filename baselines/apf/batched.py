@@ -1,29 +1,75 @@
-"""The APF for B worlds x n balls in one call: ``APFController.surface`` batched over worlds.
+"""The APF for B worlds x n balls in one call, reading observations only through ``ObservationSpec``.
 
-Per ball (pixel, pixel/s, mm): Eq. (6) x_req = x_des - x_ball; Eq. (7) h_req = k_h |x_req|^2 capped
-at h_req_max_mm; Eq. (10) h_rep = 1.5 h_req; Eq. (11) x_rep = x_ball - offset x_req / |x_req| +
-alpha x_ball_dot; Eq. (9) the Gaussian h_rep exp(-|x - x_rep|^2 / (2 sigma^2)) at the actuator
-centres; Eq. (23) the world's surface is the maximum over its balls, clipped to max_height_mm.
-A ball off the surface or with nothing to correct (h_req = 0) contributes nothing. Same operations
-in the same order as ``APFController.surface``, so each world equals it to rounding.
+PPF layer, ``BatchedAPF``: ``APFController.surface`` batched over worlds. Per ball (pixel, pixel/s,
+mm): Eq. (6) x_req = x_des - x_ball; Eq. (7) h_req = k_h |x_req|^2 capped at h_req_max_mm; Eq. (10)
+h_rep = 1.5 h_req; Eq. (11) x_rep = x_ball - offset x_req / |x_req| + alpha x_ball_dot; Eq. (9) the
+Gaussian h_rep exp(-|x - x_rep|^2 / (2 sigma^2)) at the actuator centres; Eq. (23) the world's surface
+is the maximum over its balls, clipped to max_height_mm. A ball off the surface or with nothing to
+correct (h_req = 0) contributes nothing. Same operations in the same order as
+``APFController.surface``, so each world equals it to rounding.
 
-``BatchedAPFPolicy`` reads the single-ball observations of ``ShapeBallVectorEnv`` (batched):
-goal tasks attract to ``desired_goal`` (Eq. 5) plus repulsion from the obstacles (Eqs. 19-21);
-field tasks take the desired velocity carried in the observation. ``BatchedCentralAPFPolicy`` is
-``multi_policy.CentralAPFPolicy`` on the global observations of ``MultiBallVectorEnv``: each ball
-attracted to its goal (Eq. 19), to the centroid of the balls on the surface (formation, Eqs. 24-25)
-or driven by the observed field, plus repulsion from the other balls on the surface and the
+KPF layer, ``kpf_desired``: each ball attracted to its goal (Eq. 19), driven by the task's field in
+the observation (Eq. 18 or 29), or attracted to the centroid of itself and the other balls on the
+surface (formation, Eqs. 24-25); plus repulsion from the other balls on the surface and the
 obstacles (Eqs. 20-21).
+
+``BatchedAPFPolicy`` (one ball: ``ShapeBallEnv``, ``ShapeBallGoalEnv``, ``ShapeBallVectorEnv``) and
+``BatchedCentralAPFPolicy`` (every ball from the global vector: ``MultiBallEnv``,
+``MultiBallVectorEnv``) give heights in mm: ``APFController.surface`` for one observation, one
+``BatchedAPF`` call for a batch. ``policy.APFPolicy`` and ``multi_policy.CentralAPFPolicy`` add SB3's
+action space to them, ``multi_policy.APFAgents`` reads PettingZoo agent vectors.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import ppf
+from shapeball_env.config import DisplayConfig
+from shapeball_env.observation import ObservationParts, ObservationSpec
+
+from . import kpf, ppf
 from .controller import APFController, Geometry
-from .multi_policy import MultiBallLayout
-from .params import TABLE_I, TABLE_II, APFParams
+from .params import PRESETS, TABLE_I, TABLE_II, APFParams
+
+KPF_MODES = ("goal", "field", "formation")
+
+
+def display_config(env) -> DisplayConfig:
+    """The display config of a shapeball env (wrapped or not): its display's (single-ball,
+    multi-ball, PettingZoo, hardware envs) or a vector env's (``dcfg``, one world)."""
+    base = getattr(env, "unwrapped", env)
+    display = getattr(base, "display", None)
+    config = display.config if display is not None else getattr(base, "dcfg", None)
+    if not isinstance(config, DisplayConfig):
+        raise ValueError(f"{type(env).__name__} is not a shapeball env (it has no display config)")
+    return config
+
+
+def is_formation(env) -> bool:
+    """Whether a shapeball env runs the formation task (its observation carries no goal or field)."""
+    return getattr(env, "unwrapped", env).task.name == "formation"
+
+
+def is_batch(spec: ObservationSpec, observation) -> bool:
+    """Whether ``observation`` is a batch (leading B) rather than one observation."""
+    return np.ndim(observation["observation"] if spec.goal_dict else observation) == 2
+
+
+def kpf_mode(spec: ObservationSpec, formation: bool) -> str:
+    """The ``kpf_desired`` mode of a multi-ball env's observations: "formation", else what the
+    task block carries ("goal" for goals, "field" for desired velocities)."""
+    if formation:
+        return "formation"
+    if spec.task_block is None:
+        raise ValueError("this task gives the APF neither a goal, a field nor a formation")
+    return {"goals": "goal", "desired": "field"}[spec.task_block]
+
+
+def resolve_params(params: APFParams | str | None, formation: bool) -> APFParams:
+    """A preset name or APFParams; None: Table II for formation, Table I otherwise."""
+    if params is None:
+        return TABLE_II if formation else TABLE_I
+    return PRESETS[params] if isinstance(params, str) else params
 
 
 class BatchedAPF:
@@ -32,7 +78,7 @@ class BatchedAPF:
     def __init__(self, geometry: Geometry | None = None, params: APFParams = TABLE_I):
         geometry = geometry or Geometry()
         self.geometry, self.params = geometry, params
-        c = APFController(geometry, params)  # the constants, computed once in one place
+        self.controller = c = APFController(geometry, params)  # the constants, computed once in one place
         self._k_h, self._k_g = c._k_h, c._k_g
         self._ex, self._mx, self._ey, self._my = c._ex, c._mx, c._ey, c._my
         self._offset, self._reach = c._offset, c._reach
@@ -71,105 +117,155 @@ class BatchedAPF:
         out = bumps[:, 0] if bumps.shape[1] == 1 else bumps.max(axis=1)  # Eq. (23)
         return np.minimum(out, g.max_height_mm, out=out)
 
+    def heights(self, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray, batch: bool) -> np.ndarray:
+        """(B, rows, cols) mm in one ``surface`` call for a batch; for one world (B = 1, ``batch``
+        False) ``APFController.surface``'s (rows, cols)."""
+        if batch:
+            return self.surface(positions, velocities, desired)
+        return self.controller.surface(positions[0], velocities[0], desired[0])
 
-class BatchedAPFPolicy:
-    """The APF on batched single-ball observations (a ``ShapeBallVectorEnv``'s), heights in mm."""
+
+def _repulsion(d: np.ndarray, weight: np.ndarray | None, p: APFParams) -> np.ndarray:
+    """Eqs. (20)-(21): sum over m of d R / sigma_v^2, R = r_v exp(-|d|^2 / (2 sigma_v^2)), for the
+    differences d = x_ball - x_other (B, n, m, 2) pixel, each pair weighted by ``weight`` (B, n, m) or 1."""
+    r = p.r_v * np.exp(-(d * d).sum(-1) / (2.0 * p.sigma_v2))
+    if weight is not None:
+        r = r * weight
+    return (r[..., None] * d).sum(axis=2) / p.sigma_v2
+
+
+def kpf_desired(
+    params: APFParams,
+    mode: str,
+    positions: np.ndarray,
+    block: np.ndarray | None = None,
+    others: np.ndarray | None = None,
+    weight: np.ndarray | None = None,
+    obstacles: np.ndarray | None = None,
+) -> np.ndarray:
+    """Desired velocities (B, n, 2) pixel/s of the balls at ``positions`` (B, n, 2) pixel.
+
+    ``mode`` "goal": Eq. (19) -2 a_v (x - x_goal), ``block`` the goals (B, n, 2) pixel; "field":
+    ``block``, the task's desired velocities (B, n, 2) pixel/s (Eq. 18 or 29); "formation": Eqs.
+    (24)-(25) -2 c_v (x - x_c), x_c the mean of the ball and its ``others`` of weight 1. Plus Eqs.
+    (20)-(21): repulsion from ``others`` (B, n, m, 2) pixel (or broadcastable), pair weights
+    ``weight`` (B, n, m) (1 repels and counts in the centroid, 0 not), and from ``obstacles`` (B, k, 2)."""
+    p, pos = params, np.asarray(positions, float)
+    if mode == "formation":
+        w = np.asarray(weight, float)
+        centre = (pos + (w[..., None] * others).sum(axis=2)) / (1.0 + w.sum(axis=2))[..., None]  # Eq. (24)
+        desired = -2.0 * p.c_v * (pos - centre)  # Eq. (25)
+    elif mode == "goal":
+        desired = kpf.attractor(pos, block, p.a_v)  # Eq. (19)
+    elif mode == "field":
+        desired = np.asarray(block, float)
+    else:
+        raise ValueError(f"mode must be one of {KPF_MODES}, got {mode!r}")
+    if others is not None and others.shape[-2]:
+        desired = desired + _repulsion(pos[:, :, None, :] - others, weight, p)
+    if obstacles is not None and obstacles.shape[1]:
+        desired = desired + _repulsion(pos[:, :, None, :] - obstacles[:, None], None, p)
+    return desired
+
+
+class SpecAPF:
+    """What the observation-reading APFs share: the spec, the display geometry, the params, both PPF paths."""
+
+    def __init__(self, spec: ObservationSpec, geometry: Geometry, params: APFParams):
+        g = geometry
+        if (spec.rows, spec.cols, spec.max_height_mm) != (g.rows, g.cols, g.max_height_mm):
+            raise ValueError(
+                f"the observation spec ({spec.rows} x {spec.cols}, {spec.max_height_mm} mm) and the geometry "
+                f"({g.rows} x {g.cols}, {g.max_height_mm} mm) describe different displays"
+            )
+        self.spec, self.geometry, self.params = spec, geometry, params
+        self.apf = BatchedAPF(geometry, params)  # batches; one observation: its APFController
+        self.controller = self.apf.controller
+
+    def _on_surface(self, pos: np.ndarray) -> np.ndarray:
+        g = self.geometry
+        return (pos[..., 0] >= 0) & (pos[..., 0] <= g.rows) & (pos[..., 1] >= 0) & (pos[..., 1] <= g.cols)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """Heights in mm (float32; (B, rows, cols) for a batch) and ``state`` unchanged (SB3's interface)."""
+        return self.surface(observation).astype(np.float32), state
+
+
+class BatchedAPFPolicy(SpecAPF):
+    """The APF on one ball's observations (``spec.n_balls`` = 1), heights in mm.
+
+    Goal tasks: attractor to the goal (Eq. 19) plus repulsion from the observed obstacles (Eqs.
+    20-21); field tasks: the observed desired velocity; ``field`` (a ``kpf.Field``) overrides either
+    (keeping a goal task's obstacle repulsion)."""
 
     def __init__(
         self,
+        spec: ObservationSpec,
         geometry: Geometry,
-        params: APFParams = TABLE_I,
-        n_obstacles: int = 0,
-        goal_conditioned: bool = True,
-        has_desired_velocity: bool = False,
+        params: APFParams | str = TABLE_I,
+        field: kpf.Field | None = None,
     ):
-        if not goal_conditioned and not has_desired_velocity:
-            raise ValueError("a field task's observation must carry the desired velocity")
-        self.apf, self.params = BatchedAPF(geometry, params), params
-        self.k, self.goal_conditioned = n_obstacles, goal_conditioned
+        super().__init__(spec, geometry, resolve_params(params, False))
+        if spec.n_balls != 1:
+            raise ValueError(f"the single-ball APF drives one ball, not {spec.n_balls}: use CentralAPFPolicy")
+        self.goal_task = spec.goal_dict or spec.task_block == "goals"
+        if field is None and not self.goal_task and spec.task_block != "desired":
+            raise ValueError("a field task's observation must carry the desired velocity, or pass field=")
+        self.field = field
 
     @classmethod
-    def from_vector_env(cls, env, params: APFParams = TABLE_I) -> BatchedAPFPolicy:
-        task = env.unwrapped.tasks[0]
-        return cls(
-            Geometry.of(env.unwrapped.dcfg),
-            params,
-            len(task.obstacles),
-            task.goal_conditioned,
-            task.max_desired_speed() > 0,
-        )
+    def from_vector_env(cls, env, params: APFParams | str = TABLE_I) -> BatchedAPFPolicy:
+        """Build for a shapeball env (a vector env's worlds, or a single env), Table I by default."""
+        return cls(ObservationSpec.of(env), Geometry.of(display_config(env)), params)
 
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """(B, rows, cols) float32 heights in mm, and ``state`` unchanged (SB3's interface)."""
-        vec = np.asarray(observation["observation"] if self.goal_conditioned else observation, dtype=float)
-        pos, vel, k, p = vec[:, 0:2], vec[:, 2:4], self.k, self.params
-        obstacles = vec[:, 4 : 4 + 2 * k].reshape(len(vec), k, 2)
-        if self.goal_conditioned:
-            desired = -2.0 * p.a_v * (pos - np.asarray(observation["desired_goal"], dtype=float))  # Eq. (5)
-            if k:
-                d = pos[:, None, :] - obstacles  # Eqs. (20)-(21)
-                d2 = (d * d).sum(-1)
-                r = np.where(d2 == 0.0, 0.0, p.r_v * np.exp(-d2 / (2.0 * p.sigma_v2)))
-                desired = desired + (r[..., None] * d).sum(1) / p.sigma_v2
+    def desired(self, parts: ObservationParts) -> np.ndarray:
+        """(B, 1, 2) desired velocities (pixel/s) of the KPF layer."""
+        pos = parts.positions
+        if self.field is not None:
+            mode, block = "field", np.asarray(self.field(pos.reshape(-1, 2)), float).reshape(pos.shape)
+        elif self.goal_task:
+            mode, block = "goal", parts.goals
         else:
-            desired = vec[:, 4 + 2 * k : 6 + 2 * k]
-        heights = self.apf.surface(pos[:, None], vel[:, None], desired[:, None])
-        return heights.astype(np.float32), state
+            mode, block = "field", parts.desired
+        obstacles = parts.obstacles if self.goal_task else None
+        return kpf_desired(self.params, mode, pos, block, obstacles=obstacles)
+
+    def surface(self, observation, velocities: np.ndarray | None = None) -> np.ndarray:
+        """Heights in mm: (rows, cols) for one observation, (B, rows, cols) for a batch (one
+        ``BatchedAPF`` call); ``velocities`` (B, 1, 2) pixel/s replace the observed ones."""
+        parts = self.spec.split(observation)
+        vel = parts.velocities if velocities is None else velocities
+        return self.apf.heights(parts.positions, vel, self.desired(parts), is_batch(self.spec, observation))
 
 
-def _repulsion(
-    pos: np.ndarray, others: np.ndarray, weight: np.ndarray | None, r_v: float, sigma_v2: float
-) -> np.ndarray:
-    """Eqs. (20)-(21) for (B, n, 2) balls from (B, m, 2) others, each pair weighted by ``weight`` (B, n, m) or 1."""
-    d = pos[:, :, None, :] - others[:, None, :, :]
-    r = r_v * np.exp(-(d * d).sum(-1) / (2.0 * sigma_v2))
-    if weight is not None:
-        r = r * weight
-    return (r[..., None] * d).sum(axis=2) / sigma_v2
+class BatchedCentralAPFPolicy(SpecAPF):
+    """Every ball from the global vector of a multi-ball env, heights in mm; ``formation``: the
+    formation task's KPF (Eqs. 24-25) rather than the goals or the field in the observation.
+    Params: Table II for formation, Table I otherwise, unless given."""
 
-
-class BatchedCentralAPFPolicy:
-    """``CentralAPFPolicy`` for B worlds at once: heights (B, rows, cols) in mm from global observations."""
-
-    def __init__(self, layout: MultiBallLayout, geometry: Geometry, params: APFParams | None = None):
-        self.layout, self.geometry = layout, geometry
-        self.params = params or (TABLE_II if layout.formation else TABLE_I)
-        self.apf = BatchedAPF(geometry, self.params)
+    def __init__(
+        self, spec: ObservationSpec, geometry: Geometry, params: APFParams | str | None = None, formation: bool = False
+    ):
+        super().__init__(spec, geometry, resolve_params(params, formation))
+        if spec.goal_dict:
+            raise ValueError("a goal Dict observation is a single-ball env's, not a multi-ball env's: use APFPolicy")
+        self.formation, self.mode = formation, kpf_mode(spec, formation)
 
     @classmethod
-    def from_vector_env(cls, env, params: APFParams | None = None) -> BatchedCentralAPFPolicy:
-        core = env.unwrapped.core
-        layout = MultiBallLayout(core.n, len(core.task.obstacles), core.task_extra, core.task.name == "formation")
-        return cls(layout, Geometry.of(core.dcfg), params)
+    def from_vector_env(cls, env, params: APFParams | str | None = None):
+        """Build for a multi-ball shapeball env (a vector env's worlds, or ``MultiBallEnv``)."""
+        return cls(ObservationSpec.of(env), Geometry.of(display_config(env)), params, is_formation(env))
 
-    def desired(self, pos: np.ndarray, extra: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-        """(B, n, 2) desired velocities (pixel/s) of the KPF layer."""
-        g, p, n = self.geometry, self.params, self.layout.n
-        on = (pos[..., 0] >= 0) & (pos[..., 0] <= g.rows) & (pos[..., 1] >= 0) & (pos[..., 1] <= g.cols)
-        others = ~np.eye(n, dtype=bool)[None] & on[:, None, :]  # (B, n, n): ball j repels / counts for ball i
-        if self.layout.formation:  # Eq. (24): centroid of the ball and the others on the surface
-            total = pos + (others[..., None] * pos[:, None, :, :]).sum(axis=2)
-            attract = -2.0 * p.c_v * (pos - total / (1.0 + others.sum(axis=2))[..., None])
-        elif self.layout.task_extra == "goal":
-            attract = -2.0 * p.a_v * (pos - extra)  # Eq. (19)
-        elif self.layout.task_extra == "desired":
-            attract = extra
-        else:
-            raise ValueError("this task gives the APF neither a goal, a field nor a formation")
-        desired = attract + _repulsion(pos, pos, others, p.r_v, p.sigma_v2)
-        if self.layout.k:
-            desired = desired + _repulsion(pos, obstacles, None, p.r_v, p.sigma_v2)
-        return desired
+    def desired(self, parts: ObservationParts) -> np.ndarray:
+        """(B, n, 2) desired velocities (pixel/s) of the KPF layer; balls off the surface neither
+        repel nor count in the centroid."""
+        pos, n = parts.positions, self.spec.n_balls
+        weight = ~np.eye(n, dtype=bool)[None] & self._on_surface(pos)[:, None, :]  # (B, n, n): j acts on i
+        block = parts.goals if self.mode == "goal" else parts.desired
+        return kpf_desired(self.params, self.mode, pos, block, pos[:, None], weight, parts.obstacles)
 
-    def surface(self, obs: np.ndarray) -> np.ndarray:
-        vec = np.asarray(obs, dtype=float)
-        b, n, e, k = len(vec), self.layout.n, self.layout.extra, self.layout.k
-        balls = vec[:, : 4 * n].reshape(b, n, 4)
-        extra = vec[:, 4 * n : 4 * n + e * n].reshape(b, n, e)
-        obstacles = vec[:, 4 * n + e * n : 4 * n + e * n + 2 * k].reshape(b, k, 2)
-        pos, vel = balls[..., 0:2], balls[..., 2:4]
-        return self.apf.surface(pos, vel, self.desired(pos, extra, obstacles))
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """(B, rows, cols) float32 heights in mm, and ``state`` unchanged (SB3's interface)."""
-        return self.surface(observation).astype(np.float32), state
+    def surface(self, observation) -> np.ndarray:
+        """Heights in mm, Eqs. (6)-(11), (9), (23): (rows, cols) for one global observation,
+        (B, rows, cols) for a batch (one ``BatchedAPF`` call)."""
+        parts, batch = self.spec.split(observation), is_batch(self.spec, observation)
+        return self.apf.heights(parts.positions, parts.velocities, self.desired(parts), batch)
