@@ -31,25 +31,9 @@ import numpy as np
 from gymnasium import spaces
 
 from baselines.apf import TABLE_I, APFPolicy, Geometry, ppf
+from baselines.apf.batched import display_config
 from baselines.apf.params import APFParams
-
-
-def ball_position(obs: Any) -> np.ndarray:
-    """Controlled ball's (x, y) pixel from a raw shapeball observation (vector or goal Dict)."""
-    vec = obs["observation"] if isinstance(obs, dict) else obs
-    return np.asarray(vec, dtype=float)[:2]
-
-
-def ball_positions_batch(obs: Any, n_balls: int = 1) -> np.ndarray:
-    """(B, n_balls, 2) ball positions (pixel) from batched raw observations (x, y, vx, vy per ball first)."""
-    vec = np.asarray(obs["observation"] if isinstance(obs, dict) else obs, dtype=float)
-    return vec[:, : 4 * n_balls].reshape(len(vec), n_balls, 4)[..., :2]
-
-
-def n_balls_of(env) -> int:
-    """Controlled balls of a shapeball env (1 for the single-ball ids)."""
-    core = getattr(env.unwrapped, "core", None)
-    return int(core.n) if core is not None else 1
+from shapeball_env.observation import ObservationSpec
 
 
 class ActionMap:
@@ -65,7 +49,8 @@ class ActionMap:
 
     @classmethod
     def from_env(cls, env, **kwargs) -> ActionMap:
-        return cls(Geometry.of(env.unwrapped.display.config), **kwargs)
+        """The map for a shapeball env (wrapped or not; a vector env's worlds)."""
+        return cls(Geometry.of(display_config(env)), **kwargs)
 
     def heights(self, action: np.ndarray, obs: Any) -> np.ndarray:
         raise NotImplementedError
@@ -113,13 +98,15 @@ class Repulsor(ActionMap):
     x_rep = x_ball + radius_px * (dx, dy) (pixel), h_rep = (h + 1) / 2 * peak_max_mm (mm).
     Defaults: sigma2 from Table I (0.5625 pixel^2), peak_max_mm = 1.5 * 10 mm (Eq. 10 with the
     Sec. III-C5 cap, the APF's largest bump), radius_px = 2 pixel (covers Eq. 11's offset of 0.67
-    pixel plus alpha * |v| up to 5 pixel/s)."""
+    pixel plus alpha * |v| up to 5 pixel/s). The ball (the first of ``spec``'s) is read through
+    ``spec.split``."""
 
     name = "repulsor"
 
     def __init__(
         self,
         geometry: Geometry,
+        spec: ObservationSpec,
         radius_px: float = 2.0,
         peak_max_mm: float | None = None,
         sigma2: float = TABLE_I.sigma2,
@@ -127,14 +114,23 @@ class Repulsor(ActionMap):
         super().__init__(geometry)
         if radius_px <= 0 or sigma2 <= 0:
             raise ValueError("radius_px and sigma2 must be > 0")
+        self.spec = spec
         self.radius_px, self.sigma2 = float(radius_px), float(sigma2)
         self.peak_max_mm = float(peak_max_mm if peak_max_mm is not None else TABLE_I.h_rep_ratio * TABLE_I.h_req_max_mm)
         self.space = self._box(3)
 
+    @classmethod
+    def from_env(cls, env, **kwargs) -> Repulsor:
+        return cls(Geometry.of(display_config(env)), ObservationSpec.of(env), **kwargs)
+
+    def ball_position(self, obs) -> np.ndarray:
+        """The ball's (x, y) pixel from one raw observation."""
+        return self.spec.split(obs).positions[0, 0]
+
     def bump(self, action, obs) -> tuple[np.ndarray, float]:
         """(x_rep (2,) pixel, h_rep mm) of an action."""
         a = np.clip(np.asarray(action, float).reshape(3), -1.0, 1.0)
-        return ball_position(obs) + self.radius_px * a[:2], float((a[2] + 1.0) * 0.5 * self.peak_max_mm)
+        return self.ball_position(obs) + self.radius_px * a[:2], float((a[2] + 1.0) * 0.5 * self.peak_max_mm)
 
     def heights(self, action, obs):
         x_rep, h_rep = self.bump(action, obs)
@@ -143,7 +139,7 @@ class Repulsor(ActionMap):
 
     def heights_batch(self, actions, obs):
         a = np.clip(np.asarray(actions, float).reshape(-1, 3), -1.0, 1.0)
-        x_rep = ball_positions_batch(obs)[:, 0] + self.radius_px * a[:, :2]
+        x_rep = self.spec.split(obs).positions[:, 0] + self.radius_px * a[:, :2]
         g = self.geometry
         return self._clip(
             ppf.gaussian_surface_mm(x_rep, (a[:, 2] + 1.0) * 0.5 * self.peak_max_mm, self.sigma2, g.rows, g.cols)
@@ -151,7 +147,7 @@ class Repulsor(ActionMap):
 
     def action_for_bump(self, x_rep, h_rep_mm: float, obs) -> np.ndarray:
         """Inverse of ``bump`` (clipped to the action box)."""
-        d = (np.asarray(x_rep, float) - ball_position(obs)) / self.radius_px
+        d = (np.asarray(x_rep, float) - self.ball_position(obs)) / self.radius_px
         a = np.array([d[0], d[1], 2.0 * h_rep_mm / self.peak_max_mm - 1.0])
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
@@ -159,7 +155,7 @@ class Repulsor(ActionMap):
         """Bump fitted to a surface: peak by a log-quadratic fit around the highest actuator."""
         h = np.asarray(heights_mm, float).reshape(self.shape)
         if h.max() <= 1e-9:
-            return self.action_for_bump(ball_position(obs), 0.0, obs)
+            return self.action_for_bump(self.ball_position(obs), 0.0, obs)
         i, j = np.unravel_index(np.argmax(h), h.shape)
         centre = np.array([i + 0.5, j + 0.5])
         offset = np.zeros(2)
@@ -234,7 +230,8 @@ class ResidualAPF(ActionMap):
     """h = h_APF(obs) + scale_mm * delta(a): the APF's surface plus a learned correction (mm).
 
     ``basis`` "raw": delta = a per actuator; "dct": delta = the DCT image of a (k x k coefficients).
-    The APF is ``baselines.apf.APFPolicy`` on the raw observation (goal + obstacles, Eq. 19-21)."""
+    The APF is a ``baselines.apf.APFPolicy`` with heights in mm on the raw observation (goal +
+    obstacles, Eqs. 19-21, or the observed field); a batch is one ``BatchedAPF`` call."""
 
     name = "residual"
 
@@ -244,19 +241,21 @@ class ResidualAPF(ActionMap):
             raise ValueError(f"basis must be 'raw' or 'dct', got {basis!r}")
         if scale_mm <= 0:
             raise ValueError("scale_mm must be > 0")
+        box = apf.action_space
+        if np.any(box.low != 0) or not np.allclose(box.high, geometry.max_height_mm):
+            raise ValueError("the residual's APF must act in heights (mm): build it with action_space=None")
         self.apf, self.scale_mm, self.basis_name = apf, float(scale_mm), basis
-        self._batched = None
         self._dct = DCT(geometry, k) if basis == "dct" else None
         self.space = self._dct.space if self._dct else self._box(geometry.rows * geometry.cols)
 
     @classmethod
     def from_env(cls, env, params: APFParams | str = "table1", **kwargs) -> ResidualAPF:
-        base = env.unwrapped
-        apf = APFPolicy.from_env(base, params)  # the base env's spaces: the APF's action is in mm
-        return cls(Geometry.of(base.display.config), apf, **kwargs)
+        geometry = Geometry.of(display_config(env))
+        return cls(geometry, APFPolicy(ObservationSpec.of(env), geometry, params), **kwargs)
 
     def apf_heights(self, obs) -> np.ndarray:
-        return np.asarray(self.apf.predict(obs)[0], float).reshape(self.shape)
+        """The APF's heights (mm, as its float32 action): (rows, cols), or (B, rows, cols) for a batch."""
+        return np.asarray(self.apf.predict(obs)[0], float)
 
     def _delta(self, action):
         if self._dct is not None:
@@ -272,50 +271,41 @@ class ResidualAPF(ActionMap):
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
     def heights_batch(self, actions, obs):
-        """The batched APF (``baselines.apf.batched``) plus the corrections, (B, rows, cols) mm."""
-        if self._batched is None:
-            from baselines.apf.batched import BatchedAPFPolicy
-
-            a = self.apf
-            if a.estimate_velocity or a.field is not None:
-                return super().heights_batch(actions, obs)
-            self._batched = BatchedAPFPolicy(
-                self.geometry, a.params, a.n_obstacles, a.goal_conditioned, a.has_desired_velocity
-            )
-        base = np.asarray(self._batched.predict(obs)[0], float)
+        """The APF on the batch plus the corrections, (B, rows, cols) mm."""
         if self._dct is not None:
             delta = self._dct.images(actions)
         else:
             delta = np.clip(np.asarray(actions, float).reshape(-1, *self.shape), -1.0, 1.0)
-        return self._clip(base + self.scale_mm * delta)
+        return self._clip(self.apf_heights(obs) + self.scale_mm * delta)
 
 
 class Repulsors(ActionMap):
     """One ``Repulsor`` bump per controlled ball, the surface their maximum (Eq. 23): a in [-1, 1]^(3 n).
 
     Ball k's bump sits at its ball + radius_px * (a[3k], a[3k+1]) pixel with peak (a[3k+2] + 1) / 2 *
-    peak_max_mm; positions read from the global vector (x, y, vx, vy per ball first)."""
+    peak_max_mm; the n = ``spec.n_balls`` positions read from the global vector through ``spec.split``."""
 
     name = "repulsors"
 
-    def __init__(self, geometry: Geometry, n_balls: int = 1, radius_px: float = 2.0, peak_max_mm: float | None = None):
+    def __init__(
+        self, geometry: Geometry, spec: ObservationSpec, radius_px: float = 2.0, peak_max_mm: float | None = None
+    ):
         super().__init__(geometry)
-        self.one = Repulsor(geometry, radius_px, peak_max_mm)
-        self.n = int(n_balls)
+        self.one = Repulsor(geometry, spec, radius_px, peak_max_mm)
+        self.spec, self.n = spec, spec.n_balls
         self.space = self._box(3 * self.n)
 
     @classmethod
     def from_env(cls, env, **kwargs) -> Repulsors:
-        return cls(Geometry.of(env.unwrapped.display.config), n_balls_of(env), **kwargs)
+        return cls(Geometry.of(display_config(env)), ObservationSpec.of(env), **kwargs)
 
     def heights(self, action, obs):
-        vec = np.asarray(obs["observation"] if isinstance(obs, dict) else obs, float)
-        return self.heights_batch(np.asarray(action, float).reshape(1, -1), vec[None])[0]
+        return self.heights_batch(np.asarray(action, float).reshape(1, -1), obs)[0]
 
     def heights_batch(self, actions, obs):
         n, one, g = self.n, self.one, self.geometry
         a = np.clip(np.asarray(actions, float).reshape(-1, n, 3), -1.0, 1.0)
-        x_rep = ball_positions_batch(obs, n) + one.radius_px * a[..., :2]
+        x_rep = self.spec.split(obs).positions + one.radius_px * a[..., :2]
         peaks = (a[..., 2] + 1.0) * 0.5 * one.peak_max_mm
         bumps = ppf.gaussian_surface_mm(x_rep.reshape(-1, 2), peaks.ravel(), one.sigma2, g.rows, g.cols)
         return self._clip(bumps.reshape(len(a), n, g.rows, g.cols).max(axis=1))

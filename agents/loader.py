@@ -19,6 +19,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from shapeball_env.observation import ObservationSpec
+
 from . import hyperparams as hpmod
 from .actions import ActionMap, make_action_map
 from .train import CONFIG_FILE, VECNORMALIZE_FILE, RunSpec, algo_class, apply_wrappers, load_config, normalize_kwargs
@@ -47,26 +49,26 @@ class TrainedPolicy:
         self.observation_space, self.action_space = env.observation_space, env.action_space
         hp = spec.hyperparams
         ref = apply_wrappers(gym.make(spec.env_id, **(hp.get("env_kwargs") or {})), hp.get("env_wrapper"))
-        self._scales, self._map_spec, self._raw_space = None, None, None
+        self._scales, self._map_spec = None, None
         w = ref
         while isinstance(w, gym.Wrapper):
             if isinstance(w, ScaleObservation):
                 self._scales = w._scales
             elif isinstance(w, ActionMapWrapper):
-                self._raw_space = w.observation_space
                 self._map_spec = w.map.name
             elif not isinstance(
                 w, (gym.wrappers.TimeLimit, gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
             ):
                 raise ValueError(f"the loader does not know how to replay wrapper {type(w).__name__}")
             w = w.env
-        self._raw_space = self._raw_space or ref.unwrapped.observation_space
+        here = ObservationSpec.of(env)
+        self._drop = _dropped_heights(ObservationSpec.of(ref), here)
         map_kwargs = next(
             (kw for name, kw in hpmod.wrapper_specs(hp.get("env_wrapper")) if name.endswith("ActionMapWrapper")), {}
         )
         map_kwargs = {k: v for k, v in map_kwargs.items() if k != "action"}
         self.map: ActionMap | None = make_action_map(self._map_spec, env, **map_kwargs) if self._map_spec else None
-        self.h_max = float(env.unwrapped.display.config.max_height_mm)
+        self.h_max = float(here.max_height_mm)
         ref.close()
 
     # -- SB3 interface --------------------------------------------------------------------------
@@ -113,22 +115,30 @@ class TrainedPolicy:
         return scale_observation(self._scales, raw) if self._scales is not None else raw
 
     def _fit(self, raw):
-        """Drop trailing heights an env appends that the run's env did not observe."""
-        space = self._raw_space
-        want = (space["observation"] if isinstance(space, gym.spaces.Dict) else space).shape[0]
+        """The raw observation as the run's env laid it out (float32): without heights it did not observe."""
 
         def cut(v):
             v = np.asarray(v, np.float32)
-            if v.shape[0] == want:
-                return v
-            extra = v.shape[0] - want
-            if extra == self.env.unwrapped.display.config.rows * self.env.unwrapped.display.config.cols:
-                return v[:want]
-            raise ValueError(f"observation has {v.shape[0]} entries, the model was trained on {want}")
+            return v if self._drop is None else np.delete(v, self._drop)
 
         if isinstance(raw, dict):
             return {**raw, "observation": cut(raw["observation"])}
         return cut(raw)
+
+
+def _dropped_heights(run: ObservationSpec, here: ObservationSpec) -> slice | None:
+    """Where the heights lie that the env (``here``) observes and the run's env did not, or None
+    when the layouts agree; ValueError for any other difference."""
+    if here.fields == run.fields and here.goal_dict == run.goal_dict:
+        return None
+    if (
+        here.observe_heights
+        and not run.observe_heights
+        and here.goal_dict == run.goal_dict
+        and tuple(f for f in here.fields if f[0] != "heights") == run.fields
+    ):
+        return here.slices["heights"]
+    raise ValueError(f"observation layout {here.fields} differs from the model's {run.fields}")
 
 
 def load_agent(path: str | Path, env: gym.Env | None = None) -> TrainedPolicy:

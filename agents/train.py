@@ -138,7 +138,7 @@ def make_env(
     env = Monitor(
         env,
         monitor_file,
-        info_keywords=("is_success",) if _has_success(env) else (),
+        info_keywords=("is_success",) if _reports_success(env.unwrapped.task) else (),
         override_existing=not append_monitor,
     )
     if seed is not None:
@@ -153,8 +153,9 @@ def apply_wrappers(env: gym.Env, wrappers) -> gym.Env:
     return env
 
 
-def _has_success(env) -> bool:
-    return getattr(env.unwrapped, "task", None) is not None and env.unwrapped.task.goal_conditioned
+def _reports_success(task) -> bool:
+    """Whether an env of ``task`` puts ``is_success`` in its info (goal tasks and formation)."""
+    return task.goal_conditioned or task.name == "formation"
 
 
 def make_vec_env(
@@ -189,8 +190,7 @@ def make_analytic_env(spec: RunSpec, n_envs: int, seed: int, monitor_file: Path 
 
     hp = spec.hyperparams
     env = make_analytic_vec_env(spec.env_id, n_envs, hp.get("env_kwargs"), hp.get("env_wrapper"), seed)
-    task = env.unwrapped.venv.tasks[0]
-    has_success = task.goal_conditioned or task.name == "formation"
+    has_success = _reports_success(env.unwrapped.venv.task)  # the vector env under the SB3VecAdapter
     if monitor_file is not None:
         Path(monitor_file).parent.mkdir(parents=True, exist_ok=True)
     return VecMonitor(

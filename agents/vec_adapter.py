@@ -24,6 +24,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
+from shapeball_env.observation import ObservationSpec
+
 from . import hyperparams as hpmod
 from .actions import ActionMap, make_action_map
 from .wrappers import make_scales, scale_observation, scaled_space
@@ -108,8 +110,7 @@ class VecActionMap(VecEnvWrapper):
     Sits directly on an ``SB3VecAdapter(..., rescale_actions=False)`` (actions in mm)."""
 
     def __init__(self, venv: SB3VecAdapter, action: str | ActionMap = "repulsor", **map_kwargs):
-        single = venv.venv.single_env
-        self.map = action if isinstance(action, ActionMap) else make_action_map(action, single, **map_kwargs)
+        self.map = action if isinstance(action, ActionMap) else make_action_map(action, venv.venv, **map_kwargs)
         super().__init__(venv, action_space=self.map.space)
         self._obs: Any = None
 
@@ -132,8 +133,8 @@ class VecScaleObservation(VecEnvWrapper):
     """``wrappers.ScaleObservation`` on batched observations (terminal observations too)."""
 
     def __init__(self, venv: VecEnv, velocity_scale_px_s: float = 5.0):
-        base = venv.unwrapped
-        self._scales = make_scales(venv.observation_space, velocity_scale_px_s, int(base.venv.n_agents))
+        spec = ObservationSpec.of(venv.unwrapped.venv)  # the vector env under the SB3VecAdapter
+        self._scales = make_scales(venv.observation_space, spec, velocity_scale_px_s)
         super().__init__(venv, observation_space=scaled_space(self._scales))
 
     def reset(self):

@@ -4,11 +4,11 @@
 residual); it must sit directly on the shapeball env (or on wrappers that leave observations
 unchanged), because the maps read the raw observation (ball position in pixel, goal, obstacles).
 ``ScaleObservation`` maps every Box of the observation affinely from its bounds to [-1, 1]
-(fixed, so a saved model needs no running statistics), except the ball velocity (entries 2, 3 of
-the vector, pixel/s; 4k + 2, 4k + 3 for ball k of a multi-ball env), which is divided by
-``velocity_scale_px_s`` instead: its bounds (+-50 pixel/s,
-reached only by a falling ball) would squash the usual 0-5 pixel/s to a few hundredths. It keeps
-HER's ``compute_reward`` exact by unscaling goals before calling the env's own.
+(fixed, so a saved model needs no running statistics), except the balls' velocities (pixel/s,
+where the env's ``ObservationSpec`` puts them), which are divided by ``velocity_scale_px_s``
+instead: their bounds (+-50 pixel/s, reached only by a falling ball) would squash the usual 0-5
+pixel/s to a few hundredths. It keeps HER's ``compute_reward`` exact by unscaling goals before
+calling the env's own.
 Both are usable from rl-zoo3-format YAML (``env_wrapper:``).
 """
 
@@ -20,7 +20,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .actions import ActionMap, make_action_map, n_balls_of
+from shapeball_env.observation import ObservationSpec
+
+from .actions import ActionMap, make_action_map
 
 
 class ActionMapWrapper(gym.Wrapper):
@@ -81,7 +83,7 @@ class ScaleObservation(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, velocity_scale_px_s: float = 5.0):
         super().__init__(env)
-        self._scales = make_scales(env.observation_space, velocity_scale_px_s, n_balls_of(env))
+        self._scales = make_scales(env.observation_space, ObservationSpec.of(env), velocity_scale_px_s)
         self.observation_space = scaled_space(self._scales)
 
     def observation(self, observation):
@@ -99,11 +101,18 @@ class ScaleObservation(gym.ObservationWrapper):
         return self.env.unwrapped.compute_reward(a, d, info)
 
 
-def make_scales(space: spaces.Space, velocity_scale_px_s: float = 5.0, n_balls: int = 1) -> dict:
-    """{Dict key or None: _BoxScale} for an observation space (vector layout: x, y, vx, vy per ball first)."""
+def velocity_indices(spec: ObservationSpec) -> np.ndarray:
+    """Where the balls' velocities (pixel/s) lie in the observation vector, as ``spec.split`` reads them."""
+    index = np.arange(spec.size, dtype=float)
+    obs = {"observation": index, "desired_goal": np.zeros(2)} if spec.goal_dict else index
+    return spec.split(obs).velocities.ravel().astype(int)
+
+
+def make_scales(space: spaces.Space, spec: ObservationSpec, velocity_scale_px_s: float = 5.0) -> dict:
+    """{Dict key or None: _BoxScale} for the observation space of an env with ``spec``."""
     if velocity_scale_px_s <= 0:
         raise ValueError("velocity_scale_px_s must be > 0")
-    vel = {4 * k + i: velocity_scale_px_s for k in range(n_balls) for i in (2, 3)}
+    vel = {int(i): velocity_scale_px_s for i in velocity_indices(spec)}
     if isinstance(space, spaces.Dict):
         return {k: _BoxScale(s, vel if k == "observation" else None) for k, s in space.spaces.items()}
     return {None: _BoxScale(space, vel)}

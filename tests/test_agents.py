@@ -19,8 +19,10 @@ from agents.loader import load_agent  # noqa: E402
 from agents.train import RunSpec, latest_checkpoint, load_config, resume, train  # noqa: E402
 from agents.wrappers import ActionMapWrapper, ScaleObservation  # noqa: E402
 from baselines.apf import APFController, APFPolicy, Geometry, ppf  # noqa: E402
+from shapeball_env.observation import ObservationSpec  # noqa: E402
 
 G = Geometry()  # 10 x 10, 20 mm
+SPEC = ObservationSpec(10, 10, 20.0, n_balls=1, goal_dict=True, observe_heights=False)  # obs_at's layout
 SINGLE_BALL_IDS = ("ShapeBall-v0", "ShapeBallObstacle-v0", "ShapeBallVelocityField-v0", "ShapeBallLimitCycle-v0")
 FAST = {"config": {"preset": "fast", "observe_heights": False}}
 
@@ -54,7 +56,7 @@ def test_raw_known_values_and_round_trip():
 
 
 def test_repulsor_known_bump_matches_eq9():
-    m = Repulsor(G)  # radius 2 pixel, peak 15 mm, sigma2 0.5625
+    m = Repulsor(G, SPEC)  # radius 2 pixel, peak 15 mm, sigma2 0.5625
     obs = obs_at(3.5, 4.5)
     h = m.heights([0.5, -0.25, 1.0], obs)  # bump at (4.5, 4.0), 15 mm
     expected = ppf.gaussian_surface_mm(np.array([4.5, 4.0]), np.array([15.0]), 0.5625, 10, 10)[0]
@@ -66,7 +68,7 @@ def test_repulsor_known_bump_matches_eq9():
 
 @pytest.mark.parametrize("action", [[0.3, -0.6, 0.2], [-0.9, 0.1, 0.8], [0.0, 0.0, -0.5]])
 def test_repulsor_round_trip_through_heights(action):
-    m = Repulsor(G)
+    m = Repulsor(G, SPEC)
     obs = obs_at(5.2, 4.1)
     back = m.action(m.heights(action, obs), obs)
     np.testing.assert_allclose(back, action, atol=1e-5)
@@ -74,7 +76,7 @@ def test_repulsor_round_trip_through_heights(action):
 
 def test_repulsor_represents_the_apf_surface():
     """The APF's own output (Eqs. 6-11, 9) is one repulsor action: recover it and reproduce the surface."""
-    m = Repulsor(G)
+    m = Repulsor(G, SPEC)
     ctrl = APFController(G)
     pos, vel, des = np.array([[4.3, 6.1]]), np.array([[1.0, -2.0]]), np.array([[-3.0, 1.5]])
     apf = ctrl.surface(pos, vel, des)
@@ -118,18 +120,27 @@ def test_residual_zero_is_the_apf_and_round_trips(env, basis):
 
 
 # -- wrappers -------------------------------------------------------------------------------------
+class RecordAction(gym.Wrapper):
+    """Keeps the last action the env was given."""
+
+    def step(self, action):
+        self.last_action = np.asarray(action)
+        return self.env.step(action)
+
+
 def test_action_wrapper_commands_the_mapped_heights(env):
-    w = ActionMapWrapper(env, "repulsor")
+    recorder = RecordAction(env)
+    w = ActionMapWrapper(recorder, "repulsor")
     obs, _ = w.reset(seed=0)
     action = np.array([0.2, 0.1, 0.5], np.float32)
     expected = w.map.heights(action, obs)
     w.step(action)
-    np.testing.assert_allclose(env.unwrapped.episode.command, expected, atol=1e-5)
+    np.testing.assert_allclose(recorder.last_action, expected, atol=1e-5)
 
 
 def test_scale_observation_bounds_and_her_reward(env):
     w = ScaleObservation(ActionMapWrapper(env, "dct"))
-    obs, _ = w.reset(seed=1)
+    obs, reset_info = w.reset(seed=1)
     for key, value in obs.items():
         assert np.all(np.abs(value) <= 1.0), key
     assert w.observation_space["observation"].high[2] == pytest.approx(10.0)  # 50 pixel/s / 5
@@ -142,7 +153,7 @@ def test_scale_observation_bounds_and_her_reward(env):
         [0.5, -0.2],
         atol=1e-5,
     )
-    np.testing.assert_allclose(raw["achieved_goal"], env.unwrapped.episode.agent_positions()[0], atol=1e-4)
+    np.testing.assert_allclose(raw["achieved_goal"], reset_info["ball_positions"][0], atol=1e-4)
     info = {"ball_lost_now": False}
     goals = np.stack([obs["desired_goal"], obs["achieved_goal"]])
     r = w.compute_reward(goals, np.stack([obs["desired_goal"]] * 2), [info, info])
