@@ -124,3 +124,19 @@ def test_spec_mismatch_and_several_balls_are_refused():
         CentralAPFPolicy(spec, Geometry(rows=8))
     with pytest.raises(ValueError, match="desired velocity"):
         APFPolicy(ObservationSpec(10, 10, 20.0, n_balls=1), Geometry())
+
+
+def test_field_task_with_obstacles_reads_the_desired_velocity_before_the_obstacles():
+    """The spec's order (balls, desired, obstacles): the APF drives the ball with the observed field
+    (obstacles repel only in goal tasks), single and batched alike."""
+    config = {"preset": "fast", "observe_heights": False, "task_params": {"obstacles": [[7.0, 7.0]]}}
+    env = gym.make("ShapeBallVelocityField-v0", config=config)
+    obs, _ = env.reset(seed=0)
+    parts = ObservationSpec.of(env).split(obs)
+    np.testing.assert_allclose(parts.obstacles[0], [[7.0, 7.0]])
+    geometry = Geometry.of(env.unwrapped.display.config)
+    expected = APFController(geometry).surface(parts.positions[0], parts.velocities[0], parts.desired[0])
+    policy = APFPolicy.from_env(env)
+    np.testing.assert_allclose(policy.predict(obs)[0], expected, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(policy.predict(np.stack([obs, obs]))[0], [expected] * 2, rtol=0, atol=1e-5)
+    env.close()
