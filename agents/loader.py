@@ -141,6 +141,12 @@ def _dropped_heights(run: ObservationSpec, here: ObservationSpec) -> slice | Non
     raise ValueError(f"observation layout {here.fields} differs from the model's {run.fields}")
 
 
+def loads_vecnormalize(spec: RunSpec) -> bool:
+    """Whether loading the run unpickles its ``vecnormalize.pkl`` (normalised observations)."""
+    kw = normalize_kwargs(spec.hyperparams)
+    return kw is not None and kw.get("norm_obs", True)
+
+
 def load_agent(path: str | Path, env: gym.Env | None = None) -> TrainedPolicy:
     """A trained run (folder or model zip) as a ``TrainedPolicy`` for ``env`` (default: the run's env)."""
     run_dir, model_path = find_run(path)
@@ -159,8 +165,7 @@ def load_agent(path: str | Path, env: gym.Env | None = None) -> TrainedPolicy:
         }
     model = algo_class(spec.algo).load(model_path, device="cpu", custom_objects=custom)
     norm = None
-    kw = normalize_kwargs(spec.hyperparams)
-    if kw is not None and kw.get("norm_obs", True):
+    if loads_vecnormalize(spec):
         import pickle
 
         with open(run_dir / VECNORMALIZE_FILE, "rb") as f:

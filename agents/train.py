@@ -414,7 +414,7 @@ def resume(run_dir: str | Path, n_timesteps: int | None = None, progress: bool =
     if ck is None and not final_ok:
         raise FileNotFoundError(f"{run_dir} has no readable checkpoint or model to resume from")
     path = ck[0] if ck is not None else final
-    if ck is not None and final_ok and _zip_timesteps(final) > ck[1]:
+    if ck is not None and final_ok and zip_timesteps(final) > ck[1]:
         path = final  # trained past the last checkpoint
     if n_timesteps is not None:
         if int(n_timesteps) < 1:
@@ -427,13 +427,13 @@ def resume(run_dir: str | Path, n_timesteps: int | None = None, progress: bool =
 
 def _readable(path: Path) -> bool:
     try:
-        _zip_timesteps(path)
+        zip_timesteps(path)
         return True
     except (OSError, zipfile.BadZipFile, KeyError, ValueError):
         return False
 
 
-def _zip_timesteps(path: Path) -> int:
+def zip_timesteps(path: Path) -> int:
     """num_timesteps saved in an SB3 zip (without building the model)."""
     with zipfile.ZipFile(path) as z:
         return int(json.loads(z.read("data").decode()).get("num_timesteps", 0))
@@ -448,7 +448,7 @@ def _learn(spec: RunSpec, run_dir: Path, from_path: Path | None, progress: bool,
     n_envs = int(hp.get("n_envs", 1))
     total = int(hp["n_timesteps"])
     cls = algo_class(spec.algo)
-    done = _zip_timesteps(from_path) if from_path is not None else 0
+    done = zip_timesteps(from_path) if from_path is not None else 0
     seed = spec.seed + done  # fresh episodes after a resume
     if spec.backend == "analytic":
         tag = "" if not done else f"_resume_{done}"

@@ -126,7 +126,7 @@ def train_one(
     ``overrides``: hyperparameters replacing the YAML's (e.g. a tiny n_envs / n_steps for tests)."""
     import torch
 
-    from agents.train import RunSpec, _zip_timesteps, latest_checkpoint, resume, train
+    from agents.train import RunSpec, latest_checkpoint, resume, train, zip_timesteps
 
     torch.set_num_threads(1)
     algo, action, action_kwargs, default_steps = CONFIGS[(env_id, name)]
@@ -134,8 +134,8 @@ def train_one(
     out = run_dir(runs, env_id, name, seed)
     wall_file = out / "wall.json"
     wall = json.loads(wall_file.read_text()) if wall_file.exists() else {"wall_s": 0.0}
-    if (out / "model.zip").exists() and _zip_timesteps(out / "model.zip") >= steps:
-        return {"steps": _zip_timesteps(out / "model.zip"), **wall}
+    if (out / "model.zip").exists() and zip_timesteps(out / "model.zip") >= steps:
+        return {"steps": zip_timesteps(out / "model.zip"), **wall}
     t = time.perf_counter()
     eval_every = max(steps // 20, 50_000)
     if (out / "config.yml").exists() and latest_checkpoint(out) is None and not (out / "model.zip").exists():
@@ -203,7 +203,7 @@ def _stats(values: list[float]) -> dict:
 
 def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
     """APF and every finished run of ``env_id`` on the PyBullet env, the same episodes for all."""
-    from agents.train import _zip_timesteps
+    from agents.train import zip_timesteps
     from shapeball_env.evaluation import evaluate
 
     policies, groups = {"apf": "apf"}, {}
@@ -250,8 +250,8 @@ def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
             json.loads((o / "wall.json").read_text())["wall_s"] if (o / "wall.json").exists() else None
             for _, o in members
         ]
-        best_steps = [_zip_timesteps(o / "best_model.zip") for _, o in members]
-        steps = [_zip_timesteps(o / "model.zip") for _, o in members]
+        best_steps = [zip_timesteps(o / "best_model.zip") for _, o in members]
+        steps = [zip_timesteps(o / "model.zip") for _, o in members]
         task["policies"][name] = {
             "backend": "analytic (training), pybullet (evaluation)",
             "algo": algo,

@@ -176,3 +176,39 @@ def test_kept_models_load_as_they_are_and_act_on_pybullet(model):
         assert env.action_space.contains(action)
         obs, *_ = env.step(action)
     env.close()
+
+
+def test_the_allow_list_covers_a_run_folders_vecnormalize_pickle(tmp_path):
+    """A run with normalised observations unpickles its vecnormalize.pkl: under an allow-list that
+    file must be listed too, and a planted one is refused before it is read."""
+    import pickle
+
+    from agents.train import save_config
+    from shapeball_env.evaluation import load_policy
+    from shapeball_env.evaluation.policies import sha256_of
+
+    spec = RunSpec(
+        "ppo", "ShapeBall-v0", hyperparams_file=BATCHED, backend="analytic", overrides={**TINY, "normalize": True}
+    ).resolve()
+    venv = make_analytic_env(spec, 16, 0, None)
+    run = tmp_path / "run"
+    run.mkdir()
+    save_config(spec, run)
+    build_model(spec, venv).save(run / "model.zip")
+    venv.close()
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (marker.write_text, ("ran",))
+
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(Payload()))
+    allow = tmp_path / "SHA256SUMS"
+    allow.write_text("".join(f"{sha256_of(run / f)}  {f}\n" for f in ("model.zip", "config.yml")))
+    env = gym.make("ShapeBall-v0", config={"backend": "analytic"})
+    try:
+        with pytest.raises(ValueError, match="not in the allow-list"):
+            load_policy(str(run), env, allow_list=allow)
+        assert not marker.exists()
+    finally:
+        env.close()
