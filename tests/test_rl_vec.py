@@ -16,7 +16,7 @@ pytest.importorskip("numba")
 
 import shapeball_env  # noqa: E402,F401
 from agents.loader import load_agent  # noqa: E402
-from agents.train import RunSpec, _zip_timesteps, build_model, make_analytic_env, resume, train  # noqa: E402
+from agents.train import RunSpec, build_model, make_analytic_env, resume, train, zip_timesteps  # noqa: E402
 from agents.vec_adapter import make_analytic_vec_env  # noqa: E402
 from agents.wrappers import ActionMapWrapper, ScaleObservation  # noqa: E402
 from baselines.apf import APFPolicy  # noqa: E402
@@ -78,7 +78,7 @@ def test_cli_trains_on_the_analytic_backend_and_the_model_runs_on_pybullet(tmp_p
     assert main(args) == 0
     assert (run / "vecnormalize.pkl").exists()  # the YAML asks for VecNormalize (rewards only)
     assert (run / "monitor" / "train.monitor.csv").exists()
-    assert _zip_timesteps(run / "model.zip") >= 2048
+    assert zip_timesteps(run / "model.zip") >= 2048
     env = gym.make("ShapeBall-v0")  # PyBullet, observes heights: the loader drops them
     policy = load_agent(run, env)
     ref = ScaleObservation(ActionMapWrapper(gym.make("ShapeBall-v0", **NO_HEIGHTS), "repulsor"))
@@ -139,7 +139,7 @@ def test_analytic_run_resumes_from_its_checkpoint(tmp_path):
     train(spec, run)
     assert (run / "checkpoints" / "model_vecnormalize_256_steps.pkl").exists()
     resume(run, 512)
-    assert _zip_timesteps(run / "model.zip") == 512
+    assert zip_timesteps(run / "model.zip") == 512
     assert (run / "monitor" / "train_resume_256.monitor.csv").exists()
 
 
@@ -157,7 +157,7 @@ def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
     assert len(grid) == 2 and not any(r.error for r in grid)
     for seed in (0, 1):
         run = tmp_path / "runs" / "ShapeBallVelocityField-v0" / f"ppo_repulsor_s{seed}"
-        assert _zip_timesteps(run / "model.zip") >= 256
+        assert zip_timesteps(run / "model.zip") >= 256
 
 
 MODELS = ROOT / "benchmarks" / "results" / "rl" / "models"
