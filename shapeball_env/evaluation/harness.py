@@ -32,8 +32,6 @@ from .trajectory import Trajectory, _jsonable
 
 OptionsSpec = Mapping[str, Any] | Sequence[Mapping[str, Any] | None] | Callable[[int], Mapping[str, Any] | None] | None
 _TASK_FIELDS = {
-    "v": "field_speed",
-    "unit": "field_direction",
     "centre": "centre",
     "r_inner": "r_inner",
     "r_outer": "r_outer",
@@ -45,6 +43,7 @@ _TASK_FIELDS = {
     "target_side_px": "target_side",
     "side_tolerance_px": "formation_tolerance_px",
 }
+_EPISODE_FIELDS = {"speed": "field_speed", "direction": "field_direction"}  # per-episode task parameters
 
 
 @dataclass
@@ -284,9 +283,7 @@ def record_episode(
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=deterministic)
         start = np.zeros((1,), dtype=bool)
         obs, reward, terminated, truncated, info = env.step(action)
-        episode = getattr(base, "episode", None)
-        command = getattr(episode, "command", None)
-        rec.add_step(action, command if command is not None else action, reward)
+        rec.add_step(action, base.core.commands[0], reward)
         rec.add_state(info)
         if on_step is not None:
             on_step(info)
@@ -294,7 +291,7 @@ def record_episode(
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
             break
     cfg = base.display.config
-    task_meta = task_metadata(task)
+    task_meta = task_metadata(task, {k: v[0] for k, v in base.core.episode.items()})
     full_meta = {
         **(meta or {}),
         "seed": seed,
@@ -313,9 +310,13 @@ def record_episode(
     return rec.finish(task, full_meta)
 
 
-def task_metadata(task) -> dict[str, Any]:
-    """Name and the parameters of ``task`` that the metrics need (JSON-able)."""
+def task_metadata(task, episode: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Name and the parameters of ``task`` and of its ``episode`` (one world's per-episode arrays,
+    e.g. the field's speed and direction) that the metrics need (JSON-able)."""
     out: dict[str, Any] = {"name": getattr(task, "name", type(task).__name__)}
+    for name, key in _EPISODE_FIELDS.items():
+        if episode and name in episode:
+            out[key] = _jsonable(np.asarray(episode[name]))
     for attr, key in _TASK_FIELDS.items():
         if hasattr(task, attr):
             value = getattr(task, attr)
