@@ -86,7 +86,7 @@ class Task(ABC):
         if unknown:
             warnings.warn(
                 f"ignoring unknown reset option(s) {unknown} for task {self.name!r}; valid: {list(self.option_keys)}",
-                stacklevel=4,
+                stacklevel=5,
             )
         return options
 
