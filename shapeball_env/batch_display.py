@@ -98,16 +98,17 @@ class DisplayList(BatchDisplay):
         n = len(self.balls)
         blank = BallState(np.zeros((n, 2)), np.zeros((n, 2)), 0.0, np.zeros(n, dtype=bool))
         s = [blank if x is None else x for x in self._states]
+        stack = _one if self.num_worlds == 1 else np.stack
         return BatchState(
-            positions=np.stack([x.positions for x in s]),
-            velocities=np.stack([x.velocities for x in s]),
+            positions=stack([x.positions for x in s]),
+            velocities=stack([x.velocities for x in s]),
             timestamps=np.array([x.timestamp for x in s], dtype=float),
-            visible=np.stack([x.visible for x in s]),
-            on_surface=np.stack([x.on_surface(self.config.rows, self.config.cols) for x in s]),
+            visible=stack([x.visible for x in s]),
+            on_surface=stack([x.on_surface(self.config.rows, self.config.cols) for x in s]),
         )
 
     def heights_mm(self) -> np.ndarray:
-        return np.stack([d.heights_mm() for d in self.displays])
+        return (_one if self.num_worlds == 1 else np.stack)([d.heights_mm() for d in self.displays])
 
     def extra_info(self) -> dict[str, np.ndarray]:
         per_world = [d.extra_info() for d in self.displays]
@@ -127,6 +128,11 @@ class DisplayList(BatchDisplay):
                 errors.append(e)
         if errors:
             raise errors[0]
+
+
+def _one(arrays: list[np.ndarray]) -> np.ndarray:
+    """``np.stack`` of a single array, without its overhead."""
+    return np.asarray(arrays[0])[None]
 
 
 def _stack(values: list) -> np.ndarray:

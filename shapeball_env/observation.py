@@ -21,6 +21,7 @@ Bounds: positions within ``POSITION_MARGIN_PX`` beyond the surface, velocities w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -116,7 +117,7 @@ class ObservationSpec:
         """Entries of the task block per ball (0 or 2)."""
         return 0 if self.task_block is None else 2
 
-    @property
+    @cached_property
     def fields(self) -> tuple[tuple[str, int], ...]:
         """(name, number of entries) of the vector, in order; empty fields left out."""
         out = [("balls", 4 * self.n_balls)]
@@ -128,7 +129,7 @@ class ObservationSpec:
             out.append(("heights", self.rows * self.cols))
         return tuple(out)
 
-    @property
+    @cached_property
     def slices(self) -> dict[str, slice]:
         """Where each field of ``fields`` lies in the vector."""
         out, i = {}, 0
@@ -137,7 +138,7 @@ class ObservationSpec:
             i += size
         return out
 
-    @property
+    @cached_property
     def size(self) -> int:
         """Entries of the vector."""
         return sum(size for _, size in self.fields)
@@ -189,6 +190,11 @@ class ObservationSpec:
         """The Box of the vector (the whole observation unless ``goal_dict``)."""
         return self._box(self._counts())
 
+    @cached_property
+    def _vector_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        box = self.vector_space()
+        return box.low, box.high
+
     def goal_space(self) -> spaces.Box:
         lo, hi = self._position_bounds()
         return spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
@@ -225,12 +231,13 @@ class ObservationSpec:
             parts.append(np.asarray(goals).reshape(b, -1))
         elif self.task_block == "desired":
             parts.append(np.asarray(desired).reshape(b, -1))
-        k2 = 2 * self.n_obstacles
-        parts.append(np.broadcast_to(np.asarray(obstacles, float).reshape(-1, k2) if k2 else np.zeros((1, 0)), (b, k2)))
+        if self.n_obstacles:
+            obst = np.asarray(obstacles, float).reshape(-1, 2 * self.n_obstacles)
+            parts.append(obst if len(obst) == b else np.repeat(obst, b, axis=0))
         if self.observe_heights:
             parts.append(np.asarray(heights).reshape(b, -1))
-        box = self.vector_space()
-        vec = np.clip(np.concatenate(parts, axis=1).astype(np.float32), box.low, box.high)
+        low, high = self._vector_bounds
+        vec = np.clip(np.concatenate(parts, axis=1).astype(np.float32), low, high)
         if not self.goal_dict:
             return vec
         return {"observation": vec, "achieved_goal": vec[:, :2].copy(), "desired_goal": goals[:, 0].astype(np.float32)}

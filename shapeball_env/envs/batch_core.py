@@ -51,6 +51,7 @@ class BatchCore:
         self.commands = np.zeros((b, *self.cfg.shape))  # the last validated heights (mm) each world got
         self.started = np.zeros(b, dtype=bool)
         self.state: BatchState | None = None
+        self._heights: np.ndarray | None = None  # the actual heights after the last step or reset
         self.closed = False
         self._renderer: TopViewRenderer | None = None
 
@@ -71,6 +72,7 @@ class BatchCore:
         for key, values in self.episode.items():
             values[worlds] = np.stack([params[key] for _, params in draws])
         self.state = self.display.reset(worlds, positions, seeds)
+        self._heights = None
         self.lost[worlds] = False
         self.commands[worlds] = 0.0
         self.started[worlds] = True
@@ -80,6 +82,7 @@ class BatchCore:
         balls lost in this step (B, n)."""
         self.commands = np.array(heights_mm, dtype=float)
         self.state = self.display.step(self.commands)
+        self._heights = None
         on = self._inside(self.state.positions[:, : self.n])
         newly_lost = ~on & ~self.lost
         self.lost |= ~on
@@ -115,6 +118,12 @@ class BatchCore:
     def velocities(self) -> np.ndarray:
         return self.state.velocities[:, : self.n]
 
+    def heights_mm(self) -> np.ndarray:
+        """Actual (B, rows, cols) actuator heights (mm) after the last step or reset (read once)."""
+        if self._heights is None:
+            self._heights = self.display.heights_mm()
+        return self._heights
+
     def desired(self) -> np.ndarray | None:
         """The task's desired velocities (B, n, 2) pixel/s at the balls, or None."""
         return self.task.desired_velocity(self.episode, self.positions)
@@ -133,7 +142,7 @@ class BatchCore:
     def observations(self) -> np.ndarray | dict[str, np.ndarray]:
         """Every world's observation (``ObservationSpec.build``)."""
         desired = self.desired() if self.spec.task_block == "desired" else None
-        heights = self.display.heights_mm() if self.spec.observe_heights else None
+        heights = self.heights_mm() if self.spec.observe_heights else None
         goals = self.episode.get("goals")
         return self.spec.build(self.positions, self.velocities, self.task.obstacles, goals, desired, heights)
 
@@ -165,7 +174,7 @@ class BatchCore:
             "ball_positions": s.positions.copy(),
             "ball_velocities": s.velocities.copy(),
             "ball_visible": s.visible.copy(),
-            "heights": self.display.heights_mm(),
+            "heights": self.heights_mm().copy(),
             "time_s": np.asarray(s.timestamps, dtype=float).copy(),
             "balls_lost": self.lost.copy(),
         }
@@ -196,7 +205,7 @@ class BatchCore:
         rings = []
         if hasattr(self.task, "r_inner"):
             rings = [(self.task.centre, r, (235, 235, 235)) for r in (self.task.r_inner, self.task.r_outer)]
-        return self._renderer.render(self.display.heights_mm()[world], balls, goals, rings, c.ball_radius_px)
+        return self._renderer.render(self.heights_mm()[world], balls, goals, rings, c.ball_radius_px)
 
 
 def world_info(info: Mapping[str, Any], world: int) -> dict[str, Any]:

@@ -32,7 +32,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..batch_display import DisplayList
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import TASKS, make_task
@@ -79,7 +78,7 @@ class MultiBallCore(BatchCore):
         self.world_display = display
         spec = ObservationSpec.for_task(task_, dcfg, self.config.observe_heights, dict_goals=False)
         super().__init__(
-            DisplayList([display]),
+            display.as_batch(),
             task_,
             spec,
             self.config.off_surface_penalty,

@@ -120,6 +120,8 @@ class BatchVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._per_ball = np.zeros((n, n_balls))  # the last step's reward of each ball
+        self._all_worlds = np.ones(n, dtype=bool)  # every info key's mask (read-only, shared)
+        self._all_worlds.flags.writeable = False
         self._options: dict | None = None
 
     # -- Gymnasium API ---------------------------------------------------------------------------
@@ -218,7 +220,7 @@ class BatchVectorEnv(VectorEnv):
         else:
             info["ball_lost_now"] = newly_lost[:, 0].copy()
         for key in list(info):
-            info["_" + key] = np.ones(self.num_envs, dtype=bool)
+            info["_" + key] = self._all_worlds
         return info
 
     def _world_obs(self, obs, w: int):
