@@ -35,8 +35,10 @@ def per_call(fn, repeats: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=5000)
+    ap.add_argument("--repeats", type=int, default=5000, help="calls per measurement (at least 5: five rounds)")
     args = ap.parse_args()
+    if args.repeats < 5:
+        ap.error(f"--repeats must be at least 5 (the best of five rounds of repeats / 5 calls), got {args.repeats}")
     rng = np.random.default_rng(0)
     ctrl = APFController(Geometry())
     rows = []
