@@ -148,3 +148,16 @@ def test_a_failed_vector_reset_leaves_the_worlds_unstarted():
         vec.step(np.zeros((2, 10, 10)))
     vec.reset(seed=0)
     vec.step(np.zeros((2, 10, 10)))
+
+
+def test_the_aec_env_and_its_wrappers_expose_the_parallel_envs_spec():
+    from shapeball_env.envs import env as aec_env
+
+    aec = aec_env(task="position", n_balls=2, config=FAST)
+    aec.reset(seed=0)
+    spec = ObservationSpec.of(aec)
+    assert spec == parallel_env(task="position", n_balls=2, config=FAST).observation_spec
+    obs = aec.observe(aec.agent_selection)
+    assert spec.agent_space().contains(obs) and spec.split_agent(obs).others.shape == (1, 1, 4)
+    with pytest.raises(ValueError, match="not a shapeball env"):
+        ObservationSpec.of(gym.make("CartPole-v1"))
