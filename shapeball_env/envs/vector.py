@@ -95,8 +95,6 @@ class BatchVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode, "render_fps": dcfg.control_hz}
         self.max_episode_steps = max_episode_steps
         self.task = make_task(task, dcfg.rows, dcfg.cols, n_balls, **self.config.task_params)
-        if multi and (ball_clearance_px < 0 or ball_collision_penalty < 0):
-            raise ValueError("ball_clearance_px and ball_collision_penalty must be >= 0")
         self.multi = multi
         self.observation_spec = ObservationSpec.for_task(
             self.task, dcfg, self.config.observe_heights, dict_goals=not multi
@@ -110,7 +108,6 @@ class BatchVectorEnv(VectorEnv):
             batch = DisplayList([pybullet.make_display(specs) for _ in range(n)])
         clearance = (ball_clearance_px, ball_collision_penalty) if multi else (None, 0.0)
         self.core = BatchCore(batch, self.task, self.observation_spec, self.config.off_surface_penalty, *clearance)
-        self.batch = batch
         self.n_agents = n_balls
         self.single_observation_space = self.observation_spec.space()
         self.single_action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)

@@ -106,7 +106,7 @@ def position_start_options(seed: int, trials: int, jitter_px: float = 0.1) -> li
 def _rollout(env, policy, obs, steps: int, balls: int = 1):
     """Step every world ``steps`` times from observations ``obs``; (t (T+1,), positions (T+1, N, balls, 2),
     velocities, lost (T+1, N))."""
-    batch = env.unwrapped.batch
+    batch = env.unwrapped.core.display
     s = batch.state()
     pos, vel, lost = [s.positions[:, :balls].copy()], [s.velocities[:, :balls].copy()], [~s.on_surface[:, 0]]
     gone = lost[0].copy()
