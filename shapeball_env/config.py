@@ -450,6 +450,22 @@ def display_config(preset: str = "default", **overrides) -> SimConfig:
     return from_dict(SimConfig, {**PRESETS[preset], **overrides})
 
 
+def rates_for_period(
+    control_period_s: float, camera_hz: float = 260.0, physics_hz: float = 2080.0, analytic_hz: float = 520.0
+) -> dict[str, float]:
+    """Simulation rates (Hz) for a display controlled every ``control_period_s``: the camera rate
+    nearest ``camera_hz`` that is a whole multiple of the control rate, and the PyBullet and analytic
+    physics rates nearest ``physics_hz`` / ``analytic_hz`` that are whole multiples of that camera
+    rate (so every rate validates: 260 / 2080 / 520 Hz at 1/26 s, 270 / 2160 / 540 Hz at 1/30 s)."""
+    control = 1.0 / check_number("control_period_s", control_period_s, 0, MAX_CONTROL_PERIOD_S, low_open=True)
+    camera = control * max(1, round(camera_hz / control))
+    return {
+        "camera_hz": camera,
+        "physics_hz": camera * max(1, round(physics_hz / camera)),
+        "analytic_hz": camera * max(1, round(analytic_hz / camera)),
+    }
+
+
 def from_dict(cls, values: Mapping[str, Any] | None):
     """Build dataclass ``cls`` from a mapping, rejecting unknown keys with a clear message."""
     if values is None:

@@ -57,3 +57,35 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
     env.reset(seed=0)
     assert env.unwrapped.display.config.actuator_tau_s == pytest.approx(cfg["display"]["actuator_tau_s"])
     assert (tmp_path / "fit.json.fit.json").exists()
+
+
+def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
+    """A 30 Hz display: 2080 Hz and 520 Hz are no whole multiples of it; sysid picks rates that are
+    (config.rates_for_period) and writes them into the config it returns."""
+    from shapeball_env.config import rates_for_period
+
+    period = 1 / 30
+    rates = rates_for_period(period)
+    assert rates == {"camera_hz": 270.0, "physics_hz": 2160.0, "analytic_hz": 540.0}
+    hidden = {"actuator_tau_s": 0.05, "dissipation": {"rolling_resistance_mm": 0.2, "damping_per_s": 0.5}}
+    record = {
+        "backend": "analytic",
+        "display": {"control_period_s": period, "physics_hz": rates["physics_hz"], **hidden},
+        "sensing": {"camera_hz": rates["camera_hz"]},
+        "analytic": {"physics_hz": rates["analytic_hz"]},
+    }
+    trajs = evaluate(
+        "apf", "ShapeBallVelocityField-v0", 2, seed=1, options={"speed": 5}, env_kwargs={"config": record}, progress=False
+    ).trajectories["apf"]
+    assert trajs[0].meta["control_period_s"] == pytest.approx(period)
+    r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32)
+    assert r.values["actuator_tau_s"] == pytest.approx(0.05, rel=0.1)
+    assert r.values["actuator_delay_s"] == 0.0
+    cfg = r.config()
+    assert cfg["display"]["control_period_s"] == pytest.approx(period) and cfg["analytic"]["physics_hz"] == 540.0
+    for backend in ("analytic", "pybullet"):
+        env = gym.make("ShapeBallVelocityField-v0", config={**cfg, "backend": backend})
+        env.reset(seed=0)
+        env.step(np.zeros((10, 10), np.float32))
+        assert env.unwrapped.display.config.control_period_s == pytest.approx(period)
+        env.close()

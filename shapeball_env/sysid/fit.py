@@ -10,10 +10,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analytic import AnalyticBatch
-from ..config import Dissipation, SensingConfig, SimConfig
+from ..analytic.config import AnalyticConfig
+from ..config import Dissipation, SensingConfig, SimConfig, rates_for_period
 from ..display import BallSpec
 from ..evaluation.trajectory import Trajectory
 from ..sim.actuators import Actuators
+
+DEFAULT_PERIOD_S = SimConfig().control_period_s  # 1/26 s, the paper's display
 
 MAX_TAU_S, MAX_INV_RATE = 0.5, 0.05  # search bounds: lag (s); 1 / top speed (s/mm; 0 = no limit)
 MAX_ROLLING_MM, MAX_DAMPING = 2.0, 10.0
@@ -26,11 +29,14 @@ class SysIdResult:
     values: dict[str, float]
     sigma: dict[str, float]
     residuals: dict[str, float] = field(default_factory=dict)
+    control_period_s: float = DEFAULT_PERIOD_S  # of the recordings
 
-    def config(self, base: SimConfig | None = None) -> dict:
-        """An env config (``gym.make(id, config=...)``) with the fitted physics."""
+    def config(self) -> dict:
+        """An env config (``gym.make(id, config=...)``) with the fitted physics; for recordings at a
+        control period other than 1/26 s also that period and simulation rates that fit it
+        (``config.rates_for_period``)."""
         v = self.values
-        return {
+        out = {
             "display": {
                 "actuator_delay_s": v["actuator_delay_s"],
                 "actuator_tau_s": v["actuator_tau_s"],
@@ -43,6 +49,12 @@ class SysIdResult:
             },
             "sensing": {"latency_s": v["latency_s"]},
         }
+        if not math.isclose(self.control_period_s, DEFAULT_PERIOD_S):
+            rates = rates_for_period(self.control_period_s)
+            out["display"].update(control_period_s=self.control_period_s, physics_hz=rates["physics_hz"])
+            out["sensing"]["camera_hz"] = rates["camera_hz"]
+            out["analytic"] = {"physics_hz": rates["analytic_hz"]}
+        return out
 
     def table(self) -> str:
         rows = [f"{k:24s} {self.values[k]:10.4g} +- {self.sigma.get(k, math.nan):.2g}" for k in self.values]
@@ -191,7 +203,8 @@ class _BallData:
             return np.zeros(0)
         cfg = dataclasses.replace(self.base, dissipation=Dissipation(float(x[0]), float(x[1])))
         n, L, K = len(self.starts), self.shift, self.window
-        batch = AnalyticBatch(n, cfg, self.balls, SensingConfig())
+        analytic = AnalyticConfig(physics_hz=rates_for_period(cfg.control_period_s)["analytic_hz"])
+        batch = AnalyticBatch(n, cfg, self.balls, SensingConfig(), analytic)
         pos0 = np.stack([np.concatenate([t.positions[j0 + L, :1], t.obstacles]) for t, j0 in self._w()])
         batch.reset(np.arange(n), pos0, seeds=np.zeros(n, int))
         batch.set_ball_velocities(np.arange(n), np.stack([t.velocities[j0 + L, :1] for t, j0 in self._w()]))
@@ -254,12 +267,15 @@ def fit(
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
     m = trajs[0].meta
+    period = float(m.get("control_period_s", DEFAULT_PERIOD_S))
     base = base or SimConfig(
         rows=int(m.get("rows", 10)),
         cols=int(m.get("cols", 10)),
-        control_period_s=float(m.get("control_period_s", 1 / 26)),
+        control_period_s=period,
         max_height_mm=float(m.get("max_height_mm", 20.0)),
+        physics_hz=rates_for_period(period)["physics_hz"],
     )
     a = fit_actuators(trajs, base, max_delay_steps, evals)
     b = fit_ball(trajs, base, window_steps, max_shift_steps, evals)
-    return SysIdResult({**a.values, **b.values}, {**a.sigma, **b.sigma}, {**a.residuals, **b.residuals})
+    values, sigma, residuals = {**a.values, **b.values}, {**a.sigma, **b.sigma}, {**a.residuals, **b.residuals}
+    return SysIdResult(values, sigma, residuals, base.control_period_s)
