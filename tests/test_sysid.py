@@ -74,9 +74,8 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
         "sensing": {"camera_hz": rates["camera_hz"]},
         "analytic": {"physics_hz": rates["analytic_hz"]},
     }
-    trajs = evaluate(
-        "apf", "ShapeBallVelocityField-v0", 2, seed=1, options={"speed": 5}, env_kwargs={"config": record}, progress=False
-    ).trajectories["apf"]
+    kwargs = {"options": {"speed": 5}, "env_kwargs": {"config": record}, "progress": False}
+    trajs = evaluate("apf", "ShapeBallVelocityField-v0", 2, seed=1, **kwargs).trajectories["apf"]
     assert trajs[0].meta["control_period_s"] == pytest.approx(period)
     r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32)
     assert r.values["actuator_tau_s"] == pytest.approx(0.05, rel=0.1)
