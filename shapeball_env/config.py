@@ -321,7 +321,9 @@ class SimConfig(DisplayConfig):
         _check(
             _is_whole(self.physics_hz * self.control_period_s),
             f"display.physics_hz * control_period_s must be a whole number of substeps, got "
-            f"{self.physics_hz * self.control_period_s:.4f} (use 26*k Hz at 1/26 s)",
+            f"{self.physics_hz * self.control_period_s:.4f}; at {self.control_period_s:.4g} s use e.g. "
+            f"{rates_for_period(self.control_period_s, physics_hz=self.physics_hz)['physics_hz']:g} Hz "
+            "(config.rates_for_period gives camera and analytic rates that fit too)",
         )
         _check(
             self.substeps <= MAX_SUBSTEPS,

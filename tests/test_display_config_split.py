@@ -123,3 +123,25 @@ def test_simulators_still_run_on_a_sim_config():
     a = AnalyticBatch(2, display_config(), [BallSpec()])
     s = a.step(np.zeros((2, 10, 10)))
     assert s.positions.shape == (2, 1, 2)
+
+
+def test_a_rate_that_does_not_fit_the_period_names_one_that_does():
+    import gymnasium as gym
+
+    import shapeball_env  # noqa: F401
+
+    with pytest.raises(ValueError, match=r"at 0.03333 s use e.g. 2160 Hz"):
+        gym.make("ShapeBall-v0", config={"display": {"control_period_s": 1 / 30}})
+    with pytest.raises(ValueError, match=r"use e.g. 540 Hz"):
+        gym.make(
+            "ShapeBall-v0", config={"display": {"control_period_s": 1 / 30, "physics_hz": 2160}, "backend": "analytic"}
+        )
+    env = gym.make(
+        "ShapeBall-v0",
+        config={
+            "display": {"control_period_s": 1 / 30, "physics_hz": 2160},
+            "analytic": {"physics_hz": 540},
+            "backend": "analytic",
+        },
+    )
+    assert env.unwrapped.metadata["render_fps"] == pytest.approx(30.0)

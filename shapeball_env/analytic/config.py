@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import SensingConfig, SimConfig, _is_whole
+from ..config import SensingConfig, SimConfig, _is_whole, rates_for_period
 
 BACKENDS = ("auto", "numpy", "numba")
 
@@ -55,7 +55,10 @@ class AnalyticConfig:
         n = self.physics_hz * display.control_period_s
         if not _is_whole(n):
             raise ValueError(
-                f"analytic.physics_hz * control_period_s must be a whole number, got {n:.4f} (use 26*k Hz at 1/26 s)"
+                f"analytic.physics_hz * control_period_s must be a whole number, got {n:.4f}; at "
+                f"{display.control_period_s:.4g} s use e.g. "
+                f"{rates_for_period(display.control_period_s, analytic_hz=self.physics_hz)['analytic_hz']:g} Hz "
+                "(config.rates_for_period)"
             )
         n = int(round(n))
         if n % display.skin_updates_per_step:
