@@ -161,3 +161,15 @@ def test_the_aec_env_and_its_wrappers_expose_the_parallel_envs_spec():
     assert spec.agent_space().contains(obs) and spec.split_agent(obs).others.shape == (1, 1, 4)
     with pytest.raises(ValueError, match="not a shapeball env"):
         ObservationSpec.of(gym.make("CartPole-v1"))
+
+
+def test_a_vector_env_renders_every_world_as_the_single_env_does():
+    vec = gym.make_vec("ShapeBall-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
+    single = gym.make("ShapeBall-v0", config={"backend": "analytic"}, render_mode="rgb_array")
+    vec.reset(seed=4)
+    single.reset(seed=5)
+    frames = vec.render()
+    assert len(frames) == 2 and frames[0].dtype == np.uint8 and frames[0].shape == single.render().shape
+    assert np.array_equal(frames[1], single.render()) and not np.array_equal(frames[0], frames[1])
+    with pytest.raises(ValueError, match="render_mode"):
+        gym.make_vec("ShapeBall-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="human")

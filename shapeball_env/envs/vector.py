@@ -8,6 +8,7 @@ layout and bounds; pixel, pixel/s, mm) and its rewards, termination (a ball off 
 penalty. World i with seed s runs bit for bit as the env (``ShapeBallEnv``, ``ShapeBallGoalEnv``,
 ``MultiBallEnv``) on an ``AnalyticDisplay`` with seed s: ``reset(seed=s)`` seeds world i with s + i.
 
+``render_mode="rgb_array"``: ``render()`` returns every world's top view (the single env's image).
 Actions: (N, rows, cols) heights in mm; a wrong shape, NaN or inf raises ``ValueError`` naming
 the worlds; values outside [0, max] are clipped (``info["action_clipped"]`` counts them per world).
 Autoreset (Gymnasium 1.x, ``autoreset_mode``): ``"next_step"`` (default) returns a finished world's
@@ -65,7 +66,7 @@ class BatchVectorEnv(VectorEnv):
     global vector, the mean of the balls' rewards with collision penalties) rather than the
     single-ball env's."""
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
         self,
@@ -84,8 +85,9 @@ class BatchVectorEnv(VectorEnv):
     ):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        if render_mode is not None:
-            raise ValueError(f"{type(self).__name__} does not render; use the single env for images")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = n = int(num_envs)
@@ -174,6 +176,13 @@ class BatchVectorEnv(VectorEnv):
         elif self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._autoreset = done
         return obs, reward, terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """With ``render_mode="rgb_array"``: every world's top view (the single env's image), as a tuple."""
+        if self.render_mode != "rgb_array":
+            return None
+        self.core.check_ready()
+        return tuple(self.core.render(w, self.config.render_scale) for w in range(self.num_envs))
 
     def close_extras(self, **kwargs):
         self.core.close()
