@@ -58,7 +58,8 @@ class BatchCore:
     # -- episodes ------------------------------------------------------------------------------
     def reset(self, worlds: Sequence[int], rngs: Sequence[np.random.Generator], options: Mapping | None) -> None:
         """New episodes in ``worlds`` from their generators ``rngs`` (one each). Every world's draw
-        is validated before any world changes; a failed reset leaves those worlds not started."""
+        (options included) is validated before any display is reset; a failed reset leaves those
+        worlds not started (``step`` refuses until a reset succeeds)."""
         self.check_open()
         worlds = np.asarray(worlds, dtype=np.intp)
         if not len(worlds):
@@ -111,11 +112,12 @@ class BatchCore:
     # -- state -------------------------------------------------------------------------------------
     @property
     def positions(self) -> np.ndarray:
-        """(B, n) controlled balls' positions (pixel)."""
+        """(B, n, 2) controlled balls' positions (pixel)."""
         return self.state.positions[:, : self.n]
 
     @property
     def velocities(self) -> np.ndarray:
+        """(B, n, 2) controlled balls' velocities (pixel/s)."""
         return self.state.velocities[:, : self.n]
 
     def heights_mm(self) -> np.ndarray:
