@@ -136,8 +136,8 @@ def _reset_groups(env, groups: list[tuple[np.ndarray, dict]], seed: int):
 
 def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, trials: dict | None = None) -> dict:
     """Every criterion's value for the env ``config`` (forced onto the analytic backend), the APF of
-    Tables I/II (the "apf" of ``plugins.BATCHED_POLICIES``, from baselines), the paper's trial counts
-    (``trials`` overrides), limit-cycle trials of ``orbit_s``."""
+    Tables I/II (the "apf" of ``plugins.BATCHED_POLICIES``, which the baselines package provides), the
+    paper's trial counts (``trials`` overrides), limit-cycle trials of ``orbit_s``."""
     from ..envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
 
     make_apf = BATCHED_POLICIES.factory("apf")

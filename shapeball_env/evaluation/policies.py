@@ -5,8 +5,8 @@
 - ``"random"``: uniform samples of the env's action space (seeded per episode by the harness).
 - ``"zero"``: a flat surface (the action space's low bound = 0 mm).
 - a name in ``plugins.POLICIES``, optionally ``"name:arg"``: ``"apf"`` (or ``"apf:table2"``), the
-  paper's controller from baselines (Table I; on a multi-ball env the centralised APF, Table II on
-  formation), or whatever another installed package provides.
+  paper's controller, provided by the baselines package (Table I; on a multi-ball env the centralised
+  APF, Table II on formation), or whatever another installed package provides.
 - a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up): the
   "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling
   and action map.
