@@ -31,8 +31,8 @@ import numpy as np
 from gymnasium import spaces
 
 from baselines.apf import TABLE_I, APFPolicy, Geometry, ppf
-from baselines.apf.batched import display_config
 from baselines.apf.params import APFParams
+from shapeball_env.envs.batch_core import core_of
 from shapeball_env.observation import ObservationSpec
 
 
@@ -50,7 +50,7 @@ class ActionMap:
     @classmethod
     def from_env(cls, env, **kwargs) -> ActionMap:
         """The map for a shapeball env (wrapped or not; a vector env's worlds)."""
-        return cls(Geometry.of(display_config(env)), **kwargs)
+        return cls(Geometry.of(core_of(env).cfg), **kwargs)
 
     def heights(self, action: np.ndarray, obs: Any) -> np.ndarray:
         raise NotImplementedError
@@ -121,7 +121,7 @@ class Repulsor(ActionMap):
 
     @classmethod
     def from_env(cls, env, **kwargs) -> Repulsor:
-        return cls(Geometry.of(display_config(env)), ObservationSpec.of(env), **kwargs)
+        return cls(Geometry.of(core_of(env).cfg), ObservationSpec.of(env), **kwargs)
 
     def ball_position(self, obs) -> np.ndarray:
         """The ball's (x, y) pixel from one raw observation."""
@@ -250,7 +250,7 @@ class ResidualAPF(ActionMap):
 
     @classmethod
     def from_env(cls, env, params: APFParams | str = "table1", **kwargs) -> ResidualAPF:
-        geometry = Geometry.of(display_config(env))
+        geometry = Geometry.of(core_of(env).cfg)
         return cls(geometry, APFPolicy(ObservationSpec.of(env), geometry, params), **kwargs)
 
     def apf_heights(self, obs) -> np.ndarray:
@@ -297,7 +297,7 @@ class Repulsors(ActionMap):
 
     @classmethod
     def from_env(cls, env, **kwargs) -> Repulsors:
-        return cls(Geometry.of(display_config(env)), ObservationSpec.of(env), **kwargs)
+        return cls(Geometry.of(core_of(env).cfg), ObservationSpec.of(env), **kwargs)
 
     def heights(self, action, obs):
         return self.heights_batch(np.asarray(action, float).reshape(1, -1), obs)[0]

@@ -15,6 +15,12 @@ import numpy as np
 from .config import DisplayConfig
 
 
+def on_surface(positions: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """(...) bool: ball centres (..., 2) pixel inside [0, rows] x [0, cols]."""
+    x, y = positions[..., 0], positions[..., 1]
+    return (x >= 0) & (x <= rows) & (y >= 0) & (y <= cols)
+
+
 @dataclass(frozen=True)
 class BallSpec:
     """One ball on the display: its colour name (see ``config.BALL_COLOURS``) and whether it is a
@@ -40,8 +46,7 @@ class BallState:
 
     def on_surface(self, rows: int, cols: int) -> np.ndarray:
         """(n,) bool: ball centre inside [0, rows] x [0, cols]."""
-        x, y = self.positions[:, 0], self.positions[:, 1]
-        return (x >= 0) & (x <= rows) & (y >= 0) & (y <= cols)
+        return on_surface(self.positions, rows, cols)
 
 
 class Display(ABC):

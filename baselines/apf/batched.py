@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from shapeball_env.config import DisplayConfig
+from shapeball_env.display import on_surface
+from shapeball_env.envs.batch_core import core_of
 from shapeball_env.observation import ObservationParts, ObservationSpec
 
 from . import kpf, ppf
@@ -34,20 +35,9 @@ from .params import PRESETS, TABLE_I, TABLE_II, APFParams
 KPF_MODES = ("goal", "field", "formation")
 
 
-def display_config(env) -> DisplayConfig:
-    """The display config of a shapeball env (wrapped or not): its display's (single-ball,
-    multi-ball, PettingZoo, hardware envs) or a vector env's (``dcfg``, one world)."""
-    base = getattr(env, "unwrapped", env)
-    display = getattr(base, "display", None)
-    config = display.config if display is not None else getattr(base, "dcfg", None)
-    if not isinstance(config, DisplayConfig):
-        raise ValueError(f"{type(env).__name__} is not a shapeball env (it has no display config)")
-    return config
-
-
 def is_formation(env) -> bool:
     """Whether a shapeball env runs the formation task (its observation carries no goal or field)."""
-    return getattr(env, "unwrapped", env).task.name == "formation"
+    return core_of(env).task.name == "formation"
 
 
 def is_batch(spec: ObservationSpec, observation) -> bool:
@@ -183,8 +173,7 @@ class SpecAPF:
         self.controller = self.apf.controller
 
     def _on_surface(self, pos: np.ndarray) -> np.ndarray:
-        g = self.geometry
-        return (pos[..., 0] >= 0) & (pos[..., 0] <= g.rows) & (pos[..., 1] >= 0) & (pos[..., 1] <= g.cols)
+        return on_surface(pos, self.geometry.rows, self.geometry.cols)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """Heights in mm (float32; (B, rows, cols) for a batch) and ``state`` unchanged (SB3's interface)."""
@@ -216,7 +205,7 @@ class BatchedAPFPolicy(SpecAPF):
     @classmethod
     def from_vector_env(cls, env, params: APFParams | str = TABLE_I) -> BatchedAPFPolicy:
         """Build for a shapeball env (a vector env's worlds, or a single env), Table I by default."""
-        return cls(ObservationSpec.of(env), Geometry.of(display_config(env)), params)
+        return cls(ObservationSpec.of(env), Geometry.of(core_of(env).cfg), params)
 
     def desired(self, parts: ObservationParts) -> np.ndarray:
         """(B, 1, 2) desired velocities (pixel/s) of the KPF layer."""
@@ -254,7 +243,7 @@ class BatchedCentralAPFPolicy(SpecAPF):
     @classmethod
     def from_vector_env(cls, env, params: APFParams | str | None = None):
         """Build for a multi-ball shapeball env (a vector env's worlds, or ``MultiBallEnv``)."""
-        return cls(ObservationSpec.of(env), Geometry.of(display_config(env)), params, is_formation(env))
+        return cls(ObservationSpec.of(env), Geometry.of(core_of(env).cfg), params, is_formation(env))
 
     def desired(self, parts: ObservationParts) -> np.ndarray:
         """(B, n, 2) desired velocities (pixel/s) of the KPF layer; balls off the surface neither

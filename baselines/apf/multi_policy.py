@@ -22,12 +22,12 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from shapeball_env.envs.batch_core import core_of
 from shapeball_env.observation import ObservationSpec
 
 from .batched import (
     BatchedCentralAPFPolicy,
     SpecAPF,
-    display_config,
     is_formation,
     kpf_desired,
     kpf_mode,
@@ -50,7 +50,7 @@ class APFAgents(SpecAPF):
     @classmethod
     def from_env(cls, env, params: APFParams | str | None = None) -> APFAgents:
         """Build for a ``ShapeBallParallelEnv`` or its AEC form (wrapped or not, any display)."""
-        return cls(ObservationSpec.of(env), Geometry.of(display_config(env)), params, is_formation(env))
+        return cls(ObservationSpec.of(env), Geometry.of(core_of(env).cfg), params, is_formation(env))
 
     def surface(self, observation: np.ndarray) -> np.ndarray:
         """This agent's own ball's surface in mm, Eq. (9): (rows, cols) for one agent vector,
@@ -97,7 +97,7 @@ class CentralAPFPolicy(BatchedCentralAPFPolicy):
     def from_env(cls, env, params: APFParams | str | None = None) -> CentralAPFPolicy:
         """Build for a ``MultiBallEnv`` (wrapped or not, any display; a vector env's worlds)."""
         action_space = getattr(env, "single_action_space", env.action_space)
-        spec, geometry = ObservationSpec.of(env), Geometry.of(display_config(env))
+        spec, geometry = ObservationSpec.of(env), Geometry.of(core_of(env).cfg)
         return cls(spec, geometry, params, is_formation(env), action_space)
 
     def predict(

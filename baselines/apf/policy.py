@@ -20,11 +20,12 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from shapeball_env.envs.batch_core import core_of
 from shapeball_env.observation import ObservationSpec
 from shapeball_env.sensing import WeightedVelocityFilter
 
 from . import kpf
-from .batched import BatchedAPFPolicy, display_config
+from .batched import BatchedAPFPolicy
 from .controller import Geometry
 from .params import TABLE_I, APFParams
 
@@ -53,7 +54,7 @@ class APFPolicy(BatchedAPFPolicy):
     @classmethod
     def from_env(cls, env, params: APFParams | str = TABLE_I, **kwargs) -> APFPolicy:
         """Build for a shapeball env (simulated or hardware, wrapped or not; a vector env's worlds)."""
-        config = display_config(env)
+        config = core_of(env).cfg
         action_space = getattr(env, "single_action_space", env.action_space)
         kwargs.setdefault("control_hz", config.control_hz)
         return cls(ObservationSpec.of(env), Geometry.of(config), params, action_space, **kwargs)

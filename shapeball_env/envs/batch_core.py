@@ -18,6 +18,7 @@ import numpy as np
 
 from ..batch_display import BatchDisplay, BatchState
 from ..config import BALL_COLOURS
+from ..display import on_surface
 from ..observation import ObservationSpec
 from ..render import TopViewRenderer
 from ..tasks import Task
@@ -51,7 +52,7 @@ class BatchCore:
         self.commands = np.zeros((b, *self.cfg.shape))  # the last validated heights (mm) each world got
         self.started = np.zeros(b, dtype=bool)
         self.state: BatchState | None = None
-        self._heights: np.ndarray | None = None  # the actual heights after the last step or reset
+        self._step_cache: dict[str, Any] = {}  # what one step's rewards, observations and info share
         self.closed = False
         self._renderer: TopViewRenderer | None = None
 
@@ -73,7 +74,7 @@ class BatchCore:
         for key, values in self.episode.items():
             values[worlds] = np.stack([params[key] for _, params in draws])
         self.state = self.display.reset(worlds, positions, seeds)
-        self._heights = None
+        self._step_cache.clear()
         self.lost[worlds] = False
         self.commands[worlds] = 0.0
         self.started[worlds] = True
@@ -83,15 +84,11 @@ class BatchCore:
         balls lost in this step (B, n)."""
         self.commands = np.array(heights_mm, dtype=float)
         self.state = self.display.step(self.commands)
-        self._heights = None
-        on = self._inside(self.state.positions[:, : self.n])
+        self._step_cache.clear()
+        on = on_surface(self.state.positions[:, : self.n], self.cfg.rows, self.cfg.cols)
         newly_lost = ~on & ~self.lost
         self.lost |= ~on
         return newly_lost
-
-    def _inside(self, pos: np.ndarray) -> np.ndarray:
-        x, y = pos[..., 0], pos[..., 1]
-        return (x >= 0) & (x <= self.cfg.rows) & (y >= 0) & (y <= self.cfg.cols)
 
     def check_open(self) -> None:
         if self.closed:
@@ -120,19 +117,26 @@ class BatchCore:
         """(B, n, 2) controlled balls' velocities (pixel/s)."""
         return self.state.velocities[:, : self.n]
 
+    def _once(self, key: str, compute):
+        """``compute()``, evaluated once per step or reset."""
+        if key not in self._step_cache:
+            self._step_cache[key] = compute()
+        return self._step_cache[key]
+
     def heights_mm(self) -> np.ndarray:
-        """Actual (B, rows, cols) actuator heights (mm) after the last step or reset (read once)."""
-        if self._heights is None:
-            self._heights = self.display.heights_mm()
-        return self._heights
+        """Actual (B, rows, cols) actuator heights (mm) after the last step or reset."""
+        return self._once("heights", self.display.heights_mm)
 
     def desired(self) -> np.ndarray | None:
         """The task's desired velocities (B, n, 2) pixel/s at the balls, or None."""
-        return self.task.desired_velocity(self.episode, self.positions)
+        return self._once("desired", lambda: self.task.desired_velocity(self.episode, self.positions))
 
     def clearance(self) -> np.ndarray:
         """(B, n) distance (pixel) from each ball to the nearest other controlled ball still on the
         surface (inf when there is none)."""
+        return self._once("clearance", self._clearance)
+
+    def _clearance(self) -> np.ndarray:
         pos, n = self.positions, self.n
         if n == 1:
             return np.full((self.num_worlds, 1), np.inf)
@@ -188,10 +192,10 @@ class BatchCore:
             info["goals"] = self.episode["goals"].copy()
         desired = self.desired()
         if desired is not None:
-            info["desired_velocity"] = desired
+            info["desired_velocity"] = desired.copy()
         info.update(self.task.metrics(self.episode, pos, vel))
         if self.clearance_px is not None:
-            info["ball_clearance"] = self.clearance()
+            info["ball_clearance"] = self.clearance().copy()
         info.update(self.display.extra_info())
         return info
 
@@ -208,6 +212,18 @@ class BatchCore:
         if hasattr(self.task, "r_inner"):
             rings = [(self.task.centre, r, (235, 235, 235)) for r in (self.task.r_inner, self.task.r_outer)]
         return self._renderer.render(self.heights_mm()[world], balls, goals, rings, c.ball_radius_px)
+
+
+def core_of(env) -> BatchCore:
+    """The ``BatchCore`` under a shapeball env (Gymnasium, PettingZoo or vector, wrapped or not); its
+    ``cfg`` is the display config every backend shares, its ``task`` the task."""
+    base = getattr(env, "unwrapped", env)
+    while not hasattr(base, "core") and hasattr(base, "env"):  # PettingZoo's AEC wrappers
+        base = base.env
+    core = getattr(base, "core", None)
+    if not isinstance(core, BatchCore):
+        raise ValueError(f"{type(env).__name__} is not a shapeball env (it has no batch core)")
+    return core
 
 
 def world_info(info: Mapping[str, Any], world: int) -> dict[str, Any]:
