@@ -9,21 +9,31 @@ and action map itself, so the env needs no agents wrappers, and it runs on the h
 An env that appends the 10x10 heights to its observation while the run did not is accepted (the
 trailing heights are dropped). A run trained with ``normalize`` and ``norm_obs`` applies its
 ``vecnormalize.pkl`` (a pickle: code, load only runs you trust) to observations.
+
+``read_run(path, allow_list)`` reads every file loading a run needs (``config.yml``, the model,
+``vecnormalize.pkl`` where used) once each, into memory, checking each one's bytes against the
+allow-list (``shapeball_env.model_files``); the model is then loaded from those bytes, so a file
+swapped on disk after the check is never what runs.
 """
 
 from __future__ import annotations
 
+import io
+import pickle
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import yaml
 
+from shapeball_env.model_files import MAX_TEXT_BYTES, AllowList, allow_list_of, read_checked
 from shapeball_env.observation import ObservationSpec
 
 from . import hyperparams as hpmod
 from .actions import ActionMap, make_action_map
-from .train import CONFIG_FILE, VECNORMALIZE_FILE, RunSpec, algo_class, apply_wrappers, load_config, normalize_kwargs
+from .train import CONFIG_FILE, VECNORMALIZE_FILE, RunSpec, algo_class, apply_wrappers, normalize_kwargs
 from .wrappers import ActionMapWrapper, ScaleObservation, heights_to_action, scale_observation
 
 
@@ -147,10 +157,49 @@ def loads_vecnormalize(spec: RunSpec) -> bool:
     return kw is not None and kw.get("norm_obs", True)
 
 
-def load_agent(path: str | Path, env: gym.Env | None = None) -> TrainedPolicy:
-    """A trained run (folder or model zip) as a ``TrainedPolicy`` for ``env`` (default: the run's env)."""
+@dataclass(frozen=True)
+class RunFiles:
+    """A run's files as read (once each) and checked: its config parsed, the model and the
+    ``vecnormalize.pkl`` as bytes (None when the run does not normalise observations)."""
+
+    run_dir: Path
+    model_path: Path
+    spec: RunSpec
+    model: bytes
+    vecnormalize: bytes | None
+
+
+def spec_of(data: bytes, path: str | Path) -> RunSpec:
+    """The ``RunSpec`` in a ``config.yml``'s bytes (``path`` names it in errors)."""
+    try:
+        loaded = yaml.safe_load(data.decode("utf-8"))
+        loaded.pop("versions", None)
+        return RunSpec(**loaded)
+    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, TypeError) as e:
+        raise ValueError(f"{path} is not a valid run config: {e}") from None
+
+
+def read_run(path: str | Path, allow_list: str | Path | AllowList | None = None) -> RunFiles:
+    """Every file loading the run (folder or model zip) reads, each opened and read once and, with an
+    ``allow_list`` (``sha256sum`` format), refused unless the SHA-256 of the bytes read is listed:
+    ``config.yml``, the model and, once the checked config says observations are normalised,
+    ``vecnormalize.pkl``. Anything that is not a regular file (a FIFO, a device) is refused."""
     run_dir, model_path = find_run(path)
-    spec = load_config(run_dir)
+    allowed = allow_list_of(allow_list)
+    config_path = run_dir / CONFIG_FILE
+    spec = spec_of(read_checked(config_path, allowed, MAX_TEXT_BYTES), config_path)
+    model = read_checked(model_path, allowed)
+    vecnormalize = read_checked(run_dir / VECNORMALIZE_FILE, allowed) if loads_vecnormalize(spec) else None
+    return RunFiles(run_dir, model_path, spec, model, vecnormalize)
+
+
+def load_agent(
+    path: str | Path, env: gym.Env | None = None, allow_list: str | Path | AllowList | None = None
+) -> TrainedPolicy:
+    """A trained run (folder or model zip) as a ``TrainedPolicy`` for ``env`` (default: the run's
+    env), loaded from the bytes ``read_run(path, allow_list)`` read and checked."""
+    files = read_run(path, allow_list)
+    spec = files.spec
     if env is None:
         env = gym.make(spec.env_id, **(spec.hyperparams.get("env_kwargs") or {}))
     custom = None
@@ -163,12 +212,9 @@ def load_agent(path: str | Path, env: gym.Env | None = None) -> TrainedPolicy:
             "replay_buffer_kwargs": {},
             "replay_buffer_class": DictReplayBuffer if dict_obs else ReplayBuffer,
         }
-    model = algo_class(spec.algo).load(model_path, device="cpu", custom_objects=custom)
+    model = algo_class(spec.algo).load(io.BytesIO(files.model), device="cpu", custom_objects=custom)
     norm = None
-    if loads_vecnormalize(spec):
-        import pickle
-
-        with open(run_dir / VECNORMALIZE_FILE, "rb") as f:
-            norm = pickle.load(f)  # noqa: S301 - the run's own statistics, documented as code
+    if files.vecnormalize is not None:
+        norm = pickle.loads(files.vecnormalize)  # noqa: S301 - the run's own statistics, documented as code
         norm.training = False
     return TrainedPolicy(model, spec, env, norm)

@@ -7,19 +7,12 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from shapeball_env.evaluation.policies import check_allowed
-from shapeball_env.plugins import RUN_CONFIG_FILE
-
-from .loader import TrainedPolicy, find_run, load_agent, loads_vecnormalize
-from .train import VECNORMALIZE_FILE, load_config
+from .loader import TrainedPolicy, load_agent
 
 
 def load_run(path: str | Path, env: gym.Env, allow_list: str | Path | None = None) -> TrainedPolicy:
-    """``load_agent(path, env)``, after checking the SHA-256 of every file it will load against
-    ``allow_list`` (a ``sha256sum``-format file; None checks nothing): the model, the run config and,
-    once the checked config says observations are normalised, the ``vecnormalize.pkl`` pickle."""
-    run_dir, model_path = find_run(path)
-    check_allowed([model_path, run_dir / RUN_CONFIG_FILE], allow_list)
-    if allow_list is not None and loads_vecnormalize(load_config(run_dir)):
-        check_allowed([run_dir / VECNORMALIZE_FILE], allow_list)
-    return load_agent(path, env)
+    """``load_agent(path, env, allow_list)``: every file it loads (the model, the run config and,
+    once the checked config says observations are normalised, the ``vecnormalize.pkl`` pickle) is
+    read once, its SHA-256 checked against ``allow_list`` (a ``sha256sum``-format file; None checks
+    nothing), and loaded from the bytes that were checked."""
+    return load_agent(path, env, allow_list)

@@ -24,13 +24,15 @@ SB3 and sb3-contrib are imported only when a ``.zip`` is loaded.
 **Model files are code.** An SB3 zip holds pickled objects, a VecNormalize file is a pickle and a
 run's ``config.yml`` names classes to import: loading one runs whatever its author put in it. Load
 only files you trust. For models shipped to you, ``allow_list="SHA256SUMS"`` (``sha256sum`` format,
-from a source you trust) checks every model file's SHA-256 before anything in it is read.
+from a source you trust) checks every model file's SHA-256 before anything in it is read: each file
+is read once into memory, those bytes are hashed and loaded (``model_files``), so a file swapped on
+disk after the check is not what runs. A path that is not a regular file (a FIFO, a device) is refused.
 """
 
 from __future__ import annotations
 
 import copy
-import hashlib
+import io
 import json
 import pickle
 import zipfile
@@ -41,6 +43,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from ..model_files import allow_list_of, read_checked, sha256_of  # noqa: F401 (sha256_of: kept importable here)
 from ..plugins import POLICIES, RUN_CONFIG_FILE, RUN_LOADERS
 
 # module segment of the saved policy class -> (package, class name)
@@ -177,8 +180,10 @@ def load_policy(
         raise FileNotFoundError(f"policy {spec!r}: no such file (and not one of {', '.join(_names())})")
     if _is_run(path):
         return RUN_LOADERS.factory("train")(path, env, allow_list=allow_list)
-    check_allowed([path] + ([Path(vecnormalize)] if vecnormalize else []), allow_list)
-    algo = (algo or algorithm_of(path)).lower()
+    allowed = allow_list_of(allow_list)
+    data = read_checked(path, allowed)  # loaded from these bytes: the file is not opened again
+    stats = read_checked(vecnormalize, allowed) if vecnormalize else None
+    algo = (algo or algorithm_of(data, path)).lower()
     if algo not in _ALGOS:
         raise ValueError(f"unknown algorithm {algo!r} for {path}; give it as one of {sorted(_ALGOS)}:path.zip")
     package, cls_name = _ALGOS[algo]
@@ -196,19 +201,22 @@ def load_policy(
             "replay_buffer_class": DictReplayBuffer if dict_obs else ReplayBuffer,
         }
     try:
-        model = cls.load(str(path), device="cpu", **kwargs)
+        model = cls.load(io.BytesIO(data), device="cpu", **kwargs)
     except (zipfile.BadZipFile, KeyError, EOFError, RuntimeError, pickle.UnpicklingError) as e:
         raise ValueError(f"{path}: cannot load the {cls_name} model ({type(e).__name__}: {e})") from None
-    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(vecnormalize))
+    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(stats))
 
 
-def algorithm_of(path: str | Path) -> str:
-    """The algorithm of an SB3 zip, from the module of its saved ``policy_class`` (e.g. ``sac``)."""
+def algorithm_of(model: str | Path | bytes, name: str | Path | None = None) -> str:
+    """The algorithm of an SB3 zip (its path, or its bytes with ``name`` for messages), from the
+    module of its saved ``policy_class`` (e.g. ``sac``)."""
+    if not isinstance(model, bytes):
+        name, model = model, read_checked(model)
     try:
-        with zipfile.ZipFile(path) as z:
+        with zipfile.ZipFile(io.BytesIO(model)) as z:
             data = json.loads(z.read("data").decode())
     except (zipfile.BadZipFile, KeyError, UnicodeDecodeError, json.JSONDecodeError, IsADirectoryError) as e:
-        raise ValueError(f"{path}: not a Stable-Baselines3 model zip ({type(e).__name__}: {e})") from None
+        raise ValueError(f"{name}: not a Stable-Baselines3 model zip ({type(e).__name__}: {e})") from None
     module = str(data.get("policy_class", {}).get("__module__", ""))
     parts = module.split(".")  # e.g. stable_baselines3.sac.policies, sb3_contrib.ppo_recurrent.policies
     for part in parts[1:]:
@@ -220,7 +228,7 @@ def algorithm_of(path: str | Path) -> str:
     for algo, key in (("trpo", "cg_max_steps"), ("ppo", "clip_range"), ("a2c", "gae_lambda")):
         if key in data:
             return algo
-    raise ValueError(f"{path}: cannot tell the algorithm from policy class module {module!r}; pass 'algo:{path}'")
+    raise ValueError(f"{name}: cannot tell the algorithm from policy class module {module!r}; pass 'algo:{name}'")
 
 
 def _is_run(path: Path) -> bool:
@@ -239,34 +247,20 @@ def _has_algo_prefix(spec: str) -> bool:
     return ":" in spec and head in _ALGOS
 
 
-def _vecnormalize(path: str | Path | None):
-    """The VecNormalize the user named (a pickle: it runs code), or None."""
-    if path is None:
+def _vecnormalize(data: bytes | None):
+    """The VecNormalize pickled in ``data``, the file the user named (a pickle: it runs code), or None."""
+    if data is None:
         return None
-    with open(path, "rb") as f:
-        vn = pickle.load(f)  # noqa: S301 - named by the user, documented as code
+    vn = pickle.loads(data)  # noqa: S301 - named by the user, documented as code
     vn.training = False
     return vn
 
 
-def sha256_of(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def check_allowed(paths, allow_list: str | Path | None) -> None:
     """ValueError unless every file's SHA-256 is listed in ``allow_list`` (``sha256sum`` format:
-    ``<hex digest>  <name>`` per line); nothing is checked when ``allow_list`` is None."""
-    if allow_list is None:
-        return
-    allowed = {line.split()[0].lower() for line in Path(allow_list).read_text().splitlines() if line.strip()}
+    ``<hex digest>  <name>`` per line); nothing is checked when ``allow_list`` is None. To load a
+    file, use ``model_files.read_checked`` and load its bytes: a check of the path alone says nothing
+    about what a later open reads."""
+    allowed = allow_list_of(allow_list)
     for p in paths:
-        digest = sha256_of(p)
-        if digest not in allowed:
-            raise ValueError(
-                f"{p}: SHA-256 {digest} is not in the allow-list {allow_list}; model files are code, "
-                "add it only if you trust where it came from"
-            )
+        read_checked(p, allowed)

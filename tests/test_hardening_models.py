@@ -1,0 +1,262 @@
+"""Untrusted model files and plugins: a model is hashed and loaded from the same bytes, only regular
+files of bounded size are read, hardware link kinds must be adapter classes, plugin names never
+clash silently and a broken plugin command leaves the ``shapeball`` command working."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import signal
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+import shapeball_env  # noqa: F401  (registers the ids)
+from shapeball_env.model_files import read_regular, sha256_of
+
+ROOT = Path(__file__).resolve().parents[1]
+unix_only = pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs and /dev/zero")
+
+
+@pytest.fixture
+def prompt():
+    """Fails the test (instead of hanging the suite) if it takes over 20 s."""
+    if not hasattr(signal, "SIGALRM"):
+        yield
+        return
+
+    def late(signum, frame):
+        raise TimeoutError("took over 20 s: blocked or reading without end")
+
+    old = signal.signal(signal.SIGALRM, late)
+    signal.alarm(20)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+# -- the bytes that are hashed are the bytes that are loaded -----------------------------------------
+class _Payload:
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (Path(self.marker).write_text, ("ran",))
+
+
+def _plant(zip_path, out_path, marker):
+    """A copy of an SB3 zip whose ``lr_schedule`` unpickles into the payload."""
+    import base64
+    import json
+    import pickle
+    import zipfile
+
+    with zipfile.ZipFile(zip_path) as src, zipfile.ZipFile(out_path, "w") as dst:
+        for item in src.namelist():
+            blob = src.read(item)
+            if item == "data":
+                data = json.loads(blob)
+                data["lr_schedule"] = {
+                    ":type:": "x",
+                    ":serialized:": base64.b64encode(pickle.dumps(_Payload(marker))).decode(),
+                }
+                blob = json.dumps(data).encode()
+            dst.writestr(item, blob)
+    return out_path
+
+
+def _swap_after_hashing(monkeypatch, target: Path, replacement: Path) -> list[str]:
+    """Once ``target``'s content has been hashed, put ``replacement`` in its place (an attacker who
+    wins the race between the check and the load). Returns the digests computed."""
+    real, honest, seen = hashlib.sha256, sha256_of(target), []
+
+    class RacingHash:
+        def __init__(self, data=b""):
+            self._h = real(data)
+
+        def update(self, data):
+            self._h.update(data)
+
+        def hexdigest(self):
+            digest = self._h.hexdigest()
+            seen.append(digest)
+            if digest == honest:
+                shutil.copyfile(replacement, target)
+            return digest
+
+    monkeypatch.setattr(hashlib, "sha256", RacingHash)
+    return seen
+
+
+@pytest.fixture(scope="module")
+def honest_zip(tmp_path_factory):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    path = tmp_path_factory.mktemp("zip") / "model.zip"
+    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v0"), -1.0, 1.0)
+    PPO("MlpPolicy", train_env, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}).save(
+        path
+    )
+    train_env.close()
+    return path
+
+
+def test_a_model_swapped_after_its_check_is_not_what_loads(tmp_path, honest_zip, monkeypatch):
+    from shapeball_env.evaluation import load_policy
+
+    model = tmp_path / "model.zip"
+    shutil.copyfile(honest_zip, model)
+    marker = tmp_path / "pwned"
+    tampered = _plant(honest_zip, tmp_path / "tampered.zip", marker)
+    allow = tmp_path / "SHA256SUMS"
+    allow.write_text(f"{sha256_of(model)}  model.zip\n")
+    seen = _swap_after_hashing(monkeypatch, model, tampered)
+    env = gym.make("ShapeBallVelocityField-v0")
+    try:
+        policy = load_policy(str(model), env, allow_list=allow)
+    finally:
+        env.close()
+    assert seen, "the allow-list was never consulted"
+    assert sha256_of(model) == sha256_of(tampered)  # the swap happened, after the check
+    assert policy is not None and not marker.exists()
+
+
+@pytest.fixture(scope="module")
+def honest_run(tmp_path_factory):
+    """A tiny run folder of ``shapeball train`` (analytic backend: seconds to build)."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("numba")
+    from agents.train import RunSpec, build_model, make_analytic_env, save_config
+
+    spec = RunSpec(
+        "ppo",
+        "ShapeBall-v0",
+        hyperparams_file=str(ROOT / "agents" / "hyperparams" / "ppo_batched.yml"),
+        backend="analytic",
+        overrides={"n_envs": 16, "n_steps": 8, "batch_size": 64, "n_epochs": 1},
+    ).resolve()
+    venv = make_analytic_env(spec, 16, 0, None)
+    run = tmp_path_factory.mktemp("run") / "run"
+    run.mkdir()
+    save_config(spec, run)
+    build_model(spec, venv).save(run / "model.zip")
+    venv.close()
+    return run
+
+
+_OPENED: list[str] | None = None
+
+
+def _audit(event, args):
+    """Records every path opened for reading while ``_OPENED`` is a list (open() and os.open)."""
+    if event != "open" or _OPENED is None or not isinstance(args[0], (str, bytes, os.PathLike)):
+        return
+    mode, flags = args[1], args[2]
+    reading = ("r" in mode and "+" not in mode) if isinstance(mode, str) else not flags & (os.O_WRONLY | os.O_RDWR)
+    if reading:
+        _OPENED.append(os.fsdecode(args[0]))
+
+
+sys.addaudithook(_audit)
+
+
+def test_a_run_folder_is_read_once_and_loaded_from_the_checked_bytes(tmp_path, honest_run, monkeypatch):
+    global _OPENED
+    from shapeball_env.evaluation import load_policy
+
+    run = tmp_path / "run"
+    shutil.copytree(honest_run, run)
+    marker = tmp_path / "pwned"
+    tampered = _plant(run / "model.zip", tmp_path / "tampered.zip", marker)
+    allow = tmp_path / "SHA256SUMS"
+    allow.write_text("".join(f"{sha256_of(run / f)}  {f}\n" for f in ("model.zip", "config.yml")))
+    _swap_after_hashing(monkeypatch, run / "model.zip", tampered)
+    env = gym.make("ShapeBall-v0", config={"backend": "analytic"})
+    _OPENED = []
+    try:
+        policy = load_policy(str(run), env, allow_list=allow)
+        opened, _OPENED = _OPENED, None
+    finally:
+        _OPENED = None
+        env.close()
+    assert sha256_of(run / "model.zip") == sha256_of(tampered)  # swapped, after the check
+    assert policy is not None and not marker.exists()
+    assert sum(Path(p).name == "config.yml" for p in opened) == 1
+    assert sum(Path(p).name == "model.zip" for p in opened) == 1
+
+
+# -- only regular files of bounded size ----------------------------------------------------------------
+def _not_regular(tmp_path, kind):
+    if kind == "fifo":
+        os.mkfifo(tmp_path / "model.zip")
+    elif kind == "symlink to /dev/zero":
+        (tmp_path / "model.zip").symlink_to("/dev/zero")
+    else:
+        return Path("/dev/zero")
+    return tmp_path / "model.zip"
+
+
+@unix_only
+@pytest.mark.parametrize("kind", ["fifo", "/dev/zero", "symlink to /dev/zero"])
+@pytest.mark.parametrize("allow", [False, True])
+def test_a_model_that_is_not_a_regular_file_is_refused_promptly(tmp_path, prompt, kind, allow):
+    from shapeball_env.evaluation import load_policy
+
+    path = _not_regular(tmp_path, kind)
+    allow_list = tmp_path / "SHA256SUMS"
+    allow_list.write_text(f"{'0' * 64}  model.zip\n")
+    env = gym.make("ShapeBallVelocityField-v0")
+    try:
+        with pytest.raises(ValueError, match="not a regular file"):
+            load_policy(str(path), env, allow_list=allow_list if allow else None)
+    finally:
+        env.close()
+
+
+@unix_only
+@pytest.mark.parametrize("kind", ["fifo", "symlink to /dev/zero"])
+def test_a_run_folder_whose_model_is_not_a_regular_file_is_refused_promptly(tmp_path, prompt, kind):
+    from agents.loader import load_agent
+
+    (tmp_path / "config.yml").write_text("algo: ppo\nenv_id: ShapeBall-v0\n")
+    _not_regular(tmp_path, kind)
+    with pytest.raises(ValueError, match=r"model\.zip: is a .*, not a regular file"):
+        load_agent(tmp_path, gym.make("ShapeBall-v0", config={"backend": "analytic"}))
+
+
+@unix_only
+def test_a_fifo_allow_list_or_config_is_refused_promptly(tmp_path, prompt):
+    from agents.loader import read_run
+
+    os.mkfifo(tmp_path / "config.yml")
+    (tmp_path / "model.zip").write_bytes(b"PK")
+    with pytest.raises(ValueError, match=r"config\.yml: is a FIFO"):
+        read_run(tmp_path)
+    os.mkfifo(tmp_path / "SHA256SUMS")
+    with pytest.raises(ValueError, match=r"SHA256SUMS: is a FIFO"):
+        read_run(tmp_path / "model.zip", tmp_path / "SHA256SUMS")
+
+
+@unix_only
+def test_the_cli_refuses_a_device_as_a_policy_in_one_line(tmp_path, prompt, capsys):
+    from shapeball_env.cli import main
+
+    link = tmp_path / "model.zip"
+    link.symlink_to("/dev/zero")
+    argv = ["evaluate", "--policy", str(link), "--episodes", "1", "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "is a character device, not a regular file" in err.strip().splitlines()[-1] and "Traceback" not in err
+
+
+def test_a_file_over_the_size_bound_is_refused(tmp_path):
+    (tmp_path / "big.zip").write_bytes(b"x" * 11)
+    with pytest.raises(ValueError, match="11 bytes is over the 10 byte bound"):
+        read_regular(tmp_path / "big.zip", max_bytes=10)
+    assert read_regular(tmp_path / "big.zip", max_bytes=11) == b"x" * 11
