@@ -260,3 +260,42 @@ def test_a_file_over_the_size_bound_is_refused(tmp_path):
     with pytest.raises(ValueError, match="11 bytes is over the 10 byte bound"):
         read_regular(tmp_path / "big.zip", max_bytes=10)
     assert read_regular(tmp_path / "big.zip", max_bytes=11) == b"x" * 11
+
+
+# -- a link kind names an adapter class, nothing else is called ---------------------------------------
+@pytest.mark.parametrize("kind", ["os:system", "subprocess:Popen"])
+def test_a_link_kind_that_is_not_an_adapter_class_is_refused_without_being_called(kind, monkeypatch):
+    import subprocess
+
+    from shapeball_env.config import display_config
+    from shapeball_env.hardware.link_adapters import make_link
+
+    calls = []
+    target = {"os": os, "subprocess": subprocess}[kind.split(":")[0]]
+    name = kind.split(":")[1]
+    real = getattr(target, name)
+    if isinstance(real, type):
+
+        class Recording(real):
+            def __init__(self, *args, **kwargs):
+                calls.append(args)
+
+        monkeypatch.setattr(target, name, Recording)
+    else:
+        monkeypatch.setattr(target, name, lambda *args, **kwargs: calls.append(args))
+    with pytest.raises(ValueError, match="'module:Class' link kind runs code from that module"):
+        make_link({"kind": kind}, None, display_config("default"))
+    assert calls == []
+
+
+def test_a_hardware_config_naming_a_function_as_link_kind_is_refused(monkeypatch):
+    from shapeball_env.config import display_config
+    from shapeball_env.hardware.hardware_config import load_hardware_config
+    from shapeball_env.hardware.link_adapters import make_link
+
+    calls = []
+    monkeypatch.setattr(os, "system", lambda command: calls.append(command))
+    hw = load_hardware_config({"link": {"kind": "os:system"}})
+    with pytest.raises(ValueError, match=r"'os:system' is function .*not an adapter class"):
+        make_link(hw.link, hw.serial, display_config("default"))
+    assert calls == []

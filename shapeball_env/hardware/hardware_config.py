@@ -11,7 +11,9 @@ physics_hz, actuator model, ...) is refused: the device has its own dynamics and
 ``[[[h, s, v], [h, s, v]], ...]`` (OpenCV scale); a colour without an entry uses
 ``tracker.default_range``. ``link`` picks the device adapter (``link_adapters``): ``{"kind": "v1"}``
 (the default, protocol v1 configured by ``serial``), ``{"kind": "ascii", "port": ..., ...}`` or a
-lab's own ``{"kind": "mypkg.mylink:MyLink", ...}``; its other keys are the adapter's options.
+lab's own ``{"kind": "mypkg.mylink:MyLink", ...}``; its other keys are the adapter's options. A
+``module:Class`` kind imports that module and runs its code when the display is opened: a hardware
+config is code, use only ones you trust (the class is checked to be an adapter before it is called).
 Units in field names.
 """
 

@@ -7,6 +7,12 @@ lab's own adapter, imported from a module on the Python path. Every key but ``ki
 adapter as a keyword argument after the display's ``DisplayConfig``:
 ``MyLink(display_config, **options)``; the class implements ``actuator_link.ActuatorLink``.
 Whatever the adapter, the host's safety layer (``actuator_session``) sits above it.
+
+**A ``module:Class`` kind runs code.** Loading the config imports that module (running whatever
+it runs on import) and constructs the class: use only hardware configs you trust, as you would a
+Python script. What the name points to is checked before anything is called: it must be a class
+with the adapter's methods (``open``, ``send_heights``, ``heartbeat``, ``close``); a function such
+as ``os:system`` is refused.
 """
 
 from __future__ import annotations
@@ -56,9 +62,32 @@ def resolve(kind: str):
             "PYTHONPATH or install its package"
         ) from e
     try:
-        return getattr(module, name)
+        found = getattr(module, name)
     except AttributeError:
         raise ValueError(f"link.kind {kind!r}: {module_name} has no {name}") from None
+    check_adapter(kind, found)
+    return found
+
+
+ADAPTER_METHODS = ("open", "send_heights", "heartbeat", "close")
+"""What a class must define to be taken as an ``actuator_link.ActuatorLink``."""
+
+
+def check_adapter(kind: str, found) -> None:
+    """ValueError unless ``found`` is a class with the adapter's methods; nothing of it is called."""
+    if not issubclass(type(found), type):  # a class (not an object merely claiming to be one)
+        raise ValueError(
+            f"link.kind {kind!r} is {type(found).__name__} {found!r}, not an adapter class: a 'module:Class' "
+            "link kind runs code from that module, so it must name a class implementing "
+            "shapeball_env.hardware.actuator_link.ActuatorLink"
+        )
+    missing = [m for m in ADAPTER_METHODS if not callable(inspect.getattr_static(found, m, None))]
+    if missing:
+        raise ValueError(
+            f"link.kind {kind!r}: {found.__qualname__} lacks the adapter method(s) {', '.join(missing)}; a "
+            "'module:Class' link kind runs code from that module, so it must name a class implementing "
+            "shapeball_env.hardware.actuator_link.ActuatorLink"
+        )
 
 
 def make_link(link: Mapping[str, Any], serial, display: DisplayConfig):
