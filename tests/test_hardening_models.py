@@ -299,3 +299,90 @@ def test_a_hardware_config_naming_a_function_as_link_kind_is_refused(monkeypatch
     with pytest.raises(ValueError, match=r"'os:system' is function .*not an adapter class"):
         make_link(hw.link, hw.serial, display_config("default"))
     assert calls == []
+
+
+# -- plugin names: unique, case-sensitive, never replaced silently -----------------------------------
+def _fake_entry_points(monkeypatch, group, *provided):
+    """``entry_points(group=...)`` answers ``provided``: (name, "module:attr", distribution, object)."""
+    from types import SimpleNamespace
+
+    from shapeball_env import plugins
+
+    fakes = [
+        SimpleNamespace(name=n, value=v, group=group, dist=SimpleNamespace(name=d), load=lambda o=o: o)
+        for n, v, d, o in provided
+    ]
+    real = plugins.entry_points
+    monkeypatch.setattr(
+        plugins, "entry_points", lambda group=None: fakes if group == fakes[0].group else real(group=group)
+    )
+
+
+def _mine(env, arg, **kwargs):
+    return ("mine", arg)
+
+
+def _theirs(env, arg, **kwargs):
+    return ("theirs", arg)
+
+
+def test_a_name_two_packages_provide_is_an_error_naming_both(monkeypatch):
+    from shapeball_env.plugins import Registry
+
+    group = "shapeball.test_policies"
+    _fake_entry_points(
+        monkeypatch,
+        group,
+        ("apf", "baselines.apf.plugin:policy", "shapeball", _mine),
+        ("apf", "other.apf:policy", "otherpkg", _theirs),
+    )
+    registry = Registry(group, "policy")
+    assert registry.names() == ["apf"]
+    with pytest.raises(
+        ValueError, match=r"provided by shapeball \(baselines.apf.plugin:policy\) and otherpkg \(other.apf:policy\)"
+    ):
+        registry.factory("apf")
+    registry.register("apf", _theirs, replace=True)  # the way to choose
+    assert registry.factory("apf") is _theirs
+
+
+def test_the_same_entry_point_found_twice_is_one_provider(monkeypatch):
+    from shapeball_env.plugins import Registry
+
+    group = "shapeball.test_policies"
+    twice = ("apf", "baselines.apf.plugin:policy", "shapeball", _mine)
+    _fake_entry_points(monkeypatch, group, twice, twice)
+    assert Registry(group, "policy").factory("apf") is _mine
+
+
+def test_registering_a_taken_name_needs_replace_and_built_ins_cannot_be_replaced():
+    from shapeball_env.plugins import POLICIES, Registry
+
+    registry = Registry(POLICIES.group, POLICIES.what, reserved=POLICIES.reserved)  # the installed entry points
+    with pytest.raises(ValueError, match=r"'apf' is already provided by shapeball \(baselines.apf.plugin:policy\)"):
+        registry.register("apf", _mine)
+    registry.register("apf", _mine, replace=True)
+    assert registry.factory("apf") is _mine
+    registry.register("probe", _mine)
+    with pytest.raises(ValueError, match="'probe' is already registered .*replace=True"):
+        registry.register("probe", _theirs)
+    assert registry.factory("probe") is _mine
+    for name in ("random", "zero"):
+        with pytest.raises(ValueError, match=f"'{name}' is a built-in policy name"):
+            registry.register(name, _mine, replace=True)
+    with pytest.raises(ValueError, match="without ':'"):
+        registry.register("mine:x", _mine)
+
+
+def test_policy_names_are_case_sensitive_and_arguments_are_passed_as_written(monkeypatch):
+    from shapeball_env.evaluation import load_policy
+    from shapeball_env.evaluation.policies import policy_name
+    from shapeball_env.plugins import POLICIES, Registry
+
+    registry = Registry(POLICIES.group, POLICIES.what, reserved=POLICIES.reserved)
+    monkeypatch.setattr("shapeball_env.evaluation.policies.POLICIES", registry)
+    registry.register("MyUpper", _mine)
+    registry.register("myupper", _theirs)
+    assert load_policy("MyUpper:/Path/To/W.PT", None) == ("mine", "/Path/To/W.PT")
+    assert load_policy("myupper", None) == ("theirs", None)
+    assert policy_name("MyUpper:/Path/To/W.PT") == "MyUpper:/Path/To/W.PT"

@@ -57,7 +57,7 @@ def test_load_policy_takes_a_plugin_name_with_its_argument(monkeypatch):
     registry.register("probe", lambda env, arg, **kw: seen.append((arg, kw)) or load_policy("zero", env))
     env = gym.make("ShapeBall-v0", config={"backend": "analytic"})
     assert load_policy("probe:Table2", env, extra=1).predict(env.observation_space.sample())[0].max() == 0.0
-    assert seen == [("table2", {"extra": 1})]
+    assert seen == [("Table2", {"extra": 1})]  # the argument as written
     assert policy_name("probe:x") == "probe:x" and policy_name("apf") == "apf"
     env.close()
 

@@ -44,7 +44,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..model_files import allow_list_of, read_checked, sha256_of  # noqa: F401 (sha256_of: kept importable here)
-from ..plugins import POLICIES, RUN_CONFIG_FILE, RUN_LOADERS
+from ..plugins import BUILTIN_POLICIES, POLICIES, RUN_CONFIG_FILE, RUN_LOADERS
 
 # module segment of the saved policy class -> (package, class name)
 _ALGOS = {
@@ -63,7 +63,7 @@ _ALGOS = {
     "ppo_mask": ("sb3_contrib", "MaskablePPO"),
     "crossq": ("sb3_contrib", "CrossQ"),
 }
-BUILTIN = ("random", "zero")
+BUILTIN = BUILTIN_POLICIES
 
 
 class RandomPolicy:
@@ -137,8 +137,8 @@ class SB3Policy:
 def policy_name(spec: Any) -> str:
     """A short display name for a spec: ``"apf"``, the zip's stem, or the object's class name."""
     if isinstance(spec, str):
-        if spec.lower().split(":")[0] in _names():
-            return spec.lower()
+        if spec.split(":")[0] in _names():
+            return spec
         path = Path(spec.split(":", 1)[1] if _has_algo_prefix(spec) else spec)
         if path.stem in ("model", "best_model") or path.parent.name == "checkpoints":  # a file of a training run
             run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
@@ -164,12 +164,11 @@ def load_policy(
         raise TypeError(
             f"a policy must be a name, a .zip path, an object with predict, or a callable; got {type(spec).__name__}"
         )
-    name = spec.lower()
-    if name == "random":
+    if spec == "random":
         return RandomPolicy(env.action_space)
-    if name == "zero":
+    if spec == "zero":
         return ZeroPolicy(env.action_space)
-    head, _, arg = name.partition(":")
+    head, _, arg = spec.partition(":")  # names are case-sensitive; the argument is passed as written
     if head in POLICIES.names():
         return POLICIES.factory(head)(env, arg or None, **kwargs)
     algo, path = spec.split(":", 1) if _has_algo_prefix(spec) else (None, spec)
