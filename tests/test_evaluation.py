@@ -75,8 +75,10 @@ def test_load_policy_builtins_and_callables():
             load_policy("no/such/model.zip", env)
         assert [
             policy_name(s)
-            for s in ("APF", "runs/sac_s0/model.zip", "sac:runs/x/checkpoints/model_600_steps.zip", "a/tiny.zip")
-        ] == ["apf", "sac_s0.model", "x.model_600_steps", "tiny"]
+            for s in ("apf:table2", "runs/sac_s0/model.zip", "sac:runs/x/checkpoints/model_600_steps.zip", "a/tiny.zip")
+        ] == ["apf:table2", "sac_s0.model", "x.model_600_steps", "tiny"]
+        with pytest.raises(FileNotFoundError, match="not one of random, zero, apf"):
+            load_policy("APF", env)  # names are case-sensitive
     finally:
         env.close()
 
