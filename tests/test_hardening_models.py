@@ -386,3 +386,64 @@ def test_policy_names_are_case_sensitive_and_arguments_are_passed_as_written(mon
     assert load_policy("MyUpper:/Path/To/W.PT", None) == ("mine", "/Path/To/W.PT")
     assert load_policy("myupper", None) == ("theirs", None)
     assert policy_name("MyUpper:/Path/To/W.PT") == "MyUpper:/Path/To/W.PT"
+
+
+# -- a broken plugin command leaves the shapeball command working ---------------------------------------
+def _missing_attribute():
+    raise AttributeError("module 'lab.cli' has no attribute 'add_parser'")
+
+
+def _raising_add_parser(sub):
+    sub.add_parser("half", help="registered, then the plugin fails")
+    raise RuntimeError("plugin bug\nsecond line")
+
+
+def _hello_add_parser(sub):
+    p = sub.add_parser("hello", help="a working plugin command")
+    p.set_defaults(func=lambda args: 7)
+
+
+@pytest.fixture
+def broken_commands(monkeypatch):
+    from types import SimpleNamespace
+
+    from shapeball_env import plugins
+
+    def ep(name, value, load):
+        return SimpleNamespace(
+            name=name, value=value, group="shapeball.commands", dist=SimpleNamespace(name="lab"), load=load
+        )
+
+    fakes = [
+        ep("gone", "lab.cli:add_parser", _missing_attribute),
+        ep("half", "lab.half:add_parser", lambda: _raising_add_parser),
+        ep("evaluate", "lab.evaluate:add_parser", lambda: _hello_add_parser),
+        ep("hello", "lab.hello:add_parser", lambda: _hello_add_parser),
+    ]
+    real = plugins.entry_points
+    monkeypatch.setattr(
+        plugins, "entry_points", lambda group=None: fakes if group == "shapeball.commands" else real(group=group)
+    )
+
+
+def test_broken_plugin_commands_are_skipped_with_one_line_each(broken_commands, capsys):
+    from shapeball_env.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out, err = capsys.readouterr()
+    assert "{demo,evaluate,run,emulate,calibrate,sysid,hello}" in out  # the half-added 'half' is gone too
+    lines = {line.split("'")[1]: line for line in err.strip().splitlines()}
+    assert sorted(lines) == ["evaluate", "gone", "half"]
+    assert all(line.startswith("shapeball: skipped the plugin command entry point") for line in lines.values())
+    assert "lab (lab.cli:add_parser)" in lines["gone"] and "AttributeError" in lines["gone"]
+    assert "RuntimeError: plugin bug second line" in lines["half"]
+    assert "is a built-in command" in lines["evaluate"]
+    assert main(["hello"]) == 7
+    with pytest.raises(SystemExit) as e:
+        main(["half"])
+    assert e.value.code == 2  # argparse: not a command
+    with pytest.raises(SystemExit) as e:
+        main(["evaluate", "--help"])  # the built-in, not the plugin of that name
+    assert e.value.code == 0 and "--policy" in capsys.readouterr().out
