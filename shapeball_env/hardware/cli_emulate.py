@@ -5,8 +5,10 @@ URLs (GET ``status``; POST JSON to ``fault`` {"kind", "count", "duration_s", "in
 {"positions"}). ``--write-config PATH`` saves a host hardware config for it with the emulator's true
 camera calibration (``shapeball calibrate`` recovers it from the markers). ``--lockstep``: the
 host's commands drive the simulation (one control period per command; the written config makes the
-host wait for each command's frames), for tests that must not depend on the machine's load. A bad argument or an
-unwritable ``--write-config`` is one line on stderr and exit status 2, before the emulator starts.
+host wait for each command's frames), for tests that must not depend on the machine's load. A bad argument
+(a count below 1, ``--obstacles`` or ``--noise`` below 0, a period or slew limit not above 0, NaN or inf,
+an unknown preset, a ``--start`` off the rows x cols surface) or an unwritable ``--write-config`` is one
+line on stderr and exit status 2, before the emulator starts.
 """
 
 from __future__ import annotations
@@ -19,6 +21,11 @@ import sys
 import threading
 from pathlib import Path
 
+import numpy as np
+
+from ..cli_types import FINITE, NONNEGATIVE, NONNEGATIVE_INT, POSITIVE, POSITIVE_INT
+from ..config import PRESETS
+from ..display import on_surface
 from . import needs_hardware_extra
 
 
@@ -29,25 +36,29 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--balls", type=int, default=1, help="controlled balls (colours in config.BALL_COLOURS order)")
-    p.add_argument("--obstacles", type=int, default=0, help="static white obstacle balls after them")
+    p.add_argument(
+        "--balls", type=POSITIVE_INT, default=1, help="controlled balls (colours in config.BALL_COLOURS order)"
+    )
+    p.add_argument("--obstacles", type=NONNEGATIVE_INT, default=0, help="static white obstacle balls after them")
     p.add_argument(
         "--start", type=str, default=None, help="ball positions in pixel, 'x,y;x,y' (default: on the diagonal)"
     )
-    p.add_argument("--preset", default="fast", help="simulator fidelity preset")
-    p.add_argument("--frames-per-control", type=int, default=2, help="camera frames per control period (26 Hz)")
-    p.add_argument("--max-slew-mm", type=float, default=8.0, help="device slew limit per control period, mm")
-    p.add_argument("--watchdog-s", type=float, default=0.25, help="device watchdog period, s")
-    p.add_argument("--noise", type=float, default=0.0, help="camera pixel noise std (0-255 scale)")
-    p.add_argument("--k1", type=float, default=0.0, help="radial lens distortion k1")
-    p.add_argument("--tilt", type=float, default=0.04, help="camera keystone (0: straight down)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="fast", help="simulator fidelity preset")
+    p.add_argument(
+        "--frames-per-control", type=POSITIVE_INT, default=2, help="camera frames per control period (26 Hz)"
+    )
+    p.add_argument("--max-slew-mm", type=POSITIVE, default=8.0, help="device slew limit per control period, mm")
+    p.add_argument("--watchdog-s", type=POSITIVE, default=0.25, help="device watchdog period, s (> 0)")
+    p.add_argument("--noise", type=NONNEGATIVE, default=0.0, help="camera pixel noise std (0-255 scale, >= 0)")
+    p.add_argument("--k1", type=FINITE, default=0.0, help="radial lens distortion k1")
+    p.add_argument("--tilt", type=FINITE, default=0.04, help="camera keystone (0: straight down)")
     p.add_argument("--size", type=str, default="480x400", help="camera frame WIDTHxHEIGHT")
     p.add_argument(
         "--lockstep",
         action="store_true",
         help="the host's commands drive the simulation, one control period each (for tests)",
     )
-    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    p.add_argument("--seconds", type=NONNEGATIVE, default=None, help="stop after this long, s")
     p.add_argument("--write-config", type=str, default=None, help="save a host hardware config (JSON) here")
     p.set_defaults(func=run)
     return p
@@ -63,16 +74,23 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def _start(text: str | None, n_balls: int) -> list | None:
+def _start(text: str | None, n_balls: int, rows: int, cols: int) -> list | None:
+    """Ball positions (pixel) from 'x,y;x,y': one finite point on the rows x cols surface per ball."""
     if text is None:
         return None
     try:
         start = [[float(v) for v in pt.split(",")] for pt in text.split(";")]
     except ValueError:
         start = []
-    if len(start) != n_balls or any(len(p) != 2 for p in start):
+    if len(start) != n_balls or any(len(p) != 2 for p in start) or not np.isfinite(start).all():
         raise ValueError(
             f"--start must be 'x,y' in pixel for each of the {n_balls} balls, separated by ';', got {text!r}"
+        )
+    off = np.flatnonzero(~on_surface(np.asarray(start), rows, cols))
+    if len(off):
+        raise ValueError(
+            f"--start puts ball(s) {off.tolist()} off the surface: each x must be in [0, {rows}] "
+            f"and y in [0, {cols}] pixel, got {text!r}"
         )
     return start
 
@@ -89,7 +107,8 @@ def run(args) -> int:
     from .hardware_config import load_hardware_config, save_hardware_config
 
     try:
-        (width, height), start = _size(args.size), _start(args.start, args.balls + args.obstacles)
+        width, height = _size(args.size)
+        start = _start(args.start, args.balls + args.obstacles, EmulatorConfig.rows, EmulatorConfig.cols)
         _check_writable(args.write_config)
     except ValueError as e:
         print(f"shapeball emulate: {e}", file=sys.stderr)
