@@ -15,12 +15,16 @@ Autoreset (Gymnasium 1.x, ``autoreset_mode``): ``"next_step"`` (default) returns
 last observation with terminated/truncated set, and resets it on the next ``step``, ignoring that
 step's action (reward 0, not terminated, not truncated); ``"same_step"`` resets it at once and puts
 its last observation and info in ``info["final_obs"]`` / ``info["final_info"]`` (masks
-``"_final_obs"``, ``"_final_info"``). ``options={"reset_mask": mask}`` resets only some worlds.
-Truncation after ``max_episode_steps`` (the registered limit under ``make_vec``).
+``"_final_obs"``, ``"_final_info"``). ``options={"reset_mask": mask}`` resets only some worlds (the
+first reset must reset every world: a mask leaving out a world never reset raises ``ValueError``).
+Truncation after ``max_episode_steps`` (the registered limit under ``make_vec``): None (no limit) or
+a positive int; anything else (0, -1, "3", True) raises at construction.
 
 ``backend``: ``"analytic"`` (default; an ``AnalyticBatch``, N worlds as arrays) or ``"pybullet"``
 (N PyBullet worlds stepped in turn through a ``DisplayList``: the reference physics for evaluation,
-at the single env's speed per world). Both are views on a ``BatchCore``: the same task functions,
+at the single env's speed per world, and about 34-42 MB of memory per world by preset: an N whose
+estimate exceeds the available memory, or ``max_pybullet_worlds``, raises ``ValueError`` before any
+world is built; ``world_memory``). Both are views on a ``BatchCore``: the same task functions,
 observation spec (``observation_spec``, per world) and info as the single envs, which are views on a
 core of one world. ``info``: the env's keys as arrays with a leading N (``ball_positions`` (N, n, 2), ``heights``
 (N, rows, cols), ``time_s`` (N,), ``balls_lost`` (N, n), ``action_clipped``, ``is_success``, task
@@ -46,6 +50,7 @@ from .batch_core import BatchCore
 from .env_config import BACKENDS, EnvConfig, env_config
 from .episode import ball_specs
 from .multi_ball import default_n_balls
+from .world_memory import check_pybullet_worlds
 
 
 def autoreset(mode: str | AutoresetMode) -> AutoresetMode:
@@ -57,6 +62,22 @@ def autoreset(mode: str | AutoresetMode) -> AutoresetMode:
     if key not in modes:
         raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {mode!r}")
     return modes[key]
+
+
+def episode_limit(max_episode_steps: Any) -> int | None:
+    """``max_episode_steps`` checked: None (no truncation) or a positive int (control periods)."""
+    if max_episode_steps is None:
+        return None
+    if isinstance(max_episode_steps, (bool, np.bool_)) or not isinstance(max_episode_steps, (int, np.integer)):
+        raise TypeError(
+            f"max_episode_steps must be a positive int (control periods) or None, got {max_episode_steps!r} "
+            f"({type(max_episode_steps).__name__})"
+        )
+    if max_episode_steps < 1:
+        raise ValueError(
+            f"max_episode_steps must be a positive int (control periods) or None for no limit, got {max_episode_steps}"
+        )
+    return int(max_episode_steps)
 
 
 class BatchVectorEnv(VectorEnv):
@@ -82,6 +103,7 @@ class BatchVectorEnv(VectorEnv):
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
         backend: str = "analytic",
+        max_pybullet_worlds: int | None = None,
     ):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -95,7 +117,7 @@ class BatchVectorEnv(VectorEnv):
         self.dcfg = dcfg = self.config.display_config()
         self.autoreset_mode = autoreset(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode, "render_fps": dcfg.control_hz}
-        self.max_episode_steps = max_episode_steps
+        self.max_episode_steps = episode_limit(max_episode_steps)
         self.task = make_task(task, dcfg.rows, dcfg.cols, n_balls, **self.config.task_params)
         self.multi = multi
         self.observation_spec = ObservationSpec.for_task(
@@ -106,6 +128,7 @@ class BatchVectorEnv(VectorEnv):
         if backend == "analytic":
             batch = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
         else:
+            check_pybullet_worlds(n, self.config.preset, max_pybullet_worlds)
             pybullet = env_config({**dataclasses.asdict(self.config), "backend": "pybullet"})
             batch = DisplayList([pybullet.make_display(specs) for _ in range(n)])
         clearance = (ball_clearance_px, ball_collision_penalty) if multi else (None, 0.0)
@@ -137,6 +160,13 @@ class BatchVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int or {self.num_envs} seeds, got {len(seeds)}")
+        never = np.flatnonzero(~mask & ~self.core.started)
+        if len(never):
+            raise ValueError(
+                f"options['reset_mask'] leaves world(s) {never[:10].tolist()} out that have no episode (never "
+                "reset, or their last reset failed): the first reset must reset every world (omit reset_mask, "
+                "or set it True for them)"
+            )
         worlds = np.flatnonzero(mask)
         for w in worlds:
             if seeds[w] is not None or self._rngs[w] is None:
@@ -246,9 +276,20 @@ class ShapeBallVectorEnv(BatchVectorEnv):
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
         backend: str = "analytic",
+        max_pybullet_worlds: int | None = None,
     ):
         super().__init__(
-            num_envs, task, 1, False, config, max_episode_steps, analytic, autoreset_mode, render_mode, backend=backend
+            num_envs,
+            task,
+            1,
+            False,
+            config,
+            max_episode_steps,
+            analytic,
+            autoreset_mode,
+            render_mode,
+            backend=backend,
+            max_pybullet_worlds=max_pybullet_worlds,
         )
 
 
@@ -268,6 +309,7 @@ class MultiBallVectorEnv(BatchVectorEnv):
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
         backend: str = "analytic",
+        max_pybullet_worlds: int | None = None,
     ):
         m = default_n_balls(task, None) if n_balls is None else int(n_balls)
         if m < 1:
@@ -285,4 +327,5 @@ class MultiBallVectorEnv(BatchVectorEnv):
             ball_clearance_px,
             ball_collision_penalty,
             backend,
+            max_pybullet_worlds,
         )
