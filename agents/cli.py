@@ -6,12 +6,16 @@
 
 ``--task`` takes an env id (``ShapeBall-v0``) or a task name (position, obstacle, velocity_field,
 limit_cycle). Hyperparameters come from agents/hyperparams/<algo>.yml (rl-zoo3 format) or ``-f``;
-``--hyperparams key=value`` overrides entries.
+``--hyperparams key=value`` overrides entries. Counts (``--timesteps``, ``--n-envs``, frequencies)
+must be >= 1 and hyperparameters of the wrong type (``learning_rate=abc``) are refused before the run
+folder is written; ``--resume`` continues from the newest checkpoint that loads, skipping a corrupt one.
 """
 
 from __future__ import annotations
 
 import sys
+
+from shapeball_env.cli_types import POSITIVE_INT
 
 TASK_TO_ID = {
     "position": "ShapeBall-v0",
@@ -27,7 +31,9 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("train", help="train an SB3 agent (PPO, SAC, TQC) or resume a run")
     p.add_argument("--algo", choices=["ppo", "sac", "tqc"], help="algorithm (not needed with --resume)")
     p.add_argument("--task", default="ShapeBall-v0", help="env id or task name (default ShapeBall-v0)")
-    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the YAML's n_timesteps)")
+    p.add_argument(
+        "--timesteps", type=POSITIVE_INT, default=None, help="total env steps, >= 1 (default: the YAML's n_timesteps)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--action",
@@ -61,11 +67,13 @@ def add_parser(subparsers) -> None:
         default="pybullet",
         help="pybullet (gym.make envs in a VecEnv) or analytic (the batched vector env, n-envs worlds in one process)",
     )
-    p.add_argument("--n-envs", type=int, default=None, help="parallel envs / worlds (default: the YAML's n_envs)")
-    p.add_argument("--eval-freq", type=int, default=2000, help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=4)
-    p.add_argument("--checkpoint-freq", type=int, default=5000, help="env steps between checkpoints")
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument(
+        "--n-envs", type=POSITIVE_INT, default=None, help="parallel envs / worlds, >= 1 (default: the YAML's n_envs)"
+    )
+    p.add_argument("--eval-freq", type=POSITIVE_INT, default=2000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=POSITIVE_INT, default=4)
+    p.add_argument("--checkpoint-freq", type=POSITIVE_INT, default=5000, help="env steps between checkpoints")
+    p.add_argument("--threads", type=POSITIVE_INT, default=1, help="torch threads")
     p.add_argument("--log-folder", default="runs", help="parent of the run folder (default runs/, git-ignored)")
     p.add_argument("--run-dir", default=None, help="run folder (default <log-folder>/<algo>_<env>_<action>_s<seed>)")
     p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")

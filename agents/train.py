@@ -92,6 +92,7 @@ class RunSpec:
             raise ValueError(f"backend must be 'pybullet' or 'analytic', got {self.backend!r}")
         if self.her and self.backend == "analytic":
             raise ValueError("HER is not supported on the analytic backend (it relabels through a single env)")
+        check_hyperparams(hp)
         self.hyperparams = hp
         return self
 
@@ -104,6 +105,47 @@ class RunSpec:
     def default_dir(self, root: str | Path = "runs") -> Path:
         tag = self.action_name() + ("_her" if self.her else "")
         return Path(root) / f"{self.algo}_{self.env_id}_{tag}_s{self.seed}"
+
+
+# constructor arguments that must be numbers (ints where SB3 counts): checked before anything is written
+_NUMBERS = {"gamma": float, "gae_lambda": float, "tau": float, "vf_coef": float, "max_grad_norm": float}
+_COUNTS = {
+    "n_timesteps": 1,
+    "n_envs": 1,
+    "n_steps": 1,
+    "batch_size": 1,
+    "n_epochs": 1,
+    "buffer_size": 1,
+    "learning_starts": 0,
+    "gradient_steps": -1,
+}
+
+
+def check_hyperparams(hp: dict[str, Any]) -> None:
+    """ValueError naming the key for a resolved entry SB3 would refuse deep inside (or take silently):
+    counts that are not ints at or above their minimum (``n_timesteps``, ``n_envs`` >= 1), numbers that
+    are not finite numbers, a ``learning_rate`` / ``clip_range`` that is neither a number nor ``lin_<number>``."""
+    for key, low in _COUNTS.items():
+        v = hp.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < low):
+            raise ValueError(f"hyperparameter {key} must be an integer >= {low}, got {v!r}")
+    for key in _NUMBERS:
+        v = hp.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v)):
+            raise ValueError(f"hyperparameter {key} must be a finite number, got {v!r}")
+    for key in ("learning_rate", "clip_range"):
+        v = hp.get(key)
+        if v is None or callable(v):
+            continue
+        text = v[4:] if isinstance(v, str) and v.startswith("lin_") else v
+        try:
+            ok = not isinstance(text, bool) and np.isfinite(float(text)) and float(text) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok or (isinstance(v, str) and not v.startswith("lin_")):
+            raise ValueError(
+                f"hyperparameter {key} must be a positive number or 'lin_<number>' (linear schedule), got {v!r}"
+            )
 
 
 def _set_action(wrappers, action: str | None, action_kwargs: dict) -> list:
@@ -403,26 +445,55 @@ def latest_checkpoint(run_dir: str | Path) -> tuple[Path, int] | None:
 
 
 def resume(run_dir: str | Path, n_timesteps: int | None = None, progress: bool = False, verbose: int = 0):
-    """Continue a run from its newest readable checkpoint (or its final model) up to ``n_timesteps``
-    in total (default: the configured total); the replay buffer is restored for SAC/TQC. Everything is
-    checked before ``config.yml`` is rewritten."""
+    """Continue a run from its newest loadable checkpoint (or its final model, if it trained further)
+    up to ``n_timesteps`` in total (default: the configured total); the replay buffer is restored for
+    SAC/TQC. A checkpoint that cannot be loaded (truncated, or corrupt inside) is skipped with a
+    warning for the next newest. Everything is checked before ``config.yml`` is rewritten."""
     run_dir = Path(run_dir)
     spec = load_config(run_dir)
-    ck = latest_checkpoint(run_dir)
-    final = run_dir / "model.zip"
-    final_ok = final.exists() and _readable(final)
-    if ck is None and not final_ok:
-        raise FileNotFoundError(f"{run_dir} has no readable checkpoint or model to resume from")
-    path = ck[0] if ck is not None else final
-    if ck is not None and final_ok and zip_timesteps(final) > ck[1]:
-        path = final  # trained past the last checkpoint
+    path = _resumable(run_dir)
+    done = zip_timesteps(path)
     if n_timesteps is not None:
-        if int(n_timesteps) < 1:
-            raise ValueError(f"--timesteps must be >= 1, got {n_timesteps}")
+        if int(n_timesteps) <= done:
+            raise ValueError(f"--timesteps must exceed the {done} steps {path} was trained for, got {n_timesteps}")
         spec.n_timesteps = int(n_timesteps)
         spec.hyperparams["n_timesteps"] = int(n_timesteps)
         save_config(spec, run_dir)
     return _learn(spec, run_dir, path, progress, verbose)
+
+
+def _resumable(run_dir: Path) -> Path:
+    """The newest model of the run that loads: its checkpoints and its final ``model.zip`` (preferred
+    over a checkpoint only when it trained further), newest first; FileNotFoundError if none does."""
+    candidates = []
+    for p in (run_dir / "checkpoints").glob("model_*_steps.zip"):
+        m = re.fullmatch(r"model_(\d+)_steps\.zip", p.name)
+        if m:
+            candidates.append((int(m.group(1)), 0, p))
+    final = run_dir / "model.zip"
+    if final.exists() and _readable(final):
+        candidates.append((zip_timesteps(final), -1, final))  # a tie goes to the checkpoint
+    for _, _, p in sorted(candidates, key=lambda c: (-c[0], c[1])):
+        if _loadable(p):
+            return p
+        warnings.warn(f"skipping unloadable checkpoint {p}", stacklevel=3)
+    raise FileNotFoundError(f"{run_dir} has no readable checkpoint or model to resume from")
+
+
+def _loadable(path: Path) -> bool:
+    """Whether SB3 can read every part of the zip (CRCs, its data, parameters and tensors)."""
+    import pickle
+
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            if z.testzip() is not None:
+                return False
+        data, params, _ = load_from_zip_file(path, device="cpu")
+        return data is not None and bool(params)
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError):
+        return False
 
 
 def _readable(path: Path) -> bool:
