@@ -17,9 +17,9 @@ atomically as its episode finishes; the folder is checked writable before the de
 ``--allow-list SHA256SUMS`` refuses any model file whose SHA-256 it does not list (as ``shapeball
 evaluate --allow-list``: model files are code).
 Exit status: 0 done, 1 a device, camera or reset failure (or a recording that could not be saved),
-2 a bad argument (a missing or malformed config file, a missing policy file or allow-list, a model the
-allow-list refuses, an unwritable ``--record``, ``--steps`` / ``--episodes`` below 1, a port outside
-0..65535), 130 interrupted; each failure is one line on stderr.
+2 a bad argument (a missing or malformed config file or ``--task-params``, a missing policy file or
+allow-list, a model the allow-list refuses, an unwritable ``--record``, ``--steps`` / ``--episodes``
+below 1, a port outside 0..65535), 130 interrupted; each failure is one line on stderr.
 """
 
 from __future__ import annotations
@@ -129,6 +129,12 @@ def run(args) -> int:
         d["reset"]["mode"] = args.reset_mode
         hw = load_hardware_config(d)
     # everything the run needs besides the device is checked before the device is touched
+    try:
+        task_params = json.loads(args.task_params)
+    except json.JSONDecodeError as e:
+        return fail(f"--task-params is not valid JSON ({e}), e.g. '{{\"goal\": [[6, 4]]}}'")
+    if not isinstance(task_params, dict):
+        return fail(f"--task-params must be a JSON object, got {type(task_params).__name__}")
     why = _missing_policy_file(args.policy)
     if why is not None:
         return fail(why)
@@ -142,20 +148,20 @@ def run(args) -> int:
         except OSError as e:
             return fail(f"cannot record into {record} ({e}); choose another --record or pass --no-record")
     try:
-        return _run(args, hw, record, fail)
+        return _run(args, hw, task_params, record, fail)
     finally:
         if made_record and record.is_dir() and not any(record.iterdir()):
             record.rmdir()  # nothing recorded: leave no empty folder behind
 
 
-def _run(args, hw, record: Path | None, fail) -> int:
+def _run(args, hw, task_params: dict, record: Path | None, fail) -> int:
     """The episodes on the device (after ``run`` checked the arguments); the exit status."""
     from ..evaluation.harness import record_episode
     from ..evaluation.policies import load_policy
     from .envs import make_hardware_env
 
     try:
-        env = make_hardware_env(hw, args.task, {"task_params": json.loads(args.task_params)}, n_balls=args.n_balls)
+        env = make_hardware_env(hw, args.task, {"task_params": task_params}, n_balls=args.n_balls)
     except (RuntimeError, ValueError) as e:  # no device, no camera, mismatching config
         return fail(f"{type(e).__name__}: {e}", 1)
     view = None

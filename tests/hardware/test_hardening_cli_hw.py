@@ -81,6 +81,15 @@ def test_run_refuses_bad_numbers_before_touching_the_device(args, why, tmp_path,
     assert line.startswith("shapeball run:") and why in line, line
 
 
+@pytest.mark.parametrize(
+    "params, why", [("{'goal': 1}", "--task-params is not valid JSON"), ("[1, 2]", "must be a JSON object, got list")]
+)
+def test_run_refuses_bad_task_params_before_touching_the_device(params, why, tmp_path, capsys):
+    assert main(["run", "--hardware", str(_no_device_config(tmp_path)), "--task-params", params]) == 2
+    line = _last_line(capsys)
+    assert line.startswith("shapeball run:") and why in line, line
+
+
 def test_run_refuses_an_unwritable_record_folder_before_touching_the_device(tmp_path, capsys):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
