@@ -157,3 +157,25 @@ def test_run_records_every_episode_as_it_finishes(make_emulator, emulator_host_c
     lines = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
     assert [line["recorded"] for line in lines] == [str(record / f"episode_{i:03d}.npz") for i in range(2)]
     assert sorted(p.name for p in record.iterdir()) == ["episode_000.npz", "episode_001.npz"]  # no temporaries
+
+
+def test_a_recording_that_cannot_be_saved_stops_the_run_in_one_line(
+    make_emulator, emulator_host_config, tmp_path, capsys, monkeypatch
+):
+    from shapeball_env.evaluation.trajectory import Trajectory
+
+    save, calls = Trajectory.save, []
+
+    def full_disk_on_the_second(self, path):
+        calls.append(path)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return save(self, path)
+
+    monkeypatch.setattr(Trajectory, "save", full_disk_on_the_second)
+    cfg, record = _emulated(make_emulator, emulator_host_config, tmp_path), tmp_path / "rec"
+    argv = ["run", "--hardware", str(cfg), "--steps", "2", "--episodes", "3", "--record", str(record)]
+    assert main(argv) == 1
+    line = _last_line(capsys)
+    assert "cannot save" in line and "episode_001.npz" in line and "No space left" in line, line
+    assert [p.name for p in record.iterdir()] == ["episode_000.npz"] and len(calls) == 2  # the third never ran
