@@ -424,9 +424,22 @@ def train(spec: RunSpec, run_dir: str | Path | None = None, progress: bool = Fal
     run_dir = Path(run_dir) if run_dir is not None else spec.default_dir()
     if (run_dir / "model.zip").exists() or (run_dir / "checkpoints").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use resume() / --resume, or another folder")
+    check_memory(spec)
     run_dir.mkdir(parents=True, exist_ok=True)
     save_config(spec, run_dir)
     return _learn(spec, run_dir, None, progress, verbose)
+
+
+def check_memory(spec: RunSpec) -> None:
+    """ValueError if the PyBullet backend's ``n_envs`` training worlds and its evaluation world would not
+    fit in the available memory (``shapeball_env.envs.world_memory``; the analytic backend is not limited)."""
+    if spec.backend != "pybullet":
+        return
+    from shapeball_env.envs.env_config import env_config
+    from shapeball_env.envs.world_memory import check_pybullet_worlds
+
+    preset = env_config((spec.hyperparams.get("env_kwargs") or {}).get("config")).preset
+    check_pybullet_worlds(int(spec.hyperparams.get("n_envs", 1)) + 1, preset)
 
 
 def latest_checkpoint(run_dir: str | Path) -> tuple[Path, int] | None:
@@ -451,6 +464,7 @@ def resume(run_dir: str | Path, n_timesteps: int | None = None, progress: bool =
     warning for the next newest. Everything is checked before ``config.yml`` is rewritten."""
     run_dir = Path(run_dir)
     spec = load_config(run_dir)
+    check_memory(spec)
     path = _resumable(run_dir)
     done = zip_timesteps(path)
     if n_timesteps is not None:

@@ -104,3 +104,20 @@ def test_resume_refuses_a_total_the_run_already_reached(tmp_path, capsys):
     assert main(["train", "--resume", str(tmp_path), "--timesteps", "16", "--no-progress"]) == 2
     assert "--timesteps must exceed the 32 steps" in _one_line(capsys)
     assert (tmp_path / "config.yml").read_text() == before
+
+
+def test_more_pybullet_envs_than_memory_holds_are_refused_before_the_run_folder(tmp_path, capsys, monkeypatch):
+    import agents.train
+    from shapeball_env.envs import world_memory
+
+    def no_worlds(*args, **kwargs):  # a missing check must not cost the machine 3,000 worlds
+        raise RuntimeError("the envs were about to be built")
+
+    monkeypatch.setattr(world_memory, "available_memory_bytes", lambda: 3 * 2**30)  # 3 GB
+    monkeypatch.setattr(agents.train, "make_vec_env", no_worlds)
+    run = tmp_path / "run"
+    argv = ["train", "--algo", "ppo", "--n-envs", "3000", "--run-dir", str(run), "--no-progress"]
+    assert main(argv) == 2
+    line = _one_line(capsys)
+    assert "num_envs=3001 PyBullet worlds need about" in line and "backend='analytic'" in line, line
+    assert not run.exists()
