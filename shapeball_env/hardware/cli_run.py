@@ -91,7 +91,7 @@ def _missing_policy_file(spec: str) -> str | None:
     from ..evaluation.policies import BUILTIN
     from ..plugins import POLICIES
 
-    if spec.lower().partition(":")[0] in (*BUILTIN, *POLICIES.names()):
+    if spec.partition(":")[0] in (*BUILTIN, *POLICIES.names()):
         return None
     paths = [Path(spec)] + ([Path(spec.split(":", 1)[1])] if ":" in spec else [])
     if any(p.exists() or p.with_suffix(".zip").exists() for p in paths):
