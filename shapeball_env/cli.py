@@ -25,10 +25,16 @@ SUBCOMMANDS = {
 }
 
 
+class OneLineErrors(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (no usage block) and exit status 2;
+    every subcommand's parser is one too (argparse makes subparsers of the parent's class)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="shapeball", description="Balls on soft shape displays: simulation, control, hardware."
-    )
+    parser = OneLineErrors(prog="shapeball", description="Balls on soft shape displays: simulation, control, hardware.")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, module in SUBCOMMANDS.items():
         _add(sub, name, lambda m=module: importlib.import_module(m).add_parser)
