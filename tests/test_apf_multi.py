@@ -76,7 +76,7 @@ def test_each_agent_shapes_only_its_own_ball():
     assert APFAgents.from_env(parallel_env(n_balls=2, config=FAST)).params is TABLE_I
     with pytest.raises(ValueError, match="not a multi-ball"):
         CentralAPFPolicy.from_env(gym.make("ShapeBall-v0", config=FAST))
-    pos = infos["ball_0"]["episode"]["ball_positions"]
+    pos = infos["ball_0"]["episode_summary"]["ball_positions"]
     for i, a in enumerate(penv.possible_agents):
         h = agents.act(obs[a])
         peak = np.array(np.unravel_index(h.argmax(), h.shape)) + 0.5
@@ -125,7 +125,7 @@ def _crossing_run(**param_changes):
     closest = np.inf
     while env.agents:
         obs, _, _, _, infos = env.step(agents(obs))
-        ep = infos["ball_0"]["episode"]
+        ep = infos["ball_0"]["episode_summary"]
         closest = min(closest, np.linalg.norm(ep["ball_positions"][0] - ep["ball_positions"][1]))
     env.close()
     return closest, ep

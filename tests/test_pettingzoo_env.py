@@ -141,7 +141,7 @@ def test_reward_mix():
 def test_observations_state_and_truncation():
     env = parallel_env(task="obstacle", n_balls=2, config=FAST, max_cycles=3)
     obs, infos = env.reset(seed=4)
-    ep = infos["ball_0"]["episode"]
+    ep = infos["ball_0"]["episode_summary"]
     pos, vel, goals = ep["ball_positions"], ep["ball_velocities"], ep["goals"]
     o1 = obs["ball_1"]  # own ball, own goal, the other ball, the obstacle, heights
     np.testing.assert_allclose(o1[0:2], pos[1], atol=1e-5)
@@ -168,7 +168,7 @@ def test_static_obstacles_are_balls_but_not_agents():
     np.testing.assert_allclose(obs["ball_0"][10:14], [5.0, 5.0, 3.0, 7.0])
     for _ in range(5):
         _, _, _, _, infos = env.step({a: np.full((10, 10), 5.0) for a in env.agents})
-    np.testing.assert_allclose(infos["ball_0"]["episode"]["ball_positions"][2:], [[5.0, 5.0], [3.0, 7.0]], atol=1e-6)
+    np.testing.assert_allclose(infos["ball_0"]["episode_summary"]["ball_positions"][2:], [[5.0, 5.0], [3.0, 7.0]], atol=1e-6)
 
 
 def test_render_shows_each_agents_colour():

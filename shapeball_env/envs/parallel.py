@@ -22,9 +22,19 @@ step, where own_i is the task's reward for ball i minus ``ball_collision_penalty
 
 A ball leaving the surface terminates **its agent** (removed from ``agents``); the others go on.
 With ``lost_ball_ends_episode=True`` the first loss terminates every agent. All live agents are
-truncated after ``max_cycles`` steps. ``display`` plugs in any backend exactly as in ``MultiBallEnv``.
+truncated after ``max_cycles`` steps. Once every agent is done, ``step({})`` returns five empty
+dicts and advances nothing (as PettingZoo's own parallel conversions do); any action is refused until
+``reset()``. ``display`` plugs in any backend exactly as in ``MultiBallEnv``.
+
+``infos[agent]["episode_summary"]`` is the world's info dict (every ball's state, heights, goals, task
+metrics; one object shared by all agents). It is not called ``episode``: Stable-Baselines3 reads
+``info["episode"]`` as Monitor statistics (``r``, ``l``, ``t``).
+
 SuperSuit's ``pettingzoo_env_to_vec_env_v1`` needs agents that never drop out alone: use
-``lost_ball_ends_episode=True`` there (or SuperSuit's ``black_death``).
+``lost_ball_ends_episode=True`` there, or wrap with ``black_death_v3`` (lost agents then see zero
+observations and rewards until the episode ends). SuperSuit 3.11's ``black_death_v3`` tests
+``terminations & truncations`` (never both True here), so it ends the episode on the empty step
+after the env's last one: one extra transition with zero observations and rewards.
 """
 
 from __future__ import annotations
@@ -89,6 +99,7 @@ class ShapeBallParallelEnv(ParallelEnv):
         self._max_mm = float(dcfg.max_height_mm)
         self._rng: np.random.Generator | None = None
         self._cycles = 0
+        self._episode_over = False  # every agent finished (an empty step() is answered, not refused)
 
     # -- spaces -----------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -108,6 +119,7 @@ class ShapeBallParallelEnv(ParallelEnv):
         ``options`` go to the task (e.g. ``start``, ``goal`` arrays for all balls)."""
         self.core.check_open()
         self.agents = []  # no live agents until this reset succeeds
+        self._episode_over = False
         if seed is not None or self._rng is None:
             self._rng, _ = seeding.np_random(seed)
         if seed is not None:
@@ -124,7 +136,10 @@ class ShapeBallParallelEnv(ParallelEnv):
     def step(self, actions: Mapping[str, Any]):
         self.core.check_open()
         if not self.agents:
-            raise RuntimeError("no live agents: call reset() before step()")
+            if not self._episode_over:
+                raise RuntimeError("no live agents: call reset() before step()")
+            self._validate(actions)  # only an empty dict passes: every agent is finished
+            return {}, {}, {}, {}, {}
         proposals, clipped = self._validate(actions)
         heights = np.max(np.stack(proposals), axis=0)  # Eq. (23); each proposal already clipped
         newly_lost = self.core.step(heights[None])
@@ -145,6 +160,7 @@ class ShapeBallParallelEnv(ParallelEnv):
         obs = self._observations(stepped)
         infos = self._infos(stepped, info, own, np.full(self.core.n, shared), clipped)
         self.agents = [a for a in stepped if not (terminations[a] or truncations[a])]
+        self._episode_over = not self.agents
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -192,7 +208,7 @@ class ShapeBallParallelEnv(ParallelEnv):
 
     def _infos(self, agents, info, own, shared, clipped) -> dict[str, dict]:
         """Per agent: its colour, own and shared reward, lost flag, success, goal, clipped count;
-        ``episode`` is the episode-wide info dict (one object shared by all agents)."""
+        ``episode_summary`` is the world's info dict (one object shared by all agents)."""
         out = {}
         for a in agents:
             i = self._index[a]
@@ -203,7 +219,7 @@ class ShapeBallParallelEnv(ParallelEnv):
                 "lost": bool(info["balls_lost"][i]),
                 "clearance": float(info["ball_clearance"][i]),
                 "action_clipped": clipped.get(a, 0),
-                "episode": info,
+                "episode_summary": info,
             }
             if "success_per_ball" in info:
                 d["is_success"] = bool(info["success_per_ball"][i])

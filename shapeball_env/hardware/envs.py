@@ -25,7 +25,7 @@ from .reset_strategies import ResetDriver
 
 class ParallelHardwareInfo(BaseParallelWrapper):
     """PettingZoo: the display's diagnostics at the top of every agent's info (the env keeps them
-    under ``info[agent]["episode"]``)."""
+    under ``info[agent]["episode_summary"]``)."""
 
     def reset(self, seed=None, options=None):
         obs, infos = self.env.reset(seed=seed, options=options)
