@@ -24,6 +24,13 @@ A moving skin needs two things PyBullet does not do by itself when a heightfield
   substep: by the skin's rise at its contact points, less any gap it had there (velocity unchanged,
   so the skin's vertical motion gives the ball no velocity, like the split impulse). A skin that drops
   needs nothing: the ball falls onto it under gravity.
+
+Copies (``copy.deepcopy``) and pickles (any process) step exactly like the original: the display keeps
+what it was given since its last reset (the positions, the seed, each period's command, any set
+heights) and a copy builds a new physics world from the config and runs that episode again. Restoring
+a saved PyBullet state instead (``saveBullet``/``restoreState``) is not exact: Bullet's solver carries
+history the saved state lacks (a restored copy of a 3-ball episode parted from the original by 1e-4
+pixel/s within 6 control periods). A copy takes about as long as the episode so far took to run.
 """
 
 from __future__ import annotations
@@ -94,6 +101,7 @@ class SimDisplay(Display):
         self._actual = self.actuators.actual[0]
         self._step_count = 0
         self._state: BallState | None = None
+        self._episode_log: list[tuple] = []  # what a copy replays: this episode's reset, commands, set heights
         diagonal = np.linspace(1.5, min(c.rows, c.cols) - 1.5, len(self.balls))
         self.reset(np.stack([diagonal, diagonal], axis=1))
 
@@ -102,7 +110,10 @@ class SimDisplay(Display):
         positions_px = np.asarray(positions_px, dtype=float)
         if positions_px.shape != (self.n_balls, 2):
             raise ValueError(f"positions_px must have shape ({self.n_balls}, 2), got {positions_px.shape}")
+        if seed is None:  # fresh entropy, drawn here so that a copy can replay it
+            seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
         rng = np.random.default_rng(seed)
+        self._episode_log = [("reset", positions_px.copy(), seed)]
         if self.config.randomization:
             self._randomize(seed)
         self.actuators.reset([0], [rng], [self._episode.gain_spread])
@@ -120,6 +131,7 @@ class SimDisplay(Display):
 
     def advance(self) -> BallState:
         self._check_open()
+        self._episode_log.append(("advance", self._command.copy()))
         self._apply_contact_threshold()
         self.actuators.begin_period()
         cid, step = self._cid, p.stepSimulation
@@ -199,6 +211,7 @@ class SimDisplay(Display):
 
     def set_actual_heights_mm(self, heights_mm: np.ndarray) -> None:
         """Move the actuators to ``heights_mm`` at once (no lag), e.g. to start on a shaped surface."""
+        self._episode_log.append(("hold", np.array(heights_mm, dtype=float)))
         self.actuators.hold([0], np.clip(heights_mm, 0.0, self.config.max_height_mm))
         self._replace_skin()
 
@@ -206,6 +219,36 @@ class SimDisplay(Display):
     def episode_config(self) -> SimConfig:
         """The physics of the current episode: the config, or its randomised copy drawn at reset."""
         return self._episode
+
+    # -- copy and pickle -----------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        """What rebuilds this display: its config, balls and sensing, this episode's log, the pending
+        command and whether it is closed (the PyBullet client itself cannot be copied)."""
+        return {
+            "config": self.config,
+            "balls": self.balls,
+            "sensing": self.sensing,
+            "episode_log": list(self._episode_log),
+            "command": self._command.copy(),
+            "closed": self._closed,
+        }
+
+    def __setstate__(self, state: dict) -> None:
+        """A new physics world from the config, then the episode replayed: the same bodies, skin,
+        actuators, sensor and generators, bit for bit."""
+        SimDisplay.__init__(self, state["config"], state["balls"], state["sensing"])
+        if state["closed"]:
+            self.close()
+            return
+        for op, *args in state["episode_log"]:
+            if op == "reset":
+                self.reset(*args)
+            elif op == "advance":
+                self.command(args[0])
+                self.advance()
+            else:
+                self.set_actual_heights_mm(args[0])
+        self.command(state["command"])
 
     # -- internals -----------------------------------------------------------------------------
     @staticmethod
