@@ -194,13 +194,15 @@ def test_a_failed_reset_after_an_episode_needs_a_good_reset_before_step():
         lambda: parallel_env(task="position", n_balls=2, config={"preset": "fast"}),
     ],
 )
-def test_reset_and_step_after_close_raise_a_clear_error(make):
+def test_step_after_close_raises_a_clear_error_and_reset_reopens(make):
     env = make()
     env.reset(seed=0)
     env.close()
     env.close()  # twice is fine
-    with pytest.raises(RuntimeError, match="the env is closed"):
-        env.reset(seed=0)
+    with pytest.raises(RuntimeError, match=r"the env is closed; reset\(\) opens it again"):
+        env.step({} if hasattr(env, "possible_agents") else ZERO)
+    env.reset(seed=0)  # a new display, as Gymnasium envs conventionally allow (SB3's check_env does this)
+    env.close()
 
 
 # -- item 10: the AEC form rejects a NaN action where it is given ------------------------------------

@@ -28,13 +28,10 @@ def test_max_cycles():
     max_cycles_test(shapeball_parallel)
 
 
-def test_render():
-    # render_test first builds a "human" env only to read metadata["render_modes"]; this headless env
-    # renders rgb_array only, so "human" maps to no rendering.
-    def make(render_mode=None):
-        return aec_env(render_mode=None if render_mode == "human" else render_mode, config={**FAST, "render_scale": 8})
-
-    render_test(make)
+def test_render(monkeypatch):
+    pytest.importorskip("pygame", reason="pygame is not installed (viewer extra)")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # render_mode="human" opens a window
+    render_test(lambda render_mode=None: aec_env(render_mode=render_mode, config={**FAST, "render_scale": 8}))
 
 
 def test_pettingzoo_seed_test():
@@ -168,7 +165,8 @@ def test_static_obstacles_are_balls_but_not_agents():
     np.testing.assert_allclose(obs["ball_0"][10:14], [5.0, 5.0, 3.0, 7.0])
     for _ in range(5):
         _, _, _, _, infos = env.step({a: np.full((10, 10), 5.0) for a in env.agents})
-    np.testing.assert_allclose(infos["ball_0"]["episode_summary"]["ball_positions"][2:], [[5.0, 5.0], [3.0, 7.0]], atol=1e-6)
+    positions = infos["ball_0"]["episode_summary"]["ball_positions"]
+    np.testing.assert_allclose(positions[2:], [[5.0, 5.0], [3.0, 7.0]], atol=1e-6)
 
 
 def test_render_shows_each_agents_colour():

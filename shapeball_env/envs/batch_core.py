@@ -54,6 +54,7 @@ class BatchCore:
         self.state: BatchState | None = None
         self._step_cache: dict[str, Any] = {}  # what one step's rewards, observations and info share
         self.closed = False
+        self.reopens = False  # set by an env that builds its own display again at reset() after close()
         self._renderer: TopViewRenderer | None = None
 
     # -- episodes ------------------------------------------------------------------------------
@@ -92,7 +93,7 @@ class BatchCore:
 
     def check_open(self) -> None:
         if self.closed:
-            raise RuntimeError("the env is closed; make a new one")
+            raise RuntimeError("the env is closed; " + ("reset() opens it again" if self.reopens else "make a new one"))
 
     def check_ready(self, worlds=slice(None)) -> None:
         """RuntimeError unless an episode runs in every world (closed env, no successful reset yet)."""
@@ -105,6 +106,16 @@ class BatchCore:
             self.closed = True
             self.state = None
             self.display.close()
+
+    def reopen(self, display: BatchDisplay) -> None:
+        """Drive ``display`` (new, with the closed one's config, balls and worlds) after ``close()``; every
+        world waits for a reset."""
+        old = (self.cfg, tuple(self.display.balls), self.num_worlds)
+        if (display.config, tuple(display.balls), display.num_worlds) != old:
+            raise ValueError("a reopened env needs a display with the same config, balls and number of worlds")
+        self.display, self.closed, self.state = display, False, None
+        self.started[:] = False
+        self._step_cache.clear()
 
     # -- state -------------------------------------------------------------------------------------
     @property

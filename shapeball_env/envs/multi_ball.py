@@ -18,6 +18,10 @@ with the PettingZoo env (``envs/parallel.py``).
   positions, velocities, goals, heights, ``balls_lost``, task metrics, ``ball_clearance`` (n,)
   pixel) plus ``reward_per_ball`` (n,) and ``balls_lost_now`` (n,).
 
+``render_mode``: ``"rgb_array"`` (``render()`` returns the top view) or ``"human"`` (a pygame window, the
+``viewer`` extra, drawn at every reset and step in real time). ``close()`` frees the display (the
+PyBullet client) and the window; a later ``reset()`` builds a new display where the env built its own.
+
 ``display``: any ``Display`` with the task's balls (n controlled balls, then the task's static
 obstacles), e.g. a hardware backend; ``None`` builds the display of ``config.backend``. When a
 display is given and ``n_balls`` is None, n is the display's number of non-static balls.
@@ -35,6 +39,7 @@ from gymnasium import spaces
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import TASKS, make_task
+from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import BatchCore, world_info
 from .env_config import EnvConfig, env_config
 from .episode import ball_specs, validate_heights
@@ -73,7 +78,8 @@ class MultiBallCore(BatchCore):
             raise ValueError(f"n_balls must be >= 1, got {n_balls}")
         dcfg = display.config if display is not None else self.config.display_config()
         task_ = make_task(task, dcfg.rows, dcfg.cols, n, **self.config.task_params)
-        if display is None:
+        owns_display = display is None
+        if owns_display:
             display = self.config.make_display(ball_specs(n, len(task_.obstacles)))
         self.world_display = display
         spec = ObservationSpec.for_task(task_, dcfg, self.config.observe_heights, dict_goals=False)
@@ -86,6 +92,13 @@ class MultiBallCore(BatchCore):
             ball_collision_penalty,
         )
         self.colours = [b.colour for b in display.balls[:n]]
+        self.reopens = owns_display  # a display it built, it builds again at reset() after close()
+
+    def reopen_if_closed(self) -> None:
+        """After ``close()``, a new display like the one it built (a display it was given stays closed)."""
+        if self.closed and self.reopens:
+            self.world_display = self.config.make_display(self.world_display.balls)
+            self.reopen(self.world_display.as_batch())
 
     def global_vector(self) -> np.ndarray:
         """The world's global state vector (``ObservationSpec.build``)."""
@@ -99,7 +112,7 @@ class MultiBallCore(BatchCore):
 class MultiBallEnv(gym.Env):
     """Centralised control of several balls (see the module docstring for spaces and rewards)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 26}
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 26}
 
     def __init__(
         self,
@@ -111,11 +124,10 @@ class MultiBallEnv(gym.Env):
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        self._viewer = make_viewer(render_mode, f"shapeball: {task}")
         self.core = MultiBallCore(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task, self.display = self.core.config, self.core.task, self.core.world_display
+        self.config, self.task = self.core.config, self.core.task
         self.observation_spec = self.core.spec
         self.n_balls = self.core.n
         dcfg = self.core.cfg
@@ -123,12 +135,20 @@ class MultiBallEnv(gym.Env):
         self.action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
         self.observation_space = self.observation_spec.space()
 
+    @property
+    def display(self) -> Display:
+        """The display the balls roll on (a new one after a reset that followed ``close()``)."""
+        return self.core.world_display
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.core.reopen_if_closed()
         self.core.check_open()
         super().reset(seed=seed)
         self.core.reset([0], [self.np_random], options)
         info = world_info(self.core.info(), 0)
         info["balls_lost_now"] = np.zeros(self.n_balls, dtype=bool)
+        if self._viewer is not None:
+            self.render()
         return self.core.global_vector(), info
 
     def step(self, action):
@@ -142,6 +162,8 @@ class MultiBallEnv(gym.Env):
         info["reward_per_ball"] = rewards
         terminated = bool(self.core.terminated()[0])
         truncated = bool(info.get("truncated_reason")) and not terminated  # the display gave up (hardware)
+        if self._viewer is not None:
+            self.render()
         return self.core.global_vector(), float(rewards.mean()), terminated, truncated, info
 
     def state(self) -> np.ndarray:
@@ -149,9 +171,17 @@ class MultiBallEnv(gym.Env):
         return self.core.global_vector()
 
     def render(self):
-        if self.render_mode != "rgb_array":
+        """The top view (RGB uint8) for ``rgb_array``; shown in the window for ``human`` (returns None)."""
+        if self.render_mode is None:
             return None
-        return self.core.render(0, self.config.render_scale)
+        frame = self.core.render(0, self.config.render_scale)
+        if self._viewer is None:
+            return frame
+        self._viewer.show(frame, self.metadata["render_fps"])
+        return None
 
     def close(self):
+        """Free the display (the PyBullet client) and the window; ``reset()`` builds a new display."""
+        if self._viewer is not None:
+            self._viewer.close()
         self.core.close()

@@ -24,7 +24,8 @@ A ball leaving the surface terminates **its agent** (removed from ``agents``); t
 With ``lost_ball_ends_episode=True`` the first loss terminates every agent. All live agents are
 truncated after ``max_cycles`` steps. Once every agent is done, ``step({})`` returns five empty
 dicts and advances nothing (as PettingZoo's own parallel conversions do); any action is refused until
-``reset()``. ``display`` plugs in any backend exactly as in ``MultiBallEnv``.
+``reset()``. ``display`` plugs in any backend exactly as in ``MultiBallEnv``; ``render_mode`` and
+``close()`` are as there (``"human"``: a pygame window; ``reset()`` after ``close()`` builds a new display).
 
 ``infos[agent]["episode_summary"]`` is the world's info dict (every ball's state, heights, goals, task
 metrics; one object shared by all agents). It is not called ``episode``: Stable-Baselines3 reads
@@ -49,6 +50,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseWrapper, parallel_to_aec
 
 from ..display import Display
+from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import world_info
 from .env_config import EnvConfig
 from .episode import validate_heights
@@ -56,7 +58,7 @@ from .multi_ball import MultiBallCore
 
 
 class ShapeBallParallelEnv(ParallelEnv):
-    metadata = {"name": "shapeball_v0", "render_modes": ["rgb_array"], "render_fps": 26, "is_parallelizable": True}
+    metadata = {"name": "shapeball_v0", "render_modes": RENDER_MODES, "render_fps": 26, "is_parallelizable": True}
 
     def __init__(
         self,
@@ -71,16 +73,15 @@ class ShapeBallParallelEnv(ParallelEnv):
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not 0.0 <= reward_mix <= 1.0:
             raise ValueError(f"reward_mix must be in [0, 1], got {reward_mix}")
         if int(max_cycles) < 1:
             raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
         self.render_mode, self.max_cycles = render_mode, int(max_cycles)
         self.reward_mix, self.lost_ball_ends_episode = float(reward_mix), bool(lost_ball_ends_episode)
+        self._viewer = make_viewer(render_mode, f"shapeball: {task}")
         self.core = MultiBallCore(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task, self.display = self.core.config, self.core.task, self.core.world_display
+        self.config, self.task = self.core.config, self.core.task
         self.observation_spec = self.core.spec
         dcfg = self.core.cfg
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
@@ -101,6 +102,11 @@ class ShapeBallParallelEnv(ParallelEnv):
         self._cycles = 0
         self._episode_over = False  # every agent finished (an empty step() is answered, not refused)
 
+    @property
+    def display(self) -> Display:
+        """The display the balls roll on (a new one after a reset that followed ``close()``)."""
+        return self.core.world_display
+
     # -- spaces -----------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[self._check_agent(agent)]
@@ -117,6 +123,7 @@ class ShapeBallParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode. ``seed`` seeds the task's draws, the display and the agents' spaces;
         ``options`` go to the task (e.g. ``start``, ``goal`` arrays for all balls)."""
+        self.core.reopen_if_closed()
         self.core.check_open()
         self.agents = []  # no live agents until this reset succeeds
         self._episode_over = False
@@ -131,6 +138,8 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._cycles = 0
         zero = np.zeros(self.core.n)
+        if self._viewer is not None:
+            self.render()
         return self._observations(self.agents), self._infos(self.agents, info, zero, zero, {a: 0 for a in self.agents})
 
     def step(self, actions: Mapping[str, Any]):
@@ -161,6 +170,8 @@ class ShapeBallParallelEnv(ParallelEnv):
         infos = self._infos(stepped, info, own, np.full(self.core.n, shared), clipped)
         self.agents = [a for a in stepped if not (terminations[a] or truncations[a])]
         self._episode_over = not self.agents
+        if self._viewer is not None:
+            self.render()
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -168,12 +179,19 @@ class ShapeBallParallelEnv(ParallelEnv):
         return self.core.global_vector()
 
     def render(self):
+        """The top view (RGB uint8) for ``rgb_array``; shown in the window for ``human`` (returns None)."""
         if self.render_mode is None:
-            logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        return self.core.render(0, self.config.render_scale)
+        frame = self.core.render(0, self.config.render_scale)
+        if self._viewer is None:
+            return frame
+        self._viewer.show(frame, self.metadata["render_fps"])
+        return None
 
     def close(self):
+        if self._viewer is not None:
+            self._viewer.close()
         self.core.close()
 
     # -- internals -----------------------------------------------------------------------------------

@@ -13,6 +13,11 @@ vectorised ``compute_reward`` for HER.
 
 A view on a ``BatchCore`` of one world: ``display`` (any ``Display``: a hardware display, an
 ``AnalyticDisplay``) or, when None, a new world of ``config.backend``.
+
+``render_mode``: ``"rgb_array"`` (``render()`` returns the top view, RGB uint8) or ``"human"`` (a pygame
+window, the ``viewer`` extra, drawn at every reset and step in real time). ``close()`` frees the
+display (the PyBullet client) and the window; a later ``reset()`` builds a new display where the env
+built its own (a display it was given stays closed).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from gymnasium import spaces
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import make_task
+from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import BatchCore, world_info
 from .env_config import EnvConfig, env_config
 from .episode import ball_specs, validate_heights
@@ -34,7 +40,7 @@ from .episode import ball_specs, validate_heights
 class ShapeBallEnv(gym.Env):
     """Single ball on a field task (velocity field, limit cycle): Box observations."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 26}
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 26}
 
     def __init__(
         self,
@@ -44,20 +50,21 @@ class ShapeBallEnv(gym.Env):
         display: Display | None = None,
     ):
         self.config = env_config(config)
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        self._viewer = make_viewer(render_mode, f"shapeball: {task}")
         dcfg = display.config if display is not None else self.config.display_config()
         self.task = make_task(task, dcfg.rows, dcfg.cols, 1, **self.config.task_params)
         if self.task.goal_conditioned != isinstance(self, ShapeBallGoalEnv):
             raise ValueError(
                 f"task {task!r} needs {'ShapeBallGoalEnv' if self.task.goal_conditioned else 'ShapeBallEnv'}"
             )
-        if display is None:
+        owns_display = display is None
+        if owns_display:
             display = self.config.make_display(ball_specs(1, len(self.task.obstacles)))
         self.display = display
         self.observation_spec = ObservationSpec.for_task(self.task, dcfg, self.config.observe_heights, dict_goals=True)
         self.core = BatchCore(display.as_batch(), self.task, self.observation_spec, self.config.off_surface_penalty)
+        self.core.reopens = owns_display
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
         self.action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
         self.observation_space = self.observation_spec.space()
@@ -69,11 +76,16 @@ class ShapeBallEnv(gym.Env):
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self.core.closed and self.core.reopens:
+            self.display = self.config.make_display(self.display.balls)
+            self.core.reopen(self.display.as_batch())
         self.core.check_open()
         super().reset(seed=seed)
         self.core.reset([0], [self.np_random], options)
         info = world_info(self.core.info(), 0)
         info["ball_lost_now"] = False
+        if self._viewer is not None:
+            self.render()
         return self._observation(self.core.observations()), info
 
     def step(self, action):
@@ -87,14 +99,23 @@ class ShapeBallEnv(gym.Env):
         info["ball_lost_now"] = bool(newly_lost[0, 0])
         terminated = bool(self.core.lost[0, 0])
         truncated = bool(info.get("truncated_reason"))
+        if self._viewer is not None:
+            self.render()
         return self._observation(batched_obs), float(reward[0, 0]), terminated, truncated, info
 
     def render(self):
-        if self.render_mode != "rgb_array":
+        """The top view (RGB uint8) for ``rgb_array``; shown in the window for ``human`` (returns None)."""
+        if self.render_mode is None:
             return None
-        return self.core.render(0, self.config.render_scale)
+        frame = self.core.render(0, self.config.render_scale)
+        if self._viewer is None:
+            return frame
+        self._viewer.show(frame, self.metadata["render_fps"])
+        return None
 
     def close(self):
+        if self._viewer is not None:
+            self._viewer.close()
         self.core.close()
 
 
