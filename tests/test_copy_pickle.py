@@ -89,6 +89,9 @@ def test_a_closed_env_copies_as_closed():
     assert twin.unwrapped.core.closed
     with pytest.raises(RuntimeError, match="closed"):
         twin.step(SLOPE)
+    twin.reset(seed=0)  # it opens again as the original would
+    twin.step(SLOPE)
+    twin.close()
 
 
 def _steps_in_another_process(pickled_env: bytes, n_steps: int) -> np.ndarray:

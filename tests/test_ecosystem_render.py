@@ -137,3 +137,17 @@ def test_a_copy_of_a_human_env_has_a_window_of_its_own(pygame):
     assert twin.unwrapped._viewer is not env.unwrapped._viewer and twin.unwrapped._viewer.is_open
     twin.close()
     env.close()
+
+
+def test_closing_the_window_by_hand_stops_the_frames_until_the_env_is_closed(pygame):
+    env = MultiBallEnv(config=SMALL, render_mode="human")
+    env.reset(seed=0)
+    pygame.event.post(pygame.event.Event(pygame.QUIT))
+    env.step(np.zeros((10, 10), np.float32))
+    assert pygame.display.get_surface() is None  # closed, and not opened again by the next frames
+    env.step(np.zeros((10, 10), np.float32))
+    assert pygame.display.get_surface() is None
+    env.close()
+    env.reset(seed=0)  # a new display and a new window
+    assert pygame.display.get_surface() is not None
+    env.close()
