@@ -108,3 +108,21 @@ def test_a_pickled_env_steps_like_the_original_in_a_spawned_process():
         there = pool.apply(_steps_in_another_process, (data, 20))
     here, _ = _rollout(env, [SLOPE] * 20)
     np.testing.assert_array_equal(there, here)
+
+
+def test_a_display_run_too_long_to_replay_refuses_a_copy_until_its_next_reset(monkeypatch):
+    from shapeball_env.sim import sim_display
+
+    monkeypatch.setattr(sim_display, "MAX_LOGGED_COMMANDS", 3)
+    display = SimDisplay(display_config("fast"), [BallSpec("orange")])
+    for k in range(5):
+        display.command(np.full((10, 10), float(k)))
+        display.advance()
+    with pytest.raises(RuntimeError, match=r"more than 3 different commands .* reset\(\) it before copying"):
+        copy.deepcopy(display)
+    display.reset(np.array([[5.0, 5.0]]), seed=0)
+    for _ in range(10):  # repeats count once
+        display.command(SLOPE)
+        display.advance()
+    twin = copy.deepcopy(display)
+    np.testing.assert_array_equal(twin.state().positions, display.state().positions)

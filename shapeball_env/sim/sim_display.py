@@ -31,6 +31,9 @@ heights) and a copy builds a new physics world from the config and runs that epi
 a saved PyBullet state instead (``saveBullet``/``restoreState``) is not exact: Bullet's solver carries
 history the saved state lacks (a restored copy of a 3-ball episode parted from the original by 1e-4
 pixel/s within 6 control periods). A copy takes about as long as the episode so far took to run.
+Repeated commands are kept once with their count; past ``MAX_LOGGED_COMMANDS`` different ones since
+the last reset (a display left running for hours, as the device emulator's may be) the log is
+dropped, and a copy is refused until the next reset.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ from ..sensing import CameraSensor
 from .actuators import Actuators
 from .skin import Skin
 
+MAX_LOGGED_COMMANDS = 20_000  # about 16 MB of (10 x 10) commands: a copy replays at most this many
 _cbt_in_force: list[float | None] = [None]  # PyBullet's process-global contactBreakingThreshold
 # The skin's collision filter: Bullet's static group, colliding with everything but static bodies (PyBullet's
 # default for a mass-0 body). Set again after each heightfield replacement to drop the skin's stale contacts.
@@ -101,7 +105,7 @@ class SimDisplay(Display):
         self._actual = self.actuators.actual[0]
         self._step_count = 0
         self._state: BallState | None = None
-        self._episode_log: list[tuple] = []  # what a copy replays: this episode's reset, commands, set heights
+        self._episode_log: list[list] | None = []  # what a copy replays: the reset, commands (with counts), set heights
         diagonal = np.linspace(1.5, min(c.rows, c.cols) - 1.5, len(self.balls))
         self.reset(np.stack([diagonal, diagonal], axis=1))
 
@@ -113,7 +117,7 @@ class SimDisplay(Display):
         if seed is None:  # fresh entropy, drawn here so that a copy can replay it
             seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
         rng = np.random.default_rng(seed)
-        self._episode_log = [("reset", positions_px.copy(), seed)]
+        self._episode_log = [["reset", positions_px.copy(), seed]]
         if self.config.randomization:
             self._randomize(seed)
         self.actuators.reset([0], [rng], [self._episode.gain_spread])
@@ -131,7 +135,7 @@ class SimDisplay(Display):
 
     def advance(self) -> BallState:
         self._check_open()
-        self._episode_log.append(("advance", self._command.copy()))
+        self._log_command()
         self._apply_contact_threshold()
         self.actuators.begin_period()
         cid, step = self._cid, p.stepSimulation
@@ -211,7 +215,8 @@ class SimDisplay(Display):
 
     def set_actual_heights_mm(self, heights_mm: np.ndarray) -> None:
         """Move the actuators to ``heights_mm`` at once (no lag), e.g. to start on a shaped surface."""
-        self._episode_log.append(("hold", np.array(heights_mm, dtype=float)))
+        if self._episode_log is not None:
+            self._episode_log.append(["hold", np.array(heights_mm, dtype=float)])
         self.actuators.hold([0], np.clip(heights_mm, 0.0, self.config.max_height_mm))
         self._replace_skin()
 
@@ -224,11 +229,16 @@ class SimDisplay(Display):
     def __getstate__(self) -> dict:
         """What rebuilds this display: its config, balls and sensing, this episode's log, the pending
         command and whether it is closed (the PyBullet client itself cannot be copied)."""
+        if self._episode_log is None and not self._closed:
+            raise RuntimeError(
+                f"this SimDisplay ran more than {MAX_LOGGED_COMMANDS} different commands since its last reset, "
+                "which a copy would replay: reset() it before copying or pickling"
+            )
         return {
             "config": self.config,
             "balls": self.balls,
             "sensing": self.sensing,
-            "episode_log": list(self._episode_log),
+            "episode_log": [list(entry) for entry in self._episode_log or ()],
             "command": self._command.copy(),
             "closed": self._closed,
         }
@@ -244,13 +254,28 @@ class SimDisplay(Display):
             if op == "reset":
                 self.reset(*args)
             elif op == "advance":
-                self.command(args[0])
-                self.advance()
+                command, count = args
+                for _ in range(count):
+                    self.command(command)
+                    self.advance()
             else:
                 self.set_actual_heights_mm(args[0])
         self.command(state["command"])
 
     # -- internals -----------------------------------------------------------------------------
+    def _log_command(self):
+        """Note this period's command for a copy to replay (a repeat of the last one as a count)."""
+        log = self._episode_log
+        if log is None:
+            return
+        last = log[-1]
+        if last[0] == "advance" and np.array_equal(last[1], self._command):
+            last[2] += 1
+        elif len(log) > MAX_LOGGED_COMMANDS:
+            self._episode_log = None  # too long to replay: copies are refused until the next reset
+        else:
+            log.append(["advance", self._command.copy(), 1])
+
     @staticmethod
     def _make_skin(c: SimConfig) -> Skin:
         return Skin(c.rows, c.cols, c.skin_vertices_per_pixel, c.skin_interpolation, c.skin_transition_px)
