@@ -24,6 +24,16 @@ A moving skin needs two things PyBullet does not do by itself when a heightfield
   substep: by the skin's rise at its contact points, less any gap it had there (velocity unchanged,
   so the skin's vertical motion gives the ball no velocity, like the split impulse). A skin that drops
   needs nothing: the ball falls onto it under gravity.
+
+Copies (``copy.deepcopy``) and pickles (any process) step exactly like the original: the display keeps
+what it was given since its last reset (the positions, the seed, each period's command, any set
+heights) and a copy builds a new physics world from the config and runs that episode again. Restoring
+a saved PyBullet state instead (``saveBullet``/``restoreState``) is not exact: Bullet's solver carries
+history the saved state lacks (a restored copy of a 3-ball episode parted from the original by 1e-4
+pixel/s within 6 control periods). A copy takes about as long as the episode so far took to run.
+Repeated commands are kept once with their count; past ``MAX_LOGGED_COMMANDS`` different ones since
+the last reset (a display left running for hours, as the device emulator's may be) the log is
+dropped, and a copy is refused until the next reset.
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ from ..sensing import CameraSensor
 from .actuators import Actuators
 from .skin import Skin
 
+MAX_LOGGED_COMMANDS = 20_000  # about 16 MB of (10 x 10) commands: a copy replays at most this many
 _cbt_in_force: list[float | None] = [None]  # PyBullet's process-global contactBreakingThreshold
 # The skin's collision filter: Bullet's static group, colliding with everything but static bodies (PyBullet's
 # default for a mass-0 body). Set again after each heightfield replacement to drop the skin's stale contacts.
@@ -94,6 +105,7 @@ class SimDisplay(Display):
         self._actual = self.actuators.actual[0]
         self._step_count = 0
         self._state: BallState | None = None
+        self._episode_log: list[list] | None = []  # what a copy replays: the reset, commands (with counts), set heights
         diagonal = np.linspace(1.5, min(c.rows, c.cols) - 1.5, len(self.balls))
         self.reset(np.stack([diagonal, diagonal], axis=1))
 
@@ -102,7 +114,10 @@ class SimDisplay(Display):
         positions_px = np.asarray(positions_px, dtype=float)
         if positions_px.shape != (self.n_balls, 2):
             raise ValueError(f"positions_px must have shape ({self.n_balls}, 2), got {positions_px.shape}")
+        if seed is None:  # fresh entropy, drawn here so that a copy can replay it
+            seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
         rng = np.random.default_rng(seed)
+        self._episode_log = [["reset", positions_px.copy(), seed]]
         if self.config.randomization:
             self._randomize(seed)
         self.actuators.reset([0], [rng], [self._episode.gain_spread])
@@ -120,6 +135,7 @@ class SimDisplay(Display):
 
     def advance(self) -> BallState:
         self._check_open()
+        self._log_command()
         self._apply_contact_threshold()
         self.actuators.begin_period()
         cid, step = self._cid, p.stepSimulation
@@ -199,6 +215,8 @@ class SimDisplay(Display):
 
     def set_actual_heights_mm(self, heights_mm: np.ndarray) -> None:
         """Move the actuators to ``heights_mm`` at once (no lag), e.g. to start on a shaped surface."""
+        if self._episode_log is not None:
+            self._episode_log.append(["hold", np.array(heights_mm, dtype=float)])
         self.actuators.hold([0], np.clip(heights_mm, 0.0, self.config.max_height_mm))
         self._replace_skin()
 
@@ -207,7 +225,57 @@ class SimDisplay(Display):
         """The physics of the current episode: the config, or its randomised copy drawn at reset."""
         return self._episode
 
+    # -- copy and pickle -----------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        """What rebuilds this display: its config, balls and sensing, this episode's log, the pending
+        command and whether it is closed (the PyBullet client itself cannot be copied)."""
+        if self._episode_log is None and not self._closed:
+            raise RuntimeError(
+                f"this SimDisplay ran more than {MAX_LOGGED_COMMANDS} different commands since its last reset, "
+                "which a copy would replay: reset() it before copying or pickling"
+            )
+        return {
+            "config": self.config,
+            "balls": self.balls,
+            "sensing": self.sensing,
+            "episode_log": [list(entry) for entry in self._episode_log or ()],
+            "command": self._command.copy(),
+            "closed": self._closed,
+        }
+
+    def __setstate__(self, state: dict) -> None:
+        """A new physics world from the config, then the episode replayed: the same bodies, skin,
+        actuators, sensor and generators, bit for bit."""
+        SimDisplay.__init__(self, state["config"], state["balls"], state["sensing"])
+        if state["closed"]:
+            self.close()
+            return
+        for op, *args in state["episode_log"]:
+            if op == "reset":
+                self.reset(*args)
+            elif op == "advance":
+                command, count = args
+                for _ in range(count):
+                    self.command(command)
+                    self.advance()
+            else:
+                self.set_actual_heights_mm(args[0])
+        self.command(state["command"])
+
     # -- internals -----------------------------------------------------------------------------
+    def _log_command(self):
+        """Note this period's command for a copy to replay (a repeat of the last one as a count)."""
+        log = self._episode_log
+        if log is None:
+            return
+        last = log[-1]
+        if last[0] == "advance" and np.array_equal(last[1], self._command):
+            last[2] += 1
+        elif len(log) > MAX_LOGGED_COMMANDS:
+            self._episode_log = None  # too long to replay: copies are refused until the next reset
+        else:
+            log.append(["advance", self._command.copy(), 1])
+
     @staticmethod
     def _make_skin(c: SimConfig) -> Skin:
         return Skin(c.rows, c.cols, c.skin_vertices_per_pixel, c.skin_interpolation, c.skin_transition_px)
