@@ -3,7 +3,8 @@
 ``SB3VecAdapter(vector_env)`` puts the vector env in same-step autoreset (SB3's convention: a
 finished world's last observation in ``infos[i]["terminal_observation"]`` and its reset
 observation returned, ``infos[i]["TimeLimit.truncated"]`` for time limits). With ``flatten=True``
-(default) a goal task's Dict observation becomes one Box [observation, desired_goal] so that
+(default) a goal task's Dict observation becomes one Box [observation, desired_goal]
+(``shapeball_env.flat_observation``, the form the evaluation harness gives a Box model) so that
 ``PPO("MlpPolicy", vec)`` trains on it; ``flatten=False`` keeps the Dict (MultiInputPolicy, HER).
 With ``rescale_actions=True`` (default) the policy acts in [-1, 1] per actuator, mapped affinely to
 [0, max_height_mm]. Per-world ``infos`` carry only what SB3 reads (terminal observation, time-limit
@@ -24,6 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
+from shapeball_env.flat_observation import flat_goal_space, flatten_goal
 from shapeball_env.observation import ObservationSpec
 
 from . import hyperparams as hpmod
@@ -40,8 +42,7 @@ class SB3VecAdapter(VecEnv):
         self.venv, self.flatten = env, flatten and isinstance(env.single_observation_space, spaces.Dict)
         obs_space = env.single_observation_space
         if self.flatten:
-            o, g = obs_space["observation"], obs_space["desired_goal"]
-            obs_space = spaces.Box(np.concatenate([o.low, g.low]), np.concatenate([o.high, g.high]), dtype=np.float32)
+            obs_space = flat_goal_space(obs_space)
         act = env.single_action_space
         self._lo, self._hi = act.low.astype(np.float64), act.high.astype(np.float64)
         self.rescale = rescale_actions
@@ -52,9 +53,7 @@ class SB3VecAdapter(VecEnv):
         self._seed: int | None = None
 
     def _obs(self, obs):
-        if self.flatten:
-            return np.concatenate([obs["observation"], obs["desired_goal"]], axis=1)
-        return obs
+        return flatten_goal(obs) if self.flatten else obs
 
     def reset(self):
         obs, _ = self.venv.reset(seed=self._seed)
@@ -80,9 +79,7 @@ class SB3VecAdapter(VecEnv):
             success = final_info.get("is_success")
             for w in np.flatnonzero(done):
                 fo = final_obs[w]
-                infos[w]["terminal_observation"] = (
-                    np.concatenate([fo["observation"], fo["desired_goal"]]) if self.flatten else fo
-                )
+                infos[w]["terminal_observation"] = flatten_goal(fo) if self.flatten else fo
                 infos[w]["TimeLimit.truncated"] = bool(truncated[w] and not terminated[w])
                 if success is not None:
                     infos[w]["is_success"] = bool(success[w])

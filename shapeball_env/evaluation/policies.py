@@ -15,8 +15,10 @@
   ``"sac:path/to/model.zip"``. VecNormalize statistics are applied to observations only when named
   (``vecnormalize="stats.pkl"``); nothing found beside a model is loaded on its own.
   Actions are rescaled linearly from the model's Box to the env's Box where they differ (a model
-  trained under ``RescaleAction(env, -1, 1)``), and Dict observations flattened where the model
-  expects a Box (trained under ``FlattenObservation``).
+  trained under ``RescaleAction(env, -1, 1)`` or through ``SB3VecAdapter``), and goal Dict
+  observations flattened where the model expects a Box: to ``[observation, desired_goal]``
+  (``shapeball_env.flat_observation``, what ``SB3VecAdapter`` trains on) or, for a model of that
+  size, Gymnasium's ``spaces.flatten`` (trained under ``FlattenObservation``).
 - any object with ``predict`` (returned as is), or a plain callable ``obs -> action`` (wrapped).
 
 SB3 and sb3-contrib are imported only when a ``.zip`` is loaded.
@@ -41,6 +43,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from ..flat_observation import flat_goal_space, flatten_goal
 from ..plugins import POLICIES, RUN_CONFIG_FILE, RUN_LOADERS
 
 # module segment of the saved policy class -> (package, class name)
@@ -104,9 +107,9 @@ class SB3Policy:
     def __init__(self, model, env_observation_space: spaces.Space, env_action_space: spaces.Box, obs_normalizer=None):
         self.model, self.obs_normalizer = model, obs_normalizer
         self.env_obs_space, self.env_action_space = env_observation_space, env_action_space
-        self.flatten = isinstance(env_observation_space, spaces.Dict) and not isinstance(
-            model.observation_space, spaces.Dict
-        )
+        self.flatten = _flattener(env_observation_space, model.observation_space)
+        if obs_normalizer is not None:
+            _check_normalizer(obs_normalizer, model.observation_space)
         ma = model.action_space
         if ma.shape != env_action_space.shape and int(np.prod(ma.shape)) != int(np.prod(env_action_space.shape)):
             raise ValueError(
@@ -120,7 +123,7 @@ class SB3Policy:
         )
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = spaces.flatten(self.env_obs_space, observation) if self.flatten else observation
+        obs = self.flatten(observation) if self.flatten is not None else observation
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
@@ -129,6 +132,37 @@ class SB3Policy:
             a = np.clip(np.asarray(action, dtype=np.float64), ma.low, ma.high)
             action = (ea.low + (a - ma.low) * (ea.high - ea.low) / (ma.high - ma.low)).astype(ea.dtype)
         return np.asarray(action).reshape(self.env_action_space.shape), state
+
+
+def _flattener(env_space: spaces.Space, model_space: spaces.Space) -> Callable[[Any], np.ndarray] | None:
+    """How to give a Box model the env's Dict observation: ``flat_observation.flatten_goal`` (the
+    form ``SB3VecAdapter`` trains on), or Gymnasium's ``spaces.flatten`` for a model trained under
+    ``FlattenObservation``, told apart by the model's size; None where no flattening is needed."""
+    if not isinstance(env_space, spaces.Dict) or isinstance(model_space, spaces.Dict):
+        return None
+    shape = tuple(model_space.shape or ())
+    if shape == flat_goal_space(env_space).shape:
+        return flatten_goal
+    if shape == (spaces.flatdim(env_space),):
+        return lambda observation: spaces.flatten(env_space, observation)
+    raise ValueError(
+        f"the model takes observations of shape {shape}, the env's flatten to "
+        f"{flat_goal_space(env_space).shape} ([observation, desired_goal]) or ({spaces.flatdim(env_space)},) "
+        "(FlattenObservation): the env observes differently from the model's (e.g. heights: pass the training "
+        "env's config, such as --config '{\"observe_heights\": false}')"
+    )
+
+
+def _check_normalizer(normalizer, model_space: spaces.Space) -> None:
+    """ValueError unless the VecNormalize statistics are for the model's observations."""
+    rms = getattr(normalizer, "obs_rms", None)
+    if rms is None or isinstance(model_space, spaces.Dict) or not getattr(normalizer, "norm_obs", True):
+        return
+    if tuple(rms.mean.shape) != tuple(model_space.shape):
+        raise ValueError(
+            f"the VecNormalize statistics are for observations of shape {tuple(rms.mean.shape)}, the model takes "
+            f"{tuple(model_space.shape)}: pass the statistics saved with this model"
+        )
 
 
 def policy_name(spec: Any) -> str:
