@@ -8,7 +8,10 @@ observation returned, ``infos[i]["TimeLimit.truncated"]`` for time limits). With
 ``PPO("MlpPolicy", vec)`` trains on it; ``flatten=False`` keeps the Dict (MultiInputPolicy, HER).
 With ``rescale_actions=True`` (default) the policy acts in [-1, 1] per actuator, mapped affinely to
 [0, max_height_mm]. Per-world ``infos`` carry only what SB3 reads (terminal observation, time-limit
-flag, ``is_success`` at episode ends); wrap in ``VecMonitor`` for episode statistics.
+flag, ``is_success`` at episode ends, and on goal tasks ``ball_lost_now``); wrap in ``VecMonitor``
+for episode statistics. ``get_images`` gives every world's image (``render_mode="rgb_array"``), so
+SB3's ``VecVideoRecorder`` records the worlds tiled; on goal tasks ``compute_reward`` (reachable
+through ``env_method``, as HER calls it) is the goal env's, so ``HerReplayBuffer`` relabels on it.
 
 ``VecActionMap`` and ``VecScaleObservation`` are ``wrappers.ActionMapWrapper`` and
 ``wrappers.ScaleObservation`` for all worlds at once (same maps, same fixed scaling), so a model
@@ -49,6 +52,8 @@ class SB3VecAdapter(VecEnv):
         if rescale_actions:
             act = spaces.Box(-1.0, 1.0, act.shape, np.float32)
         super().__init__(env.num_envs, obs_space, act)
+        self.metadata = {**self.metadata, "render_fps": env.metadata.get("render_fps", 30)}
+        self._goal = hasattr(env.task, "goal_reward") and isinstance(env.single_observation_space, spaces.Dict)
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
 
@@ -74,6 +79,10 @@ class SB3VecAdapter(VecEnv):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         done = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if self._goal:  # what compute_reward reads when HER relabels a stored transition
+            lost = np.where(done, info["final_info"]["ball_lost_now"], False) if done.any() else done
+            for w in range(self.num_envs):
+                infos[w]["ball_lost_now"] = bool(lost[w])
         if done.any():
             final_obs, final_info = info["final_obs"], info["final_info"]
             success = final_info.get("is_success")
@@ -85,17 +94,40 @@ class SB3VecAdapter(VecEnv):
                     infos[w]["is_success"] = bool(success[w])
         return self._obs(obs), reward.astype(np.float32), done, infos
 
+    def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
+        """The goal env's ``compute_reward`` for every world (goal tasks): the task's goal reward on
+        goals (pixel) with any leading dimensions, minus ``off_surface_penalty`` where ``info`` (a dict
+        or an array of the per-world dicts ``step_wait`` returns) says the ball was lost; HER calls
+        it through ``env_method``."""
+        if not self._goal:
+            raise AttributeError(f"{type(self.venv).__name__} is not a goal task: it has no compute_reward")
+        reward = np.asarray(self.venv.task.goal_reward(achieved_goal, desired_goal), np.float64)
+        if isinstance(info, dict):
+            lost = np.full(reward.shape, float(info.get("ball_lost_now", False)))
+        else:
+            lost = np.array([float(i.get("ball_lost_now", False)) for i in np.ravel(info)]).reshape(reward.shape)
+        return reward - self.venv.config.off_surface_penalty * lost
+
+    def get_images(self) -> list[np.ndarray | None]:
+        """Every world's top view (the single env's image, uint8 RGB) with ``render_mode="rgb_array"``."""
+        images = self.venv.render()
+        return list(images) if images is not None else [None] * self.num_envs
+
     def close(self) -> None:
         self.venv.close()
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
+        return [self._attr(attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        return [getattr(self.venv, method_name)(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+        return [self._attr(method_name)(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def _attr(self, name: str) -> Any:
+        """An attribute of the vector env, or ``compute_reward`` (the worlds' goal env method, here)."""
+        return self.compute_reward if name == "compute_reward" else getattr(self.venv, name)
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
@@ -143,6 +175,18 @@ class VecScaleObservation(VecEnvWrapper):
             if "terminal_observation" in info:
                 info["terminal_observation"] = scale_observation(self._scales, info["terminal_observation"])
         return scale_observation(self._scales, obs), reward, done, infos
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        """As the wrapped env's; ``compute_reward`` gets the goals unscaled (HER relabels scaled ones),
+        as ``wrappers.ScaleObservation.compute_reward`` does."""
+        if method_name == "compute_reward" and "achieved_goal" in self._scales:
+            achieved, desired, *rest = method_args
+            method_args = (
+                self._scales["achieved_goal"].unscale(achieved),
+                self._scales["desired_goal"].unscale(desired),
+                *rest,
+            )
+        return self.venv.env_method(method_name, *method_args, indices=indices, **method_kwargs)
 
 
 VEC_WRAPPERS = {"ActionMapWrapper": VecActionMap, "ScaleObservation": VecScaleObservation}
