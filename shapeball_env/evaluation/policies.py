@@ -7,9 +7,10 @@
 - a name in ``plugins.POLICIES``, optionally ``"name:arg"``: ``"apf"`` (or ``"apf:table2"``), the
   paper's controller, provided by the baselines package (Table I; on a multi-ball env the centralised
   APF, Table II on formation), or whatever another installed package provides.
-- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up): the
-  "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling
-  and action map.
+- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up), or
+  an rl-zoo3 log folder (``logs/ppo/ShapeBall-v0_1``, or a model zip in it: ``zoo_run``): the
+  "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling,
+  action map and VecNormalize.
 - ``"path/to/model.zip"``: a Stable-Baselines3 / sb3-contrib model; the algorithm is read from the
   zip's ``data`` (its policy class's module, or for PPO / A2C / TRPO their saved hyperparameters) or given as
   ``"sac:path/to/model.zip"``. VecNormalize statistics are applied to observations only when named
@@ -171,6 +172,9 @@ def policy_name(spec: Any) -> str:
         if spec.lower().split(":")[0] in _names():
             return spec.lower()
         path = Path(spec.split(":", 1)[1] if _has_algo_prefix(spec) else spec)
+        if path.suffix == ".zip" and path.is_file() and zoo_run(path) is not None:  # an rl-zoo3 log folder's
+            final = zoo_run(path)[0].name == path.stem
+            return path.parent.name if final else f"{path.parent.name}.{path.stem}"
         if path.stem in ("model", "best_model") or path.parent.name == "checkpoints":  # a file of a training run
             run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
             return f"{run.name}.{path.stem}"
@@ -212,7 +216,15 @@ def load_policy(
     if _is_run(path):
         return RUN_LOADERS.factory("train")(path, env, allow_list=allow_list)
     check_allowed([path] + ([Path(vecnormalize)] if vecnormalize else []), allow_list)
-    algo = (algo or algorithm_of(path)).lower()
+    model = load_model(path, algo or algorithm_of(path), **kwargs)
+    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(vecnormalize))
+
+
+def load_model(path: str | Path, algo: str, **kwargs):
+    """The SB3 / sb3-contrib model of algorithm ``algo`` (a key of ``_ALGOS``) in the zip ``path``, on
+    the CPU; off-policy models without their replay buffer (inference only: HER's would need the
+    training env). ``kwargs`` go to the algorithm's ``load``. A zip is code: load only trusted ones."""
+    algo = algo.lower()
     if algo not in _ALGOS:
         raise ValueError(f"unknown algorithm {algo!r} for {path}; give it as one of {sorted(_ALGOS)}:path.zip")
     package, cls_name = _ALGOS[algo]
@@ -220,20 +232,11 @@ def load_policy(
 
     cls = getattr(importlib.import_module(package), cls_name)
     if algo in ("sac", "td3", "ddpg", "dqn", "tqc", "qrdqn", "crossq") and "custom_objects" not in kwargs:
-        # inference only: skip the replay buffer (HER's would need the training env)
-        from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
-
-        dict_obs = isinstance(env.observation_space, spaces.Dict)
-        kwargs["custom_objects"] = {
-            "buffer_size": 1,
-            "replay_buffer_kwargs": {},
-            "replay_buffer_class": DictReplayBuffer if dict_obs else ReplayBuffer,
-        }
+        kwargs["custom_objects"] = {"buffer_size": 1, "replay_buffer_kwargs": {}, "replay_buffer_class": None}
     try:
-        model = cls.load(str(path), device="cpu", **kwargs)
+        return cls.load(str(path), device="cpu", **kwargs)
     except (zipfile.BadZipFile, KeyError, EOFError, RuntimeError, pickle.UnpicklingError) as e:
         raise ValueError(f"{path}: cannot load the {cls_name} model ({type(e).__name__}: {e})") from None
-    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(vecnormalize))
 
 
 def algorithm_of(path: str | Path) -> str:
@@ -258,9 +261,40 @@ def algorithm_of(path: str | Path) -> str:
 
 
 def _is_run(path: Path) -> bool:
-    """A folder or zip written by ``shapeball train``: it has ``RUN_CONFIG_FILE`` beside it."""
+    """A folder or zip written by ``shapeball train`` (it has ``RUN_CONFIG_FILE`` beside it) or by
+    rl-zoo3 (``zoo_run``)."""
     folders = [path] if path.is_dir() else [path.parent, path.parent.parent]
-    return any((f / RUN_CONFIG_FILE).exists() for f in folders)
+    return any((f / RUN_CONFIG_FILE).exists() for f in folders) or zoo_run(path) is not None
+
+
+ZOO_FILES = (RUN_CONFIG_FILE, "args.yml")  # what rl-zoo3 writes into <log folder>/<env id>/
+
+
+def zoo_run(path: str | Path) -> tuple[Path, Path] | None:
+    """(params folder, model zip) of an rl-zoo3 log folder (``logs/ppo/ShapeBall-v0_1``), of a model
+    zip in it (``ShapeBall-v0.zip``, ``best_model.zip``, ``rl_model_<n>_steps.zip``) or of its params
+    folder (``ShapeBall-v0/``, holding ``config.yml`` and ``args.yml``); None for anything else. A
+    folder without a model gives a ``FileNotFoundError``. The folder's final model is preferred."""
+    p = Path(path)
+
+    def params(folder: Path) -> bool:
+        return folder.is_dir() and all((folder / f).is_file() for f in ZOO_FILES)
+
+    if params(p):
+        p = p.parent / f"{p.name}.zip" if (p.parent / f"{p.name}.zip").exists() else p.parent
+    if p.suffix == ".zip":
+        found = [p.parent / p.stem] if params(p.parent / p.stem) else []
+        found = found or [f for f in p.parent.glob("*") if params(f)]
+        return (found[0], p) if len(found) == 1 and p.is_file() else None
+    if not p.is_dir():
+        return None
+    found = [f for f in p.iterdir() if params(f)]
+    if len(found) != 1:
+        return None
+    for model in (p / f"{found[0].name}.zip", p / "best_model.zip"):
+        if model.is_file():
+            return found[0], model
+    raise FileNotFoundError(f"{p} is an rl-zoo3 log folder without {found[0].name}.zip or best_model.zip")
 
 
 def _names() -> list[str]:
