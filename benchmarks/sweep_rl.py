@@ -5,8 +5,10 @@
 
 Each trial is one ``benchmarks/train_rl.py`` configuration and seed (``train_one``: trains, or resumes
 an interrupted run, or skips a finished one), writing its run folder under ``--runs`` (a path every node
-can reach on a cluster); Tune reports the run's last periodic analytic evaluation. One CPU per trial
-(``--cpus-per-trial``); ``--num-cpus`` caps a local instance. Needs the ``sweep`` extra (ray[tune]).
+can reach on a cluster); Tune reports the run's last periodic analytic evaluation (a run evaluates at
+least once, at the end of a small budget) and the env steps it trained. One CPU per trial
+(``--cpus-per-trial``); ``--num-cpus`` caps a local instance. Needs the ``sweep`` extra
+(``ray[tune,client]``: a ``ray://`` address goes through Ray Client).
 """
 
 from __future__ import annotations
@@ -20,11 +22,14 @@ sys.path.insert(0, str(ROOT))
 
 
 def trial(config: dict) -> dict:
-    """One run; returns the final analytic evaluation (mean return, success) and the run's steps/wall."""
+    """One run; returns its last analytic evaluation (mean return, success), the env steps it trained
+    (``steps`` and Tune's ``timesteps_total``) and its wall time (s)."""
     import numpy as np
 
     sys.path.insert(0, config["root"])
     import train_rl
+
+    from agents.train import zip_timesteps
 
     info = train_rl.train_one(
         Path(config["runs"]),
@@ -35,12 +40,19 @@ def trial(config: dict) -> dict:
         config.get("overrides"),
     )
     out = train_rl.run_dir(Path(config["runs"]), config["env_id"], config["name"], config["seed"])
-    ret = succ = float("nan")  # no periodic evaluation in a run shorter than its eval_freq
+    ret = succ = float("nan")  # train_one evaluates at least once, at the end of a small budget
     if (out / "evaluations.npz").exists():
         with np.load(out / "evaluations.npz") as z:
             ret = float(z["results"][-1].mean()) if len(z["results"]) else ret
             succ = float(z["successes"][-1].mean()) if "successes" in z and len(z["successes"]) else succ
-    return {"eval_return": ret, "eval_success": succ, "steps": info["steps"], "wall_s": info["wall_s"]}
+    steps = zip_timesteps(out / "model.zip")  # env steps trained: whole rollouts, at least the budget
+    return {
+        "eval_return": ret,
+        "eval_success": succ,
+        "steps": steps,
+        "timesteps_total": steps,  # Tune's own name for it (its progress tables and stoppers read it)
+        "wall_s": info["wall_s"],
+    }
 
 
 def sweep(

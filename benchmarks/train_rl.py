@@ -121,7 +121,8 @@ def _log(runs: Path, text: str) -> None:
 def train_one(
     runs: Path, env_id: str, name: str, seed: int, steps: int | None = None, overrides: dict | None = None
 ) -> dict:
-    """Train (or resume, or skip) one run; returns {"steps", "wall_s"} (wall summed over sessions).
+    """Train (or resume, or skip) one run; returns {"steps", "wall_s"}: the env steps the model trained
+    (whole rollouts, so at least the budget) and the wall time summed over sessions (s).
 
     ``overrides``: hyperparameters replacing the YAML's (e.g. a tiny n_envs / n_steps for tests)."""
     import torch
@@ -137,7 +138,7 @@ def train_one(
     if (out / "model.zip").exists() and zip_timesteps(out / "model.zip") >= steps:
         return {"steps": zip_timesteps(out / "model.zip"), **wall}
     t = time.perf_counter()
-    eval_every = max(steps // 20, 50_000)
+    eval_every = min(max(steps // 20, 50_000), steps)  # a small budget: once, at its end
     if (out / "config.yml").exists() and latest_checkpoint(out) is None and not (out / "model.zip").exists():
         _log(runs, f"{out}: interrupted before its first checkpoint; starting again")
         shutil.rmtree(out)
@@ -164,7 +165,7 @@ def train_one(
     wall["wall_s"] += time.perf_counter() - t
     wall_file.write_text(json.dumps(wall))
     _log(runs, f"{out}: done in {wall['wall_s']:.0f} s")
-    return {"steps": steps, **wall}
+    return {"steps": zip_timesteps(out / "model.zip"), **wall}  # what it trained: whole rollouts, >= the budget
 
 
 def cmd_train(args) -> int:

@@ -150,14 +150,17 @@ def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
 
     monkeypatch.setenv("PYTHONPATH", ":".join([str(ROOT), *sys.path[:1]]))
     configs = [("ShapeBallVelocityField-v0", "ppo_repulsor")]
-    grid = sweep_rl.sweep(configs, [0, 1], tmp_path / "runs", num_cpus=1, steps_override=256, overrides=TINY)
+    # a budget of 200 steps trains 2 whole rollouts of 128: Tune must report the 256 trained
+    grid = sweep_rl.sweep(configs, [0, 1], tmp_path / "runs", num_cpus=1, steps_override=200, overrides=TINY)
     import ray
 
     ray.shutdown()
     assert len(grid) == 2 and not any(r.error for r in grid)
-    for seed in (0, 1):
-        run = tmp_path / "runs" / "ShapeBallVelocityField-v0" / f"ppo_repulsor_s{seed}"
-        assert zip_timesteps(run / "model.zip") >= 256
+    for r in grid:
+        run = tmp_path / "runs" / "ShapeBallVelocityField-v0" / f"ppo_repulsor_s{r.config['seed']}"
+        assert zip_timesteps(run / "model.zip") == 256
+        assert r.metrics["steps"] == r.metrics["timesteps_total"] == 256
+        assert np.isfinite(r.metrics["eval_return"])  # evaluated within the small budget
 
 
 MODELS = ROOT / "benchmarks" / "results" / "rl" / "models"
