@@ -116,3 +116,24 @@ def test_a_zoo_run_with_a_wrapper_the_harness_cannot_replay_is_refused(zoo_run, 
     with pytest.raises(ValueError, match="TimeFeatureWrapper is not one the harness replays"):
         load_policy(str(run), env)
     env.close()
+
+
+def test_the_zoo_layout_is_found_from_any_of_its_paths(zoo_run, tmp_path):
+    import shutil
+
+    from shapeball_env.evaluation.policies import zoo_run as find
+
+    run = tmp_path / "ShapeBall-v0_1"
+    shutil.copytree(zoo_run, run)
+    params, final = run / "ShapeBall-v0", run / "ShapeBall-v0.zip"
+    for name in ("best_model.zip", "rl_model_512_steps.zip", "mine.zip"):
+        shutil.copy(final, run / name)
+    assert find(run) == find(final) == find(params) == (params, final)
+    assert find(run / "best_model.zip") == (params, run / "best_model.zip")
+    assert find(run / "rl_model_512_steps.zip") == (params, run / "rl_model_512_steps.zip")
+    assert find(run / "mine.zip") is None and find(tmp_path) is None  # not files the zoo writes
+    final.unlink()
+    assert find(run) == (params, run / "best_model.zip")
+    (run / "best_model.zip").unlink()
+    with pytest.raises(FileNotFoundError, match="rl-zoo3 log folder without"):
+        find(run)

@@ -36,6 +36,7 @@ import copy
 import hashlib
 import json
 import pickle
+import re
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -284,7 +285,8 @@ def zoo_run(path: str | Path) -> tuple[Path, Path] | None:
         p = p.parent / f"{p.name}.zip" if (p.parent / f"{p.name}.zip").exists() else p.parent
     if p.suffix == ".zip":
         found = [p.parent / p.stem] if params(p.parent / p.stem) else []
-        found = found or [f for f in p.parent.glob("*") if params(f)]
+        if not found and (p.stem == "best_model" or re.fullmatch(r"rl_model_\d+_steps", p.stem)):
+            found = [f for f in p.parent.iterdir() if params(f)]
         return (found[0], p) if len(found) == 1 and p.is_file() else None
     if not p.is_dir():
         return None
