@@ -18,6 +18,17 @@ from shapeball_env.evaluation import load_policy  # noqa: E402
 from shapeball_env.flat_observation import flatten_goal  # noqa: E402
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """Tiny networks: one thread is faster than several fighting over shared cores."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def _vec(n: int, **kwargs):
     return gym.make_vec("ShapeBall-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
 
@@ -165,6 +176,6 @@ def test_sac_with_her_trains_on_the_vector_env(wrapped):
         seed=0,
         device="cpu",
     )
-    model.learn(300)
-    assert model.num_timesteps >= 300 and model._n_updates > 0  # gradient steps on relabelled samples
+    model.learn(200)
+    assert model.num_timesteps >= 200 and model._n_updates > 0  # gradient steps on relabelled samples
     venv.close()

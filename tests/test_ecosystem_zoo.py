@@ -32,6 +32,7 @@ def zoo_run(tmp_path_factory):
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ShapeBall-v0", "-n", "512"]
     cmd += ["--gym-packages", "shapeball_env", "-conf", str(ROOT / "agents" / "hyperparams" / "ppo.yml")]
     cmd += ["-f", str(tmp / "logs"), "--eval-freq", "-1", "--seed", "0", "--verbose", "0", "--device", "cpu"]
+    cmd += ["--num-threads", "1"]
     cmd += ["-params", "n_steps:64", "batch_size:64", "n_epochs:1", "normalize:True", f"env_kwargs:{ENV_KWARGS}"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
