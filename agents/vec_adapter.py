@@ -100,7 +100,7 @@ class SB3VecAdapter(VecEnv):
         or an array of the per-world dicts ``step_wait`` returns) says the ball was lost; HER calls
         it through ``env_method``."""
         if not self._goal:
-            raise AttributeError(f"{type(self.venv).__name__} is not a goal task: it has no compute_reward")
+            raise AttributeError(f"{type(self.venv).__name__} is not on a goal task: it has no compute_reward")
         reward = np.asarray(self.venv.task.goal_reward(achieved_goal, desired_goal), np.float64)
         if isinstance(info, dict):
             lost = np.full(reward.shape, float(info.get("ball_lost_now", False)))
@@ -127,7 +127,7 @@ class SB3VecAdapter(VecEnv):
 
     def _attr(self, name: str) -> Any:
         """An attribute of the vector env, or ``compute_reward`` (the worlds' goal env method, here)."""
-        return self.compute_reward if name == "compute_reward" else getattr(self.venv, name)
+        return self.compute_reward if name == "compute_reward" and self._goal else getattr(self.venv, name)
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

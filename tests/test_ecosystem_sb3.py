@@ -179,3 +179,14 @@ def test_sac_with_her_trains_on_the_vector_env(wrapped):
     model.learn(200)
     assert model.num_timesteps >= 200 and model._n_updates > 0  # gradient steps on relabelled samples
     venv.close()
+
+
+def test_only_goal_tasks_offer_compute_reward():
+    field_vec = gym.make_vec("ShapeBallVelocityField-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    field = SB3VecAdapter(field_vec)
+    goal = SB3VecAdapter(_vec(2))
+    assert goal.has_attr("compute_reward") and not field.has_attr("compute_reward")
+    with pytest.raises(AttributeError):
+        field.env_method("compute_reward", np.zeros(2), np.zeros(2), {})
+    field.close()
+    goal.close()
