@@ -7,16 +7,19 @@
 - a name in ``plugins.POLICIES``, optionally ``"name:arg"``: ``"apf"`` (or ``"apf:table2"``), the
   paper's controller, provided by the baselines package (Table I; on a multi-ball env the centralised
   APF, Table II on formation), or whatever another installed package provides.
-- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up): the
-  "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling
-  and action map.
+- a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up), or
+  an rl-zoo3 log folder (``logs/ppo/ShapeBall-v0_1``, or a model zip in it: ``zoo_run``): the
+  "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling,
+  action map and VecNormalize.
 - ``"path/to/model.zip"``: a Stable-Baselines3 / sb3-contrib model; the algorithm is read from the
   zip's ``data`` (its policy class's module, or for PPO / A2C / TRPO their saved hyperparameters) or given as
   ``"sac:path/to/model.zip"``. VecNormalize statistics are applied to observations only when named
   (``vecnormalize="stats.pkl"``); nothing found beside a model is loaded on its own.
   Actions are rescaled linearly from the model's Box to the env's Box where they differ (a model
-  trained under ``RescaleAction(env, -1, 1)``), and Dict observations flattened where the model
-  expects a Box (trained under ``FlattenObservation``).
+  trained under ``RescaleAction(env, -1, 1)`` or through ``SB3VecAdapter``), and goal Dict
+  observations flattened where the model expects a Box: to ``[observation, desired_goal]``
+  (``shapeball_env.flat_observation``, what ``SB3VecAdapter`` trains on) or, for a model of that
+  size, Gymnasium's ``spaces.flatten`` (trained under ``FlattenObservation``).
 - any object with ``predict`` (returned as is), or a plain callable ``obs -> action`` (wrapped).
 
 SB3 and sb3-contrib are imported only when a ``.zip`` is loaded.
@@ -35,6 +38,7 @@ import copy
 import io
 import json
 import pickle
+import re
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -43,6 +47,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from ..flat_observation import flat_goal_space, flatten_goal
 from ..model_files import allow_list_of, read_checked, sha256_of  # noqa: F401 (sha256_of: kept importable here)
 from ..plugins import BUILTIN_POLICIES, POLICIES, RUN_CONFIG_FILE, RUN_LOADERS
 
@@ -107,9 +112,9 @@ class SB3Policy:
     def __init__(self, model, env_observation_space: spaces.Space, env_action_space: spaces.Box, obs_normalizer=None):
         self.model, self.obs_normalizer = model, obs_normalizer
         self.env_obs_space, self.env_action_space = env_observation_space, env_action_space
-        self.flatten = isinstance(env_observation_space, spaces.Dict) and not isinstance(
-            model.observation_space, spaces.Dict
-        )
+        self.flatten = _flattener(env_observation_space, model.observation_space)
+        if obs_normalizer is not None:
+            _check_normalizer(obs_normalizer, model.observation_space)
         ma = model.action_space
         if ma.shape != env_action_space.shape and int(np.prod(ma.shape)) != int(np.prod(env_action_space.shape)):
             raise ValueError(
@@ -123,7 +128,7 @@ class SB3Policy:
         )
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = spaces.flatten(self.env_obs_space, observation) if self.flatten else observation
+        obs = self.flatten(observation) if self.flatten is not None else observation
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         action, state = self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
@@ -134,12 +139,46 @@ class SB3Policy:
         return np.asarray(action).reshape(self.env_action_space.shape), state
 
 
+def _flattener(env_space: spaces.Space, model_space: spaces.Space) -> Callable[[Any], np.ndarray] | None:
+    """How to give a Box model the env's Dict observation: ``flat_observation.flatten_goal`` (the
+    form ``SB3VecAdapter`` trains on), or Gymnasium's ``spaces.flatten`` for a model trained under
+    ``FlattenObservation``, told apart by the model's size; None where no flattening is needed."""
+    if not isinstance(env_space, spaces.Dict) or isinstance(model_space, spaces.Dict):
+        return None
+    shape = tuple(model_space.shape or ())
+    if shape == flat_goal_space(env_space).shape:
+        return flatten_goal
+    if shape == (spaces.flatdim(env_space),):
+        return lambda observation: spaces.flatten(env_space, observation)
+    raise ValueError(
+        f"the model takes observations of shape {shape}, the env's flatten to "
+        f"{flat_goal_space(env_space).shape} ([observation, desired_goal]) or ({spaces.flatdim(env_space)},) "
+        "(FlattenObservation): the env observes differently from the model's (e.g. heights: pass the training "
+        "env's config, such as --config '{\"observe_heights\": false}')"
+    )
+
+
+def _check_normalizer(normalizer, model_space: spaces.Space) -> None:
+    """ValueError unless the VecNormalize statistics are for the model's observations."""
+    rms = getattr(normalizer, "obs_rms", None)
+    if rms is None or isinstance(model_space, spaces.Dict) or not getattr(normalizer, "norm_obs", True):
+        return
+    if tuple(rms.mean.shape) != tuple(model_space.shape):
+        raise ValueError(
+            f"the VecNormalize statistics are for observations of shape {tuple(rms.mean.shape)}, the model takes "
+            f"{tuple(model_space.shape)}: pass the statistics saved with this model"
+        )
+
+
 def policy_name(spec: Any) -> str:
     """A short display name for a spec: ``"apf"``, the zip's stem, or the object's class name."""
     if isinstance(spec, str):
         if spec.split(":")[0] in _names():
             return spec
         path = Path(spec.split(":", 1)[1] if _has_algo_prefix(spec) else spec)
+        if path.suffix == ".zip" and path.is_file() and zoo_run(path) is not None:  # an rl-zoo3 log folder's
+            final = zoo_run(path)[0].name == path.stem
+            return path.parent.name if final else f"{path.parent.name}.{path.stem}"
         if path.stem in ("model", "best_model") or path.parent.name == "checkpoints":  # a file of a training run
             run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
             return f"{run.name}.{path.stem}"
@@ -182,28 +221,28 @@ def load_policy(
     allowed = allow_list_of(allow_list)
     data = read_checked(path, allowed)  # loaded from these bytes: the file is not opened again
     stats = read_checked(vecnormalize, allowed) if vecnormalize else None
-    algo = (algo or algorithm_of(data, path)).lower()
+    model = load_model(data, algo or algorithm_of(data, path), path, **kwargs)
+    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(stats))
+
+
+def load_model(model: bytes, algo: str, name: str | Path = "model", **kwargs):
+    """The SB3 / sb3-contrib model of algorithm ``algo`` (a key of ``_ALGOS``) in the zip's bytes
+    ``model`` (read and checked by ``model_files.read_checked``; ``name`` for messages), on the CPU;
+    off-policy models without their replay buffer (inference only: HER's would need the training
+    env). ``kwargs`` go to the algorithm's ``load``. A zip is code: load only trusted ones."""
+    algo = algo.lower()
     if algo not in _ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r} for {path}; give it as one of {sorted(_ALGOS)}:path.zip")
+        raise ValueError(f"unknown algorithm {algo!r} for {name}; give it as one of {sorted(_ALGOS)}:path.zip")
     package, cls_name = _ALGOS[algo]
     import importlib
 
     cls = getattr(importlib.import_module(package), cls_name)
     if algo in ("sac", "td3", "ddpg", "dqn", "tqc", "qrdqn", "crossq") and "custom_objects" not in kwargs:
-        # inference only: skip the replay buffer (HER's would need the training env)
-        from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
-
-        dict_obs = isinstance(env.observation_space, spaces.Dict)
-        kwargs["custom_objects"] = {
-            "buffer_size": 1,
-            "replay_buffer_kwargs": {},
-            "replay_buffer_class": DictReplayBuffer if dict_obs else ReplayBuffer,
-        }
+        kwargs["custom_objects"] = {"buffer_size": 1, "replay_buffer_kwargs": {}, "replay_buffer_class": None}
     try:
-        model = cls.load(io.BytesIO(data), device="cpu", **kwargs)
+        return cls.load(io.BytesIO(model), device="cpu", **kwargs)
     except (zipfile.BadZipFile, KeyError, EOFError, RuntimeError, pickle.UnpicklingError) as e:
-        raise ValueError(f"{path}: cannot load the {cls_name} model ({type(e).__name__}: {e})") from None
-    return SB3Policy(model, env.observation_space, env.action_space, _vecnormalize(stats))
+        raise ValueError(f"{name}: cannot load the {cls_name} model ({type(e).__name__}: {e})") from None
 
 
 def algorithm_of(model: str | Path | bytes, name: str | Path | None = None) -> str:
@@ -231,9 +270,41 @@ def algorithm_of(model: str | Path | bytes, name: str | Path | None = None) -> s
 
 
 def _is_run(path: Path) -> bool:
-    """A folder or zip written by ``shapeball train``: it has ``RUN_CONFIG_FILE`` beside it."""
+    """A folder or zip written by ``shapeball train`` (it has ``RUN_CONFIG_FILE`` beside it) or by
+    rl-zoo3 (``zoo_run``)."""
     folders = [path] if path.is_dir() else [path.parent, path.parent.parent]
-    return any((f / RUN_CONFIG_FILE).exists() for f in folders)
+    return any((f / RUN_CONFIG_FILE).exists() for f in folders) or zoo_run(path) is not None
+
+
+ZOO_FILES = (RUN_CONFIG_FILE, "args.yml")  # what rl-zoo3 writes into <log folder>/<env id>/
+
+
+def zoo_run(path: str | Path) -> tuple[Path, Path] | None:
+    """(params folder, model zip) of an rl-zoo3 log folder (``logs/ppo/ShapeBall-v0_1``), of a model
+    zip in it (``ShapeBall-v0.zip``, ``best_model.zip``, ``rl_model_<n>_steps.zip``) or of its params
+    folder (``ShapeBall-v0/``, holding ``config.yml`` and ``args.yml``); None for anything else. A
+    folder without a model gives a ``FileNotFoundError``. The folder's final model is preferred."""
+    p = Path(path)
+
+    def params(folder: Path) -> bool:
+        return folder.is_dir() and all((folder / f).is_file() for f in ZOO_FILES)
+
+    if params(p):
+        p = p.parent / f"{p.name}.zip" if (p.parent / f"{p.name}.zip").exists() else p.parent
+    if p.suffix == ".zip":
+        found = [p.parent / p.stem] if params(p.parent / p.stem) else []
+        if not found and (p.stem == "best_model" or re.fullmatch(r"rl_model_\d+_steps", p.stem)):
+            found = [f for f in p.parent.iterdir() if params(f)]
+        return (found[0], p) if len(found) == 1 and p.is_file() else None
+    if not p.is_dir():
+        return None
+    found = [f for f in p.iterdir() if params(f)]
+    if len(found) != 1:
+        return None
+    for model in (p / f"{found[0].name}.zip", p / "best_model.zip"):
+        if model.is_file():
+            return found[0], model
+    raise FileNotFoundError(f"{p} is an rl-zoo3 log folder without {found[0].name}.zip or best_model.zip")
 
 
 def _names() -> list[str]:
@@ -253,13 +324,3 @@ def _vecnormalize(data: bytes | None):
     vn = pickle.loads(data)  # noqa: S301 - named by the user, documented as code
     vn.training = False
     return vn
-
-
-def check_allowed(paths, allow_list: str | Path | None) -> None:
-    """ValueError unless every file's SHA-256 is listed in ``allow_list`` (``sha256sum`` format:
-    ``<hex digest>  <name>`` per line); nothing is checked when ``allow_list`` is None. To load a
-    file, use ``model_files.read_checked`` and load its bytes: a check of the path alone says nothing
-    about what a later open reads."""
-    allowed = allow_list_of(allow_list)
-    for p in paths:
-        read_checked(p, allowed)
