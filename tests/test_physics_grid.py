@@ -86,7 +86,7 @@ def test_the_cli_writes_the_grid_files_and_refuses_a_full_folder(tmp_path, capsy
         '{"ball_mass_g": [2.7, 5.0]}',
     ]
     assert cli_run(parser.parse_args(argv)) == 0
-    assert {p.name for p in out.iterdir()} == {"grid.md", "grid.csv", "grid.json", "grid.png"}
+    assert {p.name for p in out.iterdir()} == {"grid.md", "grid.csv", "grid.json", "grid.png", "points"}
     assert len(json.loads((out / "grid.json").read_text())["points"]) == 2
     assert cli_run(parser.parse_args(argv)) == 2 and "--overwrite" in capsys.readouterr().err
     assert cli_run(parser.parse_args(argv[:-1] + ['{"nope": [1]}', "--overwrite"])) == 2

@@ -13,7 +13,10 @@ the completed episodes as a result set marked interrupted.
 
 With ``--physics-grid '{"damping_per_s": [0, 0.5, 1.5], "latency_s": [0, 0.1]}'`` every policy is
 scored at each point of the grid of physics values instead (``physics_grid.py``; parameters: the
-names of ``config.RANDOMIZABLE``), into ``grid.md``, ``grid.csv``, ``grid.json`` and ``grid.png``.
+names of ``config.RANDOMIZABLE``; a grid value wins over the same parameter's
+``display.randomization``), into ``grid.md``, ``grid.csv``, ``grid.json`` and ``grid.png``. Each point
+is saved as it completes (``points/``); Ctrl-C keeps the completed points, and ``--resume`` runs only
+the points missing from ``--out``. A grid over ``--max-grid-points`` (default 1000) is refused.
 
 Model files are code: an SB3 .zip, a VecNormalize .pkl and a run's config.yml can run anything when
 loaded. Load only files you trust; for shipped models pass --allow-list SHA256SUMS (a sha256sum file
@@ -24,7 +27,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import pickle
 import sys
+from pathlib import Path
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -67,6 +73,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="JSON",
         help="score every policy at each point of a grid of physics values, e.g. '{\"damping_per_s\": [0, 1.5]}'",
     )
+    p.add_argument(
+        "--max-grid-points",
+        type=int,
+        default=None,
+        metavar="N",
+        help="--physics-grid: run a grid of more than 1000 points (each point runs every policy)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="--physics-grid: keep the points already saved in --out by the same run and run the rest",
+    )
     p.add_argument("--stochastic", action="store_true", help="sample SB3 actions instead of deterministic ones")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-trajectories", action="store_true", help="do not write trajectories/*.npz")
@@ -91,6 +109,10 @@ def run(args) -> int:
         return fail(f"bad JSON: {e}")
     if options is not None and not isinstance(options, dict):
         return fail(f"--options must be a JSON object, got {type(options).__name__}")
+    if args.vecnormalize is not None:
+        problem = check_pickle(args.vecnormalize)
+        if problem:
+            return fail(f"--vecnormalize {args.vecnormalize}: {problem}")
     if args.physics_grid is not None:
         return run_grid(args, options, env_kwargs, fail)
     try:
@@ -121,9 +143,9 @@ def run(args) -> int:
             f"shapeball evaluate: interrupted; kept {len(e.result.rows)} completed episode(s) in {out}", file=sys.stderr
         )
         return 130
-    except (OSError, ValueError, TypeError, RuntimeError, ImportError, gym_error()) as e:
+    except (OSError, ValueError, TypeError, RuntimeError, ImportError, gym_error()) + LOAD_ERRORS as e:
         writer.abort()
-        return fail(e)
+        return fail(_load_error(e, args))
     except BaseException:
         writer.abort()
         raise
@@ -134,25 +156,73 @@ def run(args) -> int:
 
 
 def run_grid(args, options, env_kwargs, fail) -> int:
-    """``--physics-grid``: the grid's files into a fresh ``--out`` (replaced as a whole with ``--overwrite``)."""
+    """``--physics-grid``: the grid's files into ``--out``, each point saved as it completes.
+
+    A fresh ``--out`` is written in place; with ``--overwrite`` the grid is staged beside it and swapped
+    in at the end (or at Ctrl-C, with the completed points); with ``--resume`` the points saved in
+    ``--out`` by the same run are kept and the rest run into it."""
     import shutil
     import tempfile
-    from pathlib import Path
 
-    from .physics_grid import parse_grid, physics_grid
+    from .physics_grid import (
+        MAX_GRID_POINTS,
+        GridInterrupted,
+        grid_size,
+        load_points,
+        parse_grid,
+        physics_grid,
+        save_point,
+        save_run,
+    )
 
+    if args.max_grid_points is not None and args.max_grid_points < 1:
+        return fail("--max-grid-points must be >= 1")
+    if args.resume and args.overwrite:
+        return fail("--resume keeps what --out holds and --overwrite replaces it: pass one of them")
     try:
-        grid = parse_grid(json.loads(args.physics_grid))
+        grid = parse_grid(json.loads(args.physics_grid), args.max_grid_points or MAX_GRID_POINTS)
     except (json.JSONDecodeError, ValueError, TypeError) as e:
         return fail(f"--physics-grid: {e}")
+    run = {
+        "env_id": args.task,
+        "policies": list(args.policy),
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "grid": grid,
+        "config": (env_kwargs or {}).get("config"),
+        "options": options,
+        "max_steps": args.max_steps,
+        "deterministic": not args.stochastic,
+    }
     out = Path(args.out)
-    if out.exists() and any(out.iterdir()) and not args.overwrite:
-        return fail(f"{out} is not empty; pass --overwrite to replace it")
+    if out.exists() and not out.is_dir():
+        return fail(f"--out {out} is a file, not a folder; choose a folder")
+    full = out.exists() and any(out.iterdir())
+    done = {}
+    if args.resume:
+        problem = _resume_problem(out, run)
+        if problem:
+            return fail(f"--resume: {problem}")
+        done = load_points(out)
+    elif full and not args.overwrite:
+        return fail(f"{out} is not empty; pass --overwrite to replace it or --resume to finish its grid")
+    fresh = not full
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+        target = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent)) if full and not args.resume else out
+        target.mkdir(parents=True, exist_ok=True)
+        save_run(target, run)  # also proves --out writable before any point runs
     except OSError as e:
-        return fail(f"cannot write into {out.parent}: {e}")
+        return fail(f"cannot write into {out}: {e.strerror or e}")
+
+    def swap_in() -> None:
+        if target == out:
+            return
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+        os.rename(out, old / "set")
+        os.rename(target, out)
+        shutil.rmtree(old, ignore_errors=True)
+
     try:
         result = physics_grid(
             args.policy,
@@ -167,21 +237,78 @@ def run_grid(args, options, env_kwargs, fail) -> int:
             policy_kwargs={
                 k: v for k, v in (("vecnormalize", args.vecnormalize), ("allow_list", args.allow_list)) if v
             },
+            max_points=args.max_grid_points or MAX_GRID_POINTS,
+            on_point=lambda r, k: save_point(target, r, k),
+            done=done,
+            run=run,
         )
-        result.save(staging, plots=not args.no_plots)
-        if out.exists():
-            shutil.rmtree(out)
-        staging.rename(out)
-    except KeyboardInterrupt:
-        shutil.rmtree(staging, ignore_errors=True)
-        print("shapeball evaluate: interrupted; no grid written", file=sys.stderr)
+        result.save(target, plots=not args.no_plots)
+        swap_in()
+    except GridInterrupted as e:
+        total = grid_size(grid)
+        if not e.result.points:
+            if target != out or fresh:
+                shutil.rmtree(target if target != out else out / "points", ignore_errors=True)
+            print("shapeball evaluate: interrupted before any grid point completed; nothing written", file=sys.stderr)
+            return 130
+        e.result.save(target, plots=False)
+        swap_in()
+        print(
+            f"shapeball evaluate: interrupted; kept {len(e.result.points)} of {total} grid point(s) in {out}; "
+            "rerun with --resume to run the rest",
+            file=sys.stderr,
+        )
         return 130
-    except (OSError, ValueError, TypeError, RuntimeError, ImportError, gym_error()) as e:
-        shutil.rmtree(staging, ignore_errors=True)
-        return fail(e)
+    except (OSError, ValueError, TypeError, RuntimeError, ImportError, gym_error()) + LOAD_ERRORS as e:
+        if target != out:
+            shutil.rmtree(target, ignore_errors=True)
+        elif fresh and not load_points(out):  # nothing completed: leave --out as empty as it was
+            shutil.rmtree(out / "points", ignore_errors=True)
+        return fail(_load_error(e, args))
     print(result.table_markdown())
     print(f"\nwrote {out}/grid.md, grid.csv, grid.json" + ("" if args.no_plots else ", grid.png"))
     return 0
+
+
+def _resume_problem(out: Path, run: dict) -> str | None:
+    """Why ``out`` cannot be resumed by ``run`` (None: it can)."""
+    try:
+        saved = json.loads((out / "points" / "run.json").read_text())
+    except (OSError, ValueError):
+        return f"{out} holds no points/run.json of an earlier --physics-grid run; start one without --resume"
+    if not isinstance(saved, dict):
+        return f"{out}/points/run.json does not say which run wrote it; start afresh with --overwrite"
+    differ = [k for k in run if json.loads(json.dumps(run[k])) != saved.get(k)]
+    if differ:
+        return f"{out} was written by a run with other {', '.join(differ)}; give the same arguments or use --overwrite"
+    return None
+
+
+LOAD_ERRORS = (pickle.UnpicklingError, EOFError)
+"""What loading a broken pickle (``--vecnormalize``) raises besides ValueError and OSError."""
+
+
+def _load_error(e: BaseException, args) -> str:
+    """The one-line message of a failed run; a broken pickle is named as the --vecnormalize file."""
+    if isinstance(e, LOAD_ERRORS) and args.vecnormalize:
+        return f"--vecnormalize {args.vecnormalize}: not a readable VecNormalize pickle ({type(e).__name__}: {e})"
+    return str(e)
+
+
+def check_pickle(path: str) -> str | None:
+    """Why ``path`` cannot be a VecNormalize pickle (None: it may be): missing, unreadable, or not
+    starting with a pickle protocol header (``VecNormalize.save`` writes protocol 2 or later)."""
+    p = Path(path)
+    if not p.is_file():
+        return "no such file" if not p.exists() else "not a file"
+    try:
+        with open(p, "rb") as f:
+            head = f.read(2)
+    except OSError as e:
+        return f"cannot read it ({e.strerror or e})"
+    if len(head) < 2 or head[0] != 0x80 or head[1] < 2:
+        return "not a pickle (VecNormalize.save writes one); pass the statistics file saved with the model"
+    return None
 
 
 def gym_error() -> type[Exception]:
