@@ -48,6 +48,10 @@ def run(args) -> int:
     if not args.seconds > 0:
         print("shapeball demo: --seconds must be > 0", file=sys.stderr)
         return 2
+    problem = _unwritable(Path(args.out))
+    if problem:
+        print(f"shapeball demo: --out {args.out}: {problem}", file=sys.stderr)
+        return 2
     try:
         steps = max(1, int(round(args.seconds * 26)))
         env = gym.make(args.env, config={"preset": args.preset}, render_mode="rgb_array", max_episode_steps=steps)
@@ -105,13 +109,31 @@ def _run(args, env, policy) -> int:
         result["final_distance_px"] = round(float(d[-1]), 3)
         result["time_to_goal_s"] = round(float(t[within[0]]), 3) if len(within) else None
         result["max_distance_after_reaching_px"] = round(float(d[within[0] :].max()), 3) if len(within) else None
-    (out / "result.json").write_text(json.dumps(result, indent=2))
-    written = [str(out / "result.json")]
-    written.append(_write_png(out / "demo.png", frames[-1], np.array(path), np.array(t), dist, info, args))
-    if not args.no_video:
-        written.append(_write_video(out / "demo.mp4", frames, env.metadata["render_fps"]))
+    try:
+        (out / "result.json").write_text(json.dumps(result, indent=2))
+        written = [str(out / "result.json")]
+        written.append(_write_png(out / "demo.png", frames[-1], np.array(path), np.array(t), dist, info, args))
+        if not args.no_video:
+            written.append(_write_video(out / "demo.mp4", frames, env.metadata["render_fps"]))
+    except OSError as e:
+        print(f"shapeball demo: cannot write into {out}: {e.strerror or e}", file=sys.stderr)
+        return 2
     print(_one_line(result) + "  -> " + ", ".join(w for w in written if w))
     return 0
+
+
+def _unwritable(out: Path) -> str | None:
+    """Why the demo could not write into ``out`` (None: it can; the folder is created)."""
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        return "is a file, not a folder"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=out).close()
+    except OSError as e:
+        return f"cannot write there ({e.strerror or e})"
+    return None
 
 
 def _one_line(r: dict) -> str:
