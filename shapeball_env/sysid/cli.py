@@ -7,15 +7,27 @@ Example::
     python -c "import gymnasium as gym, json; gym.make('ShapeBall-v0', config=json.load(open('my.json')))"
 
 Prints each fitted parameter with its 1-sigma uncertainty and the residuals; writes the config to
-``--out`` and the fit (values, sigma, residuals) beside it as ``<out>.fit.json``.
+``--out`` and the fit (values, sigma, residuals) beside it as ``<out>.fit.json`` (each atomically).
+
+Every recording is checked before the fit (``sysid/recordings.py``): a file that is not a readable
+trajectory archive, of another display geometry, with no control step or with a non-finite value is
+refused naming the file, the episode, the array and the step. Samples where the ball was not visible
+are left out of the ball fit (with a warning giving their count). The recordings may hold at most
+``--max-steps`` control steps and decompress to at most ``--max-mib`` MiB; ``--out`` is checked
+before the fit.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
+import warnings
 from pathlib import Path
+
+from .recordings import MAX_BYTES, MAX_STEPS
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -29,27 +41,110 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the env config to write (JSON)")
     p.add_argument("--config", default=None, help="JSON env config the recordings ran under (skin kernel, size)")
     p.add_argument("--window-steps", type=int, default=13, help="replay window of the ball fit (control steps)")
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=MAX_STEPS,
+        help=f"most control steps the recordings may hold, all episodes together (default {MAX_STEPS})",
+    )
+    p.add_argument(
+        "--max-mib",
+        type=float,
+        default=MAX_BYTES / 2**20,
+        help=f"most MiB the recordings may decompress to (default {MAX_BYTES / 2**20:.0f})",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
-    from ..envs.env_config import env_config
-    from ..evaluation.trajectory import load_all
-    from .fit import fit
+    def fail(message, code: int = 2) -> int:
+        print(f"shapeball sysid: {message}", file=sys.stderr)
+        return code
 
-    trajs = load_all(args.trajectories)
-    if not trajs:
-        print(f"shapeball sysid: no *.npz episodes in {args.trajectories}", file=sys.stderr)
-        return 2
-    base = env_config(json.loads(args.config)).display_config() if args.config else None
-    result = fit(trajs, base, args.window_steps)
-    print(f"fitted to {len(trajs)} episode(s):\n{result.table()}")
+    if args.window_steps < 1:
+        return fail(f"--window-steps must be >= 1 control step, got {args.window_steps}")
+    if args.max_steps < 1:
+        return fail(f"--max-steps must be >= 1, got {args.max_steps}")
+    if not args.max_mib > 0:
+        return fail(f"--max-mib must be > 0, got {args.max_mib}")
+    try:
+        import cma  # noqa: F401
+    except ImportError:
+        return fail("the fit needs the cma package: pip install 'shapeball[calib]'")
+    from ..envs.env_config import env_config
+    from .fit import fit
+    from .recordings import RecordingError, load_recordings
+
+    base = None
+    if args.config:
+        try:
+            cfg = json.loads(args.config)
+            if not isinstance(cfg, dict):
+                raise ValueError(f"must be a JSON object, got {type(cfg).__name__}")
+            base = env_config(cfg).display_config()
+        except (ValueError, TypeError) as e:
+            return fail(f"--config: {e}")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result.config(), indent=1) + "\n")
-    out.with_name(out.name + ".fit.json").write_text(
-        json.dumps({"values": result.values, "sigma": result.sigma, "residuals": result.residuals}, indent=1) + "\n"
-    )
+    problem = _unwritable(out)
+    if problem:
+        return fail(f"--out {out}: {problem}")
+    try:
+        trajs = load_recordings(args.trajectories, args.max_steps, int(args.max_mib * 2**20))
+    except RecordingError as e:
+        return fail(e)
+    except MemoryError:
+        return fail(f"{args.trajectories}: the recordings do not fit in memory; lower --max-mib or fit fewer")
+    if not trajs:
+        return fail(f"no *.npz episodes in {args.trajectories}")
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = fit(trajs, base, args.window_steps, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        return fail("interrupted; nothing written", 130)
+    except (ValueError, TypeError) as e:
+        return fail(e)
+    except MemoryError:
+        return fail("the fit ran out of memory; fit fewer or shorter episodes")
+    for w in caught:
+        print(f"shapeball sysid: warning: {w.message}", file=sys.stderr)
+    print(f"fitted to {len(trajs)} episode(s):\n{result.table()}")
+    fit_json = {"values": result.values, "sigma": result.sigma, "residuals": result.residuals}
+    try:
+        _write_atomic(out, json.dumps(result.config(), indent=1) + "\n")
+        _write_atomic(out.with_name(out.name + ".fit.json"), json.dumps(fit_json, indent=1) + "\n")
+    except OSError as e:
+        return fail(f"cannot write {out}: {e.strerror or e}")
     print(f"wrote {out}")
     return 0
+
+
+def _unwritable(out: Path) -> str | None:
+    """Why ``out`` (and ``<out>.fit.json`` beside it) cannot be written (None: they can; the folder is
+    created)."""
+    if out.is_dir():
+        return "is a folder; give a file name (e.g. my.json)"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=out.parent).close()
+    except OSError as e:
+        return f"cannot write there ({e.strerror or e})"
+    return None
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """``text`` into a temporary file beside ``path``, then renamed over it (a reader sees the old file
+    or the new one, never a part)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

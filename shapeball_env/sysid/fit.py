@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+import sys
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,11 +17,15 @@ from ..config import Dissipation, SensingConfig, SimConfig, rates_for_period
 from ..display import BallSpec
 from ..evaluation.trajectory import Trajectory
 from ..sim.actuators import Actuators
+from .recordings import check_recordings
 
 DEFAULT_PERIOD_S = SimConfig().control_period_s  # 1/26 s, the paper's display
 
 MAX_TAU_S, MAX_INV_RATE = 0.5, 0.05  # search bounds: lag (s); 1 / top speed (s/mm; 0 = no limit)
 MAX_ROLLING_MM, MAX_DAMPING = 2.0, 10.0
+CHUNK_STEPS = 256  # control steps an actuator replay runs at most (longer episodes are cut into chunks)
+WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to settle the lag
+MAX_WINDOWS = 256  # ball windows per fit at most (evenly spread over the recordings)
 
 
 @dataclass
@@ -97,18 +103,33 @@ def _sigma(residual_fn, x, scale) -> np.ndarray:
 
 # -- stage 1: actuators ---------------------------------------------------------------------------------
 class _ActuatorData:
-    """The episodes' commands and heights, padded to one length (mask marks the recorded steps)."""
+    """The episodes' commands and heights as segments replayed side by side (one actuator world each),
+    padded to one length; mask marks the steps that count. An episode longer than ``CHUNK_STEPS`` is
+    cut into chunks of that many steps, each replayed from the recorded heights ``warm`` steps before
+    it (those steps do not count), so one replay costs ``CHUNK_STEPS + warm`` periods, not the
+    longest episode's."""
 
-    def __init__(self, trajs: Sequence[Trajectory], base: SimConfig):
-        T = max(t.n_steps for t in trajs)
-        self.base = base
-        self.C = np.zeros((T, len(trajs), *base.shape))
-        self.H = np.zeros((T, len(trajs), *base.shape))
-        self.mask = np.zeros((T, len(trajs)), bool)
+    def __init__(self, trajs: Sequence[Trajectory], base: SimConfig, warm: int = 0):
+        segs = []  # (episode, first replayed step, first counted step, end)
         for i, t in enumerate(trajs):
-            self.C[: t.n_steps, i] = t.commands_mm
-            self.H[: t.n_steps, i] = t.heights_mm[1:]
-            self.mask[: t.n_steps, i] = True
+            if t.n_steps <= CHUNK_STEPS:
+                segs.append((i, 0, 0, t.n_steps))
+                continue
+            for s0 in range(0, t.n_steps, CHUNK_STEPS):
+                segs.append((i, max(s0 - warm, 0), s0, min(s0 + CHUNK_STEPS, t.n_steps)))
+        T = max(e - a for _, a, _, e in segs)
+        self.base = base
+        self.C = np.zeros((T, len(segs), *base.shape))
+        self.H = np.zeros((T, len(segs), *base.shape))
+        self.H0 = np.zeros((len(segs), *base.shape))  # the recorded heights a segment starts from
+        self.mask = np.zeros((T, len(segs)), bool)
+        for w, (i, a, s0, e) in enumerate(segs):
+            t = trajs[i]
+            self.C[: e - a, w] = t.commands_mm[a:e]
+            self.H[: e - a, w] = t.heights_mm[a + 1 : e + 1]
+            self.H0[w] = t.heights_mm[a]
+            self.mask[s0 - a : e - a, w] = True
+        self.held = np.array([a > 0 for _, a, _, _ in segs])
 
     def replay(self, delay_steps: int, tau: float, inv_rate: float, gains=None) -> np.ndarray:
         """Heights (T, N, rows, cols) the shared actuator model gives for the recorded commands."""
@@ -122,6 +143,8 @@ class _ActuatorData:
         act = Actuators(self.C.shape[1], cfg)
         if gains is not None:
             act.gains[:] = gains
+        if self.held.any():
+            act.hold(np.flatnonzero(self.held), self.H0[self.held])
         out = np.empty_like(self.H)
         for k in range(len(self.C)):
             act.command[:] = self.C[k]
@@ -136,13 +159,19 @@ class _ActuatorData:
 
 
 def fit_actuators(
-    trajs: Sequence[Trajectory], base: SimConfig, max_delay_steps: int = 6, evals: int = 120
+    trajs: Sequence[Trajectory],
+    base: SimConfig,
+    max_delay_steps: int = 6,
+    evals: int = 120,
+    tick: Callable[[], None] = lambda: None,
 ) -> SysIdResult:
     """Stage 1. The top speed is only seen where the recordings drove an actuator at it: a fitted speed
-    above 1.2x the fastest recorded motion (``max_observed_rate_mm_s``) is reported as 0 (no limit seen)."""
-    data = _ActuatorData(trajs, base)
+    above 1.2x the fastest recorded motion (``max_observed_rate_mm_s``) is reported as 0 (no limit seen).
+    ``tick`` is called once per delay tried (progress)."""
+    data = _ActuatorData(trajs, base, warm=max_delay_steps + WARM_STEPS)
     best = None
     for d in range(max_delay_steps + 1):
+        tick()
         x, f = _minimise(
             lambda x, d=d: float(np.mean(data.residual(d, x) ** 2)),
             [0.05, 0.005],
@@ -161,7 +190,8 @@ def fit_actuators(
     spread = float(gains[strong].std()) if strong.sum() > 1 else 0.0
     sig = _sigma(lambda y: data.residual(d, y), np.asarray(x, float), [1e-3, 1e-4])
     dt = base.control_period_s / base.skin_updates_per_step
-    observed = float(np.abs(np.diff(np.concatenate([np.zeros((1, *data.H.shape[1:])), data.H]), axis=0)).max() / dt)
+    prev = np.concatenate([data.H0[None], data.H[:-1]])  # the heights one step before each
+    observed = float(np.abs(data.H - prev)[data.mask].max() / dt)
     rate = 0.0 if x[1] <= 1e-4 else 1.0 / x[1]
     if rate > 1.2 * observed:
         rate = 0.0
@@ -182,42 +212,66 @@ def fit_actuators(
 
 # -- stage 2: the ball ----------------------------------------------------------------------------------
 class _BallData:
-    """Windows of ``window`` steps of agent 0 replayed under the recorded heights, camera shift L."""
+    """Windows of ``window`` steps of agent 0 replayed under the recorded heights, camera shift L.
 
-    def __init__(self, trajs: Sequence[Trajectory], base: SimConfig, window: int, shift: int, stride: int):
-        starts = []
+    A window is left out where the ball is lost or not visible (the tracker holds its last position)
+    at any sample it reads; at most ``max_windows`` (evenly spread) are kept. The recorded arrays of
+    every window are gathered once here, so a residual costs one batch replay."""
+
+    def __init__(
+        self,
+        trajs: Sequence[Trajectory],
+        base: SimConfig,
+        window: int,
+        shift: int,
+        stride: int,
+        max_windows: int = MAX_WINDOWS,
+    ):
+        starts, self.hidden_windows = [], 0
         for i, t in enumerate(trajs):
             lost = t.lost[:, 0] if t.lost.size else np.zeros(t.n_steps + 1, bool)
+            seen = np.asarray(t.visible[:, 0], bool)
             for j0 in range(0, t.n_steps - window - shift + 1, stride):
-                if not lost[j0 : j0 + window + shift + 1].any():
-                    starts.append((i, j0))
-        self.trajs, self.starts, self.window, self.shift = trajs, starts, window, shift
+                span = slice(j0, j0 + window + shift + 1)
+                if lost[span].any():
+                    continue
+                if not seen[span].all():
+                    self.hidden_windows += 1
+                    continue
+                starts.append((i, j0))
+        if len(starts) > max_windows:
+            starts = [starts[k] for k in np.unique(np.linspace(0, len(starts) - 1, max_windows).round().astype(int))]
+        self.starts, self.window, self.shift = starts, window, shift
         self.base = dataclasses.replace(
             base, actuator_tau_s=0.0, actuator_delay_s=0.0, actuator_max_rate_mm_s=0.0, gain_spread=0.0
         )
         n_obs = len(trajs[0].obstacles)
         self.balls = [BallSpec()] + [BallSpec(colour="white", static=True)] * n_obs
+        if not starts:
+            return
+        L, K = shift, window
+        w = [(trajs[i], j0) for i, j0 in starts]
+        self.pos0 = np.stack([np.concatenate([t.positions[j0 + L, :1], t.obstacles]) for t, j0 in w])
+        self.vel0 = np.stack([t.velocities[j0 + L, :1] for t, j0 in w])
+        self.h0 = np.stack([t.heights_mm[j0] for t, j0 in w])
+        self.heights = np.stack([t.heights_mm[j0 + 1 : j0 + K + 1] for t, j0 in w], axis=1)  # (K, n, rows, cols)
+        self.rec = np.stack([t.positions[j0 + 1 + L : j0 + K + 1 + L, 0] for t, j0 in w], axis=1)  # (K, n, 2)
 
     def residual(self, x) -> np.ndarray:
         if not self.starts:
             return np.zeros(0)
         cfg = dataclasses.replace(self.base, dissipation=Dissipation(float(x[0]), float(x[1])))
-        n, L, K = len(self.starts), self.shift, self.window
+        n = len(self.starts)
         analytic = AnalyticConfig(physics_hz=rates_for_period(cfg.control_period_s)["analytic_hz"])
         batch = AnalyticBatch(n, cfg, self.balls, SensingConfig(), analytic)
-        pos0 = np.stack([np.concatenate([t.positions[j0 + L, :1], t.obstacles]) for t, j0 in self._w()])
-        batch.reset(np.arange(n), pos0, seeds=np.zeros(n, int))
-        batch.set_ball_velocities(np.arange(n), np.stack([t.velocities[j0 + L, :1] for t, j0 in self._w()]))
-        batch.set_actual_heights_mm(np.arange(n), np.stack([t.heights_mm[j0] for t, j0 in self._w()]))
+        batch.reset(np.arange(n), self.pos0, seeds=np.zeros(n, int))
+        batch.set_ball_velocities(np.arange(n), self.vel0)
+        batch.set_actual_heights_mm(np.arange(n), self.h0)
         err = []
-        for i in range(K):
-            s = batch.step(np.stack([t.heights_mm[j0 + i + 1] for t, j0 in self._w()]))
-            rec = np.stack([t.positions[j0 + i + 1 + L, 0] for t, j0 in self._w()])
-            err.append(np.where(s.on_surface[:, :1], s.positions[:, 0] - rec, 0.0))
+        for i in range(self.window):
+            s = batch.step(self.heights[i])
+            err.append(np.where(s.on_surface[:, :1], s.positions[:, 0] - self.rec[i], 0.0))
         return np.concatenate(err).ravel()
-
-    def _w(self):
-        return [(self.trajs[i], j0) for i, j0 in self.starts]
 
 
 def fit_ball(
@@ -226,11 +280,19 @@ def fit_ball(
     window_steps: int = 13,
     max_shift_steps: int = 8,
     evals: int = 80,
+    tick: Callable[[], None] = lambda: None,
+    max_windows: int = MAX_WINDOWS,
 ) -> SysIdResult:
-    """Stage 2."""
-    best = None
+    """Stage 2; ``tick`` is called once per camera shift tried (progress). Warns (``UserWarning``)
+    with the number of samples where the ball was not visible and of the windows left out for them."""
+    if isinstance(window_steps, bool) or not isinstance(window_steps, (int, np.integer)) or window_steps < 1:
+        raise ValueError(f"window_steps must be a whole number of control steps >= 1, got {window_steps!r}")
+    hidden = sum(int((~np.asarray(t.visible[:, 0], bool)).sum()) for t in trajs)
+    best, left_out = None, 0
     for L in range(max_shift_steps + 1):
-        data = _BallData(trajs, base, window_steps, L, stride=max(window_steps // 2, 1))
+        tick()
+        data = _BallData(trajs, base, window_steps, L, stride=max(window_steps // 2, 1), max_windows=max_windows)
+        left_out = max(left_out, data.hidden_windows)
         if not data.starts:
             break
         x, f = _minimise(
@@ -242,15 +304,28 @@ def fit_ball(
         )
         if best is None or f < best[2]:
             best = (L, x, f, data)
+    if hidden:
+        warnings.warn(
+            f"the ball was not visible in {hidden} recorded sample(s); the {left_out} window(s) that read them "
+            "are left out of the ball fit",
+            stacklevel=2,
+        )
     if best is None:
-        raise ValueError(f"no window of {window_steps} steps with the ball on the surface in the recordings")
+        raise ValueError(
+            f"no window of {window_steps} steps with the ball on the surface and visible in the recordings "
+            "(record longer episodes or pass a smaller --window-steps)"
+        )
     L, x, f, data = best
     sig = _sigma(data.residual, np.asarray(x, float), [0.01, 0.02])
     T = base.control_period_s
     return SysIdResult(
         {"rolling_resistance_mm": float(x[0]), "damping_per_s": float(x[1]), "latency_s": L * T},
         {"rolling_resistance_mm": float(sig[0]), "damping_per_s": float(sig[1]), "latency_s": T / 2},
-        {"positions_rms_px": float(math.sqrt(f)), "windows": float(len(data.starts))},
+        {
+            "positions_rms_px": float(math.sqrt(f)),
+            "windows": float(len(data.starts)),
+            "hidden_samples": float(hidden),
+        },
     )
 
 
@@ -261,11 +336,15 @@ def fit(
     max_delay_steps: int = 6,
     max_shift_steps: int = 8,
     evals: int = 100,
+    progress: bool = False,
 ) -> SysIdResult:
     """Both stages on ``trajs`` (one display geometry); ``base`` the display the recordings came from
-    (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height)."""
+    (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height).
+    ``recordings.check_recordings`` checks them first (RecordingError, a ValueError, naming what is
+    wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
+    check_recordings(trajs)
     m = trajs[0].meta
     period = float(m.get("control_period_s", DEFAULT_PERIOD_S))
     base = base or SimConfig(
@@ -275,7 +354,23 @@ def fit(
         max_height_mm=float(m.get("max_height_mm", 20.0)),
         physics_hz=rates_for_period(period)["physics_hz"],
     )
-    a = fit_actuators(trajs, base, max_delay_steps, evals)
-    b = fit_ball(trajs, base, window_steps, max_shift_steps, evals)
+    bar = _bar(max_delay_steps + max_shift_steps + 2, progress)
+    try:
+        a = fit_actuators(trajs, base, max_delay_steps, evals, tick=lambda: bar and bar.update())
+        b = fit_ball(trajs, base, window_steps, max_shift_steps, evals, tick=lambda: bar and bar.update())
+    finally:
+        if bar is not None:
+            bar.close()
     values, sigma, residuals = {**a.values, **b.values}, {**a.sigma, **b.sigma}, {**a.residuals, **b.residuals}
     return SysIdResult(values, sigma, residuals, base.control_period_s)
+
+
+def _bar(total: int, on: bool):
+    """A tqdm bar on stderr (None when off or tqdm is not installed)."""
+    if not on:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, desc="sysid: delays and camera shifts tried", unit="fit", file=sys.stderr)
