@@ -129,6 +129,11 @@ def _run_intrinsics(args, base) -> int:
         )
         views, size = _board_views(args, board, base.camera)
         lens = calibrate_lens(views, size)
+        if lens.duplicates:
+            print(
+                f"shapeball calibrate: {lens.duplicates} view(s) repeated another's pose and were left out",
+                file=sys.stderr,
+            )
     except (ValueError, RuntimeError) as e:
         print(f"shapeball calibrate: {e}", file=sys.stderr)
         return 1
@@ -151,6 +156,9 @@ def _run_intrinsics(args, base) -> int:
                 "out": args.out,
                 "rms_px": lens.rms_px,
                 "views": lens.views,
+                "duplicates_dropped": lens.duplicates,
+                "coverage": round(lens.coverage, 3),
+                "sigma_px": [round(v, 3) for v in lens.sigma_px],
                 "image_size": list(lens.image_size),
                 "camera_matrix": lens.camera_matrix.tolist(),
                 "dist_coeffs": lens.dist_coeffs.tolist(),

@@ -6,9 +6,16 @@ checkerboard or a ChArUco board held at several poses.
 ``board.detect(frame)`` gives the sub-pixel image corners and their board coordinates (mm, z = 0)
 or None; ``board.image(px_per_mm)`` draws it (to print, or for the emulator's synthetic views).
 ``calibrate_lens(views, image_size)`` fits ``LensModel`` (K, distortion k1 k2 p1 p2 k3, RMS
-reprojection error in image pixels) with ``cv2.calibrateCamera``. Views should cover the whole
+reprojection error in image pixels) with ``cv2.calibrateCameraExtended``. Views should cover the whole
 image, the corners included, at tilts of 20-40 degrees; 10-20 views are plenty. The tracker then
 undistorts ball centroids before the homography (``homography.undistort_points``).
+
+A degenerate view set fits a wrong lens with a low RMS (three copies of one view: focal 375 px for 480),
+so ``calibrate_lens`` refuses one: views whose common corners lie within ``DUPLICATE_PX`` (RMS, image
+pixels) of an earlier view's count once (``LensModel.duplicates`` says how many were dropped), at least 3
+distinct views are needed, together covering ``MIN_COVERAGE`` of the image (the union of the boards'
+outlines), and the fit must pin the focal length and the principal point down to ``MAX_SIGMA`` of the
+image width (1-sigma from OpenCV's covariance).
 """
 
 from __future__ import annotations
@@ -20,6 +27,12 @@ import numpy as np
 
 MARGIN_SQUARES = 1.0
 """White border drawn around a board, in squares (a quiet zone for the detectors)."""
+DUPLICATE_PX = 1.0
+"""Two views whose common corners are within this RMS distance (image pixels) show one pose."""
+MIN_COVERAGE = 0.2
+"""Fraction of the image the distinct views' board outlines must cover together."""
+MAX_SIGMA = 0.02
+"""Largest 1-sigma of the focal length and the principal point, as a fraction of the image width."""
 
 
 @dataclass(frozen=True)
@@ -105,23 +118,81 @@ class Board:
 @dataclass(frozen=True)
 class LensModel:
     """camera_matrix (3, 3), dist_coeffs (k1 k2 p1 p2 k3), rms_px: RMS reprojection error (image
-    pixels) over all corners, image_size (width, height), views used."""
+    pixels) over all corners, image_size (width, height), views used; coverage: fraction of the image
+    the views' boards covered; duplicates: views dropped as repeats of another; sigma_px: 1-sigma of
+    fx, fy, cx, cy (image pixels)."""
 
     camera_matrix: np.ndarray
     dist_coeffs: np.ndarray
     rms_px: float
     image_size: tuple[int, int]
     views: int
+    coverage: float = float("nan")
+    duplicates: int = 0
+    sigma_px: tuple[float, float, float, float] = (float("nan"),) * 4
+
+
+def distinct_views(views: list[tuple[np.ndarray, np.ndarray]]) -> list[int]:
+    """Indices of the views that are no repeat of an earlier kept one (common corners within
+    ``DUPLICATE_PX`` RMS, image pixels)."""
+    maps = [{tuple(np.round(o, 6)): uv for uv, o in zip(img, obj)} for img, obj in views]
+    kept = []
+    for i, m in enumerate(maps):
+        repeat = False
+        for j in kept:
+            common = m.keys() & maps[j].keys()
+            if common:
+                d = np.array([m[k] - maps[j][k] for k in common])
+                if np.sqrt(np.mean(np.sum(d * d, axis=1))) < DUPLICATE_PX:
+                    repeat = True
+                    break
+        if not repeat:
+            kept.append(i)
+    return kept
+
+
+def coverage(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple[int, int], cell_px: int = 4) -> float:
+    """Fraction of the image inside at least one view's board outline (the convex hull of its corners)."""
+    w, h = image_size
+    mask = np.zeros((max(h // cell_px, 1), max(w // cell_px, 1)), np.uint8)
+    for img, _ in views:
+        hull = cv2.convexHull((np.asarray(img, np.float32) / cell_px).reshape(-1, 1, 2))
+        cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 1)
+    return float(mask.mean())
 
 
 def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple[int, int]) -> LensModel:
-    """Fit the lens model to ``views`` (each ``Board.detect``'s result); ValueError with fewer than 3."""
+    """Fit the lens model to ``views`` (each ``Board.detect``'s result); ValueError with fewer than 3
+    distinct views, too little of the image covered, or a focal length or principal point the views
+    leave uncertain (module docstring)."""
+    hint = "10-20 at varied tilts (20-40 degrees) and positions, the image corners included"
     if len(views) < 3:
+        raise ValueError(f"lens calibration needs the board in at least 3 views ({hint}), got {len(views)}")
+    kept = distinct_views(views)
+    if len(kept) < 3:
         raise ValueError(
-            f"lens calibration needs the board in at least 3 views (10-20 at varied tilts and "
-            f"positions, the image corners included), got {len(views)}"
+            f"lens calibration: the {len(views)} views show the board at only {len(kept)} distinct pose(s) "
+            f"(corners within {DUPLICATE_PX:g} image pixel of another view's); move and tilt the board "
+            f"between views ({hint})"
         )
-    obj = [v[1].astype(np.float32) for v in views]
-    img = [v[0].astype(np.float32).reshape(-1, 1, 2) for v in views]
-    rms, K, D, _, _ = cv2.calibrateCamera(obj, img, tuple(image_size), None, None)
-    return LensModel(K, D.ravel()[:5], float(rms), tuple(image_size), len(views))
+    distinct = [views[i] for i in kept]
+    covered = coverage(distinct, image_size)
+    if covered < MIN_COVERAGE:
+        raise ValueError(
+            f"lens calibration: the views cover {covered:.0%} of the image, at least {MIN_COVERAGE:.0%} needed; "
+            f"hold the board nearer the image edges and corners ({hint})"
+        )
+    obj = [v[1].astype(np.float32) for v in distinct]
+    img = [v[0].astype(np.float32).reshape(-1, 1, 2) for v in distinct]
+    rms, K, D, _, _, std, _, _ = cv2.calibrateCameraExtended(obj, img, tuple(image_size), None, None)
+    sigma = tuple(float(v) for v in np.asarray(std).ravel()[:4])
+    limit = MAX_SIGMA * image_size[0]
+    if not all(np.isfinite(sigma)) or max(sigma) > limit:
+        raise ValueError(
+            f"lens calibration: the views leave the focal length and principal point uncertain (1-sigma "
+            f"fx {sigma[0]:.3g}, fy {sigma[1]:.3g}, cx {sigma[2]:.3g}, cy {sigma[3]:.3g} image pixels, "
+            f"more than {limit:.3g}); tilt the board more and vary its position ({hint})"
+        )
+    return LensModel(
+        K, D.ravel()[:5], float(rms), tuple(image_size), len(distinct), covered, len(views) - len(kept), sigma
+    )
