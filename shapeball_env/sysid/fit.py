@@ -344,7 +344,7 @@ def fit(
     wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
-    check_recordings(trajs)
+    check_recordings(trajs, max_steps=sys.maxsize)  # the size bound is the CLI's (--max-steps)
     m = trajs[0].meta
     period = float(m.get("control_period_s", DEFAULT_PERIOD_S))
     base = base or SimConfig(

@@ -58,7 +58,7 @@ def load_recordings(
 
 def check_recordings(trajs: Sequence[Trajectory], names: Sequence[str] | None = None, max_steps: int = MAX_STEPS):
     """RecordingError unless every episode is one sysid can fit (one geometry, finite, long enough)."""
-    names = list(names) if names is not None else [f"episode {i}" for i in range(len(trajs))]
+    names = list(names) if names is not None else [f"recording {i}" for i in range(len(trajs))]
     total = 0
     for i, (t, name) in enumerate(zip(trajs, names)):
         check_recording(t, name, trajs[0] if i else None)
