@@ -89,6 +89,24 @@ def test_ctrl_c_keeps_the_completed_points_and_resume_runs_only_the_rest(tmp_pat
     assert done["points"][:2] == saved["points"]
 
 
+def test_ctrl_c_during_overwrite_swaps_in_the_completed_points_and_leaves_no_staging(tmp_path, monkeypatch):
+    out = tmp_path / "g"
+    assert evaluate_cli(grid_args(out, {"latency_s": [0.0]})) == 0
+    real, calls = pg.evaluate, []
+
+    def interrupted_at_the_second(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(pg, "evaluate", interrupted_at_the_second)
+    assert evaluate_cli(grid_args(out, {"damping_per_s": [0.0, 1.0]}, "--overwrite")) == 130
+    saved = json.loads((out / "grid.json").read_text())
+    assert saved["grid"] == {"damping_per_s": [0.0, 1.0]} and len(saved["points"]) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["g"], "no staging folder left beside --out"
+
+
 def test_grid_output_and_vecnormalize_problems_are_one_line_before_the_run(tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
