@@ -1,4 +1,4 @@
-"""System identification: fit the physical model's parameters to recorded episodes (issue 13, item 3).
+"""System identification: fit the physical model's parameters to recorded episodes.
 
 ``fit(trajectories)`` works in two stages on the ``.npz`` episodes of the evaluation harness
 (``evaluation.trajectory``: commanded heights, actual heights, ball positions and velocities per step):
@@ -11,7 +11,13 @@
    in one ``AnalyticBatch`` from the recorded state at their start, under the recorded heights; the
    rolling-resistance arm (mm) and damping rate (1/s) are fitted by least squares of the predicted
    positions, for each camera latency L (whole control periods, scanned: a delayed camera shifts the
-   positions against the heights that moved the ball), keeping the best.
+   positions against the heights that moved the ball), keeping the best. A window that reads a sample
+   where the ball was not visible (the tracker held its last position) or lost is left out.
+
+Recordings are checked first (``recordings.check_recordings``: one geometry, at least one step,
+finite values). Long recordings cost a bounded time per objective evaluation: stage 1 replays episodes
+longer than ``fit.CHUNK_STEPS`` in chunks side by side, each started from the recorded heights a few
+steps earlier; stage 2 keeps at most ``fit.MAX_WINDOWS`` windows, evenly spread.
 
 Uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 of each stage's residuals at the optimum (1
 sigma; residuals within a window are correlated, so read it as a lower bound). The ball's mass cancels
