@@ -14,8 +14,9 @@ A degenerate view set fits a wrong lens with a low RMS (three copies of one view
 so ``calibrate_lens`` refuses one: views whose common corners lie within ``DUPLICATE_PX`` (RMS, image
 pixels) of an earlier view's count once (``LensModel.duplicates`` says how many were dropped), at least 3
 distinct views are needed, together covering ``MIN_COVERAGE`` of the image (the union of the boards'
-outlines), and the fit must pin the focal length and the principal point down to ``MAX_SIGMA`` of the
-image width (1-sigma from OpenCV's covariance).
+outlines), at least 2 of them tilted by ``MIN_TILT_DEG`` or more in the fit (face-on views leave the
+focal length free: 9 face-on views fitted 1037 px for 480), and the fit must pin the focal length and
+the principal point down to ``MAX_SIGMA`` of the image width (1-sigma from OpenCV's covariance).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ DUPLICATE_PX = 1.0
 """Two views whose common corners are within this RMS distance (image pixels) show one pose."""
 MIN_COVERAGE = 0.2
 """Fraction of the image the distinct views' board outlines must cover together."""
+MIN_TILT_DEG = 5.0
+"""A view counts as tilted when the fitted board normal is this far (degrees) from the optical axis."""
 MAX_SIGMA = 0.02
 """Largest 1-sigma of the focal length and the principal point, as a fraction of the image width."""
 
@@ -161,6 +164,12 @@ def coverage(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple[int, 
     return float(mask.mean())
 
 
+def view_tilt_deg(rvec) -> float:
+    """Angle (degrees) between a board's normal and the optical axis, from its fitted rotation."""
+    R, _ = cv2.Rodrigues(np.asarray(rvec, float))
+    return float(np.degrees(np.arccos(min(abs(R[2, 2]), 1.0))))
+
+
 def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple[int, int]) -> LensModel:
     """Fit the lens model to ``views`` (each ``Board.detect``'s result); ValueError with fewer than 3
     distinct views, too little of the image covered, or a focal length or principal point the views
@@ -184,7 +193,14 @@ def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple
         )
     obj = [v[1].astype(np.float32) for v in distinct]
     img = [v[0].astype(np.float32).reshape(-1, 1, 2) for v in distinct]
-    rms, K, D, _, _, std, _, _ = cv2.calibrateCameraExtended(obj, img, tuple(image_size), None, None)
+    rms, K, D, rvecs, _, std, _, _ = cv2.calibrateCameraExtended(obj, img, tuple(image_size), None, None)
+    tilts = sorted((view_tilt_deg(r) for r in rvecs), reverse=True)
+    if tilts[1] < MIN_TILT_DEG:
+        raise ValueError(
+            f"lens calibration: the board is face-on to the camera in the views (fitted tilts at most "
+            f"{tilts[0]:.1f} degrees; at least 2 views at {MIN_TILT_DEG:g} degrees or more needed), which leaves "
+            f"the focal length free; tilt the board 20-40 degrees ({hint})"
+        )
     sigma = tuple(float(v) for v in np.asarray(std).ravel()[:4])
     limit = MAX_SIGMA * image_size[0]
     if not all(np.isfinite(sigma)) or max(sigma) > limit:

@@ -60,6 +60,22 @@ def test_views_that_cover_a_small_part_of_the_image_are_refused(camera, board):
         calibrate_lens(small, SIZE)
 
 
+def test_face_on_views_covering_the_image_are_refused(camera, board):
+    texture, to_board = board.image(1.0), board.texture_to_board(1.0)
+    face_on = []
+    for k in range(9):  # across the image, the board square to the optical axis (turned in its plane only)
+        a, reach = 2 * np.pi * k / 8, 0.0 if k == 0 else 0.28
+        uv = (SIZE[0] * (0.5 + reach * np.cos(a)), SIZE[1] * (0.5 + reach * np.sin(a)))
+        R, t = board_pose(camera, board, uv, np.array([0.0, 0.0, 0.1 * k]))
+        H = camera.camera_matrix @ np.column_stack([R[:, 0], R[:, 1], t]) @ to_board
+        found = board.detect(camera.view_of_plane(texture, H / H[2, 2]))
+        if found is not None:
+            face_on.append(found)
+    assert len(face_on) >= 5
+    with pytest.raises(ValueError, match="face-on to the camera"):
+        calibrate_lens(face_on, SIZE)
+
+
 def test_a_fit_the_views_leave_uncertain_is_refused(views, monkeypatch):
     monkeypatch.setattr(lc, "DUPLICATE_PX", 0.0)  # let exact repeats past the pose checks
     monkeypatch.setattr(lc, "MIN_COVERAGE", 0.0)
