@@ -347,3 +347,14 @@ def test_ball_windows_are_capped_and_spread_over_the_recording(recording):
 
     data = _BallData([recording], SimConfig(), 8, 0, 1, max_windows=10)
     assert len(data.starts) == 10 and data.starts[0][1] == 0 and data.starts[-1][1] == recording.n_steps - 8
+
+
+def test_non_finite_positions_count_only_where_the_ball_was_seen(recording):
+    from shapeball_env.sysid.recordings import RecordingError, check_recording
+
+    t = hide(recording, 30, 40)
+    t.positions[30:40, 0] = np.nan  # a tracker that reports nothing while the ball is hidden
+    check_recording(t, "hidden")
+    t.visible[35, 0] = True
+    with pytest.raises(RecordingError, match=r"hidden \(episode 0\): positions holds 2 non-finite.*step 35"):
+        check_recording(t, "hidden")
