@@ -20,7 +20,7 @@ holds under ``criteria`` each paper criterion's name, bound, simulated value and
 (``shapeball_env.evaluation.paper``). ``--physics paper`` runs the calibrated physical model
 (``config.PHYSICS_PRESETS``; results in ``results/reproduction/``), the default physics is in
 ``results/reproduction_default/``. Every simulated number
-comes from this run; the paper's are quoted from its text (``shared/paper/NOTES.md``).
+comes from this run; the paper's are quoted from its text (Sec. IV).
 """
 
 from __future__ import annotations
@@ -34,16 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
-from shapeball_env.evaluation import evaluate, paper
 from shapeball_env.evaluation import metrics as M
+from shapeball_env.evaluation import paper
+from shapeball_env.evaluation import paper_experiments as PE
 from shapeball_env.evaluation import plots as P
 from shapeball_env.fields import direction
 
 ROOT = Path(__file__).resolve().parent
 DEFAULT_OUT = ROOT / "results" / "reproduction"
-SPEEDS = [2, 3, 4, 5, 6, 7, 8]
-N_THETAS = [0, 1, 2, 3, 4]
-PAPER_TRIALS = {"step": 6, "position": 10, "obstacle": 10, "limit_cycle": 4, "formation": 7}
 PAPER_SIDE, PAPER_AREA = 3.8, 6.25
 
 
@@ -70,40 +68,45 @@ def _env_kwargs(args, **extra) -> dict:
     return {"config": cfg, **extra}
 
 
+def _experiment(args, name: str) -> PE.Experiment:
+    """The experiment ``name`` as ``paper_experiments`` defines it, reduced by ``--quick`` / ``--trials``."""
+    if args.trials:
+        trials = dict.fromkeys(PE.PAPER_TRIALS, args.trials)
+    elif args.quick:
+        trials = {"step": 2, "position": 2, "obstacle": 2, "limit_cycle": 1, "formation": 1}
+    else:
+        trials = None
+    quick = {"speeds": (2, 8), "n_thetas": (0, 4), "goal_s": 4.0, "orbit_s": 5.0, "formation_s": 3.5}
+    kw = quick if args.quick else {"orbit_s": args.orbit_time}
+    return PE.experiments(args.seed, trials, start_jitter_px=args.start_jitter, **kw)[name]
+
+
+def _run(args, name: str):
+    """(experiment, its criterion values, the harness result of each group) for experiment ``name``."""
+    exp = _experiment(args, name)
+    runs, task, results = PE.run_with_harness(exp, "apf", _env_kwargs(args))
+    return exp, exp.values(runs, task), results
+
+
 # -- experiments -------------------------------------------------------------------------------------
 def run_step(args, out: Path) -> dict:
-    trials = args.trials or (2 if args.quick else PAPER_TRIALS["step"])
-    speeds = [2, 8] if args.quick else SPEEDS
-    thetas = [0, 4] if args.quick else N_THETAS
+    exp, values, results = _run(args, "step")
     rise, rise_ss, ratio, groups, dir_err = {}, {}, {}, {}, {}
-    env = "ShapeBallVelocityField-v0"
-    for k, v in enumerate(speeds):
-        r = evaluate(
-            "apf",
-            env,
-            trials,
-            seed=args.seed + 100 * k,
-            options={"speed": v, "n_theta": 0},
-            env_kwargs=_env_kwargs(args),
-            progress=False,
-        )
-        rise[v] = [row["rise_time"] for row in r.rows]
-        rise_ss[v] = [row["rise_time_ss"] for row in r.rows]
-        ratio[v] = [row["steady_speed_ratio"] for row in r.rows]
-    for k, n in enumerate(thetas):
-        r = evaluate(
-            "apf",
-            env,
-            trials,
-            seed=args.seed + 1000 + 100 * k,
-            options={"speed": 4, "n_theta": n},
-            env_kwargs=_env_kwargs(args),
-            progress=False,
-        )
-        paths = [t.agent_positions[:, 0][~t.lost[:, 0]] for t in r.trajectories["apf"]]
-        groups[n] = (paths, direction(n))
-        dir_err[n] = M.direction_error_deg(paths, direction(n))
-    bounds = {v: (0.5 if v < 8 else 0.9) for v in speeds}
+    for g in exp.groups:
+        r = results[g.label]
+        if g.label.startswith("speed"):
+            v = g.speed
+            rise[v] = [row["rise_time"] for row in r.rows]
+            rise_ss[v] = [row["rise_time_ss"] for row in r.rows]
+            ratio[v] = [row["steady_speed_ratio"] for row in r.rows]
+        else:
+            n = g.n_theta
+            paths = [t.agent_positions[:, 0][~t.lost[:, 0]] for t in r.trajectories["apf"]]
+            groups[n] = (paths, direction(n))
+            dir_err[n] = M.direction_error_deg(paths, direction(n))
+    speeds, thetas = list(rise), list(dir_err)
+    trials = len(exp.groups[0].seeds)
+    bounds = {v: paper.rise_bound(v) for v in speeds}
     figs = [
         P.fig_rise_box(rise, out / "fig4a_rise_time.png", bounds, title="Fig. 4a: rise time to v (paper's definition)"),
         P.fig_rise_box(rise_ss, out / "fig4a_rise_time_steady.png", bounds, title="rise time to the steady speed u_ss"),
@@ -137,8 +140,6 @@ def run_step(args, out: Path) -> dict:
                 f"{dir_err[n]:+.1f}",
             ]
         )
-    values = {f"rise_time_v{v}": paper.censored_median(rise[v], paper.STEP_S) for v in speeds}
-    values["direction_error_deg"] = max(abs(e) for e in dir_err.values())
     return {
         "title": "Step response (Fig. 4)",
         "values": values,
@@ -149,25 +150,10 @@ def run_step(args, out: Path) -> dict:
     }
 
 
-def _position_options(args, trials: int) -> list[dict]:
-    rng = np.random.default_rng(args.seed)
-    starts = np.array([2.0, 8.0]) + rng.uniform(-args.start_jitter, args.start_jitter, (trials, 2))
-    return [{"start": [s.tolist()], "goal": [[8.0, 2.0]]} for s in starts]
-
-
-def _goal_experiment(args, out: Path, env: str, name: str, fig: str, title: str) -> tuple[dict, list]:
-    trials = args.trials or (2 if args.quick else PAPER_TRIALS[name])
-    steps = 104 if args.quick else 260
-    r = evaluate(
-        "apf",
-        env,
-        trials,
-        seed=args.seed,
-        options=_position_options(args, trials),
-        env_kwargs=_env_kwargs(args),
-        max_steps=steps,
-        progress=False,
-    )
+def _goal_experiment(args, out: Path, name: str, fig: str, title: str) -> tuple[dict, list]:
+    exp, values, results = _run(args, name)
+    (r,) = results.values()
+    trials = len(exp.groups[0].seeds)
     trajs = r.trajectories["apf"]
     P.fig_bundle(trajs, out / fig, title=title)
     rows, bundle = r.rows, r.bundle["apf"]
@@ -196,7 +182,11 @@ def _goal_experiment(args, out: Path, env: str, name: str, fig: str, title: str)
             "decays toward 0",
             f"{first:.2f} -> {last:.2f}",
         ],
-        ["held within 1 pixel after reaching (trials)", "–", f"{sum(_held(t) for t in trajs)}/{trials}"],
+        [
+            "held within 1 pixel after reaching (trials)",
+            "–",
+            f"{sum(PE.held(t.agent_positions[:, 0], t.goals[0]) for t in trajs)}/{trials}",
+        ],
         [
             "mean distance to goal over the last second (pixel)",
             "–",
@@ -204,44 +194,24 @@ def _goal_experiment(args, out: Path, env: str, name: str, fig: str, title: str)
         ],
         ["balls lost", "0", str(int(sum(x["balls_lost"] for x in rows)))],
     ]
-    goal = np.array(paper.GOAL)
-    reached = [np.isfinite(x["time_to_goal"]) and not x["balls_lost"] for x in rows]
-    values = {f"{name}_reached": float(np.mean(reached))}
-    if name == "position":
-        values["position_held"] = float(np.mean([paper.held(t.agent_positions[:, 0], goal) for t in trajs]))
-        values["position_spread_px"] = M.path_spread([M.path_until(t.agent_positions[:, 0], goal) for t in trajs])
-    else:
-        values["obstacle_clearance"] = float(np.mean([x["min_clearance"] >= 1.0 for x in rows]))
     return {
         "values": values,
         "trials": trials,
-        "duration_s": steps / 26.0,
+        "duration_s": exp.duration_s,
         "figures": [fig],
         "rows": out_rows,
         "data": {"episodes": rows, "bundle": bundle},
     }, rows
 
 
-def _held(traj, radius: float = 0.5, hold: float = 1.0) -> bool:
-    """Reached ``radius`` of the goal and never left ``hold`` afterwards."""
-    d = M.distance_to_goal(traj.agent_positions[:, 0], traj.goals[0])
-    k = np.flatnonzero(d < radius)
-    return bool(len(k) and d[k[0] :].max() <= hold)
-
-
 def run_position(args, out: Path) -> dict:
-    res, _ = _goal_experiment(args, out, "ShapeBall-v0", "position", "fig5a_position.png", "Fig. 5a: (2, 8) -> (8, 2)")
+    res, _ = _goal_experiment(args, out, "position", "fig5a_position.png", "Fig. 5a: (2, 8) -> (8, 2)")
     return {"title": "Position control (Fig. 5a)", **res}
 
 
 def run_obstacle(args, out: Path) -> dict:
     res, rows = _goal_experiment(
-        args,
-        out,
-        "ShapeBallObstacle-v0",
-        "obstacle",
-        "fig5b_obstacle.png",
-        "Fig. 5b: (2, 8) -> (8, 2), obstacle at (5, 5)",
+        args, out, "obstacle", "fig5b_obstacle.png", "Fig. 5b: (2, 8) -> (8, 2), obstacle at (5, 5)"
     )
     clear = [x["min_clearance"] for x in rows]
     res["rows"].insert(
@@ -256,18 +226,9 @@ def run_obstacle(args, out: Path) -> dict:
 
 
 def run_limit_cycle(args, out: Path) -> dict:
-    trials = args.trials or (1 if args.quick else PAPER_TRIALS["limit_cycle"])
-    seconds = 5.0 if args.quick else args.orbit_time
-    steps = int(round(seconds * 26))
-    r = evaluate(
-        "apf",
-        "ShapeBallLimitCycle-v0",
-        trials,
-        seed=args.seed,
-        env_kwargs=_env_kwargs(args, max_episode_steps=steps),
-        max_steps=steps,
-        progress=False,
-    )
+    exp, values, results = _run(args, "limit_cycle")
+    (r,) = results.values()
+    trials, seconds = len(exp.groups[0].seeds), exp.duration_s
     trajs, rows = r.trajectories["apf"], r.rows
     P.fig_bundle(
         trajs, out / "fig5c_limit_cycle.png", title="Fig. 5c: limit cycle, band 2.5-3.5 pixel", until_goal=False
@@ -288,7 +249,7 @@ def run_limit_cycle(args, out: Path) -> dict:
         [
             "time in band 2.5-3.5 pixel (%)",
             "100 (stays in the band)",
-            _fmt(100 * float(np.mean([x["time_in_band"] for x in rows]))),
+            _fmt(100 * values["limit_cycle_in_band"]),
         ],
         ["orbit radius mean ± std (pixel)", "oscillates within 2.5-3.5", f"{radii.mean():.2f} ± {radii.std():.2f}"],
         ["orbit radius min / max (pixel)", ">= 2.5 / <= 3.5", f"{radii.min():.2f} / {radii.max():.2f}"],
@@ -299,12 +260,6 @@ def run_limit_cycle(args, out: Path) -> dict:
         ],
         ["balls lost", "0", str(int(sum(x["balls_lost"] for x in rows)))],
     ]
-    values = {
-        "limit_cycle_in_band": float(np.mean([x["time_in_band"] for x in rows])),
-        "limit_cycle_orbits": float(
-            sum(abs(x["orbits"]) for x in rows) * (paper.ORBIT_S / seconds) * (PAPER_TRIALS["limit_cycle"] / trials)
-        ),
-    }
     return {
         "title": "Limit cycle (Fig. 5c)",
         "values": values,
@@ -318,17 +273,9 @@ def run_limit_cycle(args, out: Path) -> dict:
 def run_formation(args, out: Path) -> dict:
     from shapeball_env.tasks.formation import FORMATION_SIDE_PX
 
-    trials = args.trials or (1 if args.quick else PAPER_TRIALS["formation"])
-    steps = 91 if args.quick else 260
-    r = evaluate(
-        "apf",
-        "ShapeBallFormation-v0",
-        trials,
-        seed=args.seed,
-        env_kwargs=_env_kwargs(args),
-        max_steps=steps,
-        progress=False,
-    )
+    exp, values, results = _run(args, "formation")
+    (r,) = results.values()
+    trials = len(exp.groups[0].seeds)
     trajs, rows = r.trajectories["apf"], r.rows
     field_area = M.equilateral_area(FORMATION_SIDE_PX)
     P.fig_formation(trajs, out / "fig6_formation.png", PAPER_SIDE, PAPER_AREA, FORMATION_SIDE_PX, field_area)
@@ -361,11 +308,9 @@ def run_formation(args, out: Path) -> dict:
     ]
     return {
         "title": "Formation (Fig. 6)",
-        "values": {
-            "formation_time_s": paper.censored_median([x["time_to_formation"] for x in rows], paper.GOAL_S),
-        },
+        "values": values,
         "trials": trials,
-        "duration_s": steps / 26.0,
+        "duration_s": exp.duration_s,
         "figures": ["fig6_formation.png"],
         "rows": out_rows,
         "data": {"episodes": rows},
@@ -445,7 +390,7 @@ def write_readme(out: Path) -> Path:
         "# The paper's experiments in simulation",
         "",
         "Generated by `benchmarks/reproduce_paper.py`; every simulated number comes from the run that wrote the",
-        "table below it. Paper numbers are quoted from its Sec. IV (see `shared/paper/NOTES.md`).",
+        "table below it. Paper numbers are quoted from its Sec. IV.",
         "The dissipation fit behind the physics is in `benchmarks/results/calibration.md`. Metrics are computed",
         "on the ball state the env reports: with sensing enabled that is the camera model's estimate (as the",
         "paper's numbers come from its camera), not the simulator's true state.",
