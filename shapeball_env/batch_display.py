@@ -66,6 +66,13 @@ class BatchDisplay(ABC):
         """Flatten and release every resource. Safe to call twice."""
 
 
+def as_batch(display: Display) -> BatchDisplay:
+    """``display`` as the ``BatchDisplay`` of one world that the envs' batch core drives: the batch
+    behind it where it has one (an ``AnalyticDisplay``'s ``batch``), else a ``DisplayList`` of it."""
+    own = getattr(display, "batch", None)
+    return own if isinstance(own, BatchDisplay) else DisplayList([display])
+
+
 class DisplayList(BatchDisplay):
     """B ``Display`` objects (PyBullet worlds, a hardware display) as one batch, stepped in turn."""
 

@@ -224,7 +224,7 @@ class DisplayConfig:
     pixel; heights in [0, max_height_mm] (mm); one height command per ``control_period_s`` (s); balls of
     ``ball_diameter_mm`` (mm). The skin between actuators (simulated, and drawn for any backend):
     ``skin_interpolation`` Catmull-Rom bicubic, bilinear, or ``"square"`` (flat pads with a smooth edge
-    of width ``skin_transition_px`` pixel between neighbours, 0.25-1; ``sim.skin``). A hardware config
+    of width ``skin_transition_px`` pixel between neighbours, 0.25-1; ``models.skin``). A hardware config
     builds one (``HardwareConfig.display_config``); a simulator needs the ``SimConfig`` subclass.
     """
 
@@ -272,7 +272,7 @@ class DisplayConfig:
 class SimConfig(DisplayConfig):
     """A simulated display: the shared ``DisplayConfig`` plus the physical model only a simulator has.
 
-    Actuators (``sim.actuators``, both simulators): a command takes effect ``actuator_delay_s`` (s)
+    Actuators (``models.actuators``, both simulators): a command takes effect ``actuator_delay_s`` (s)
     later (whole control periods, 0-0.3 s plausible), then a first-order lag with time constant
     ``actuator_tau_s`` (s, 0.01-0.15) toward it, at most ``actuator_max_rate_mm_s`` (mm/s, 0 = no
     limit; plausible 50-400) fast; ``gain_spread``: std of a multiplicative per-actuator gain (drawn

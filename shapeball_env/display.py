@@ -91,13 +91,6 @@ class Display(ABC):
     def close(self) -> None:
         """Flatten and release every resource. Safe to call twice."""
 
-    def as_batch(self):
-        """This display as a ``BatchDisplay`` of one world (what the envs' batch core drives): a
-        ``DisplayList`` of it, unless the backend is a batch already."""
-        from .batch_display import DisplayList
-
-        return DisplayList([self])
-
     @property
     def n_balls(self) -> int:
         return len(self.balls)

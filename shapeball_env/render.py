@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sim.skin import interpolation_matrix
+from .models.skin import interpolation_matrix
 
 # A perceptually ordered ramp (dark blue -> teal -> yellow) for 0 .. max height.
 _RAMP = np.array([[38, 34, 82], [40, 90, 140], [30, 150, 140], [110, 200, 90], [250, 230, 60]], dtype=float)

@@ -22,8 +22,8 @@ from shapeball_env.display import BallSpec
 from shapeball_env.envs.episode import ball_specs
 from shapeball_env.envs.multi_ball import MultiBallEnv
 from shapeball_env.envs.single_ball import ShapeBallEnv, ShapeBallGoalEnv
+from shapeball_env.models.skin import Skin
 from shapeball_env.sensing import CameraSensor
-from shapeball_env.sim.skin import Skin
 
 G = units.G_M_S2
 CX = np.arange(10) + 0.5

@@ -9,8 +9,8 @@ from shapeball_env.config import display_config
 from shapeball_env.display import BallSpec
 from shapeball_env.envs.env_config import env_config
 from shapeball_env.evaluation.paper import criteria
+from shapeball_env.models.skin import interpolation_matrix
 from shapeball_env.sim.sim_display import SimDisplay
-from shapeball_env.sim.skin import interpolation_matrix
 
 T = 1 / 26
 

@@ -21,7 +21,7 @@ from shapeball_env.config import (
 )
 from shapeball_env.display import BallSpec
 from shapeball_env.hardware.hardware_config import ConfigError, HardwareConfig, load_hardware_config
-from shapeball_env.sim.actuators import Actuators
+from shapeball_env.models.actuators import Actuators
 from shapeball_env.sim.sim_display import SimDisplay
 
 SHARED = {

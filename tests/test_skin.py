@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from shapeball_env.sim.skin import Skin, interpolation_matrix
+from shapeball_env.models.skin import Skin, interpolation_matrix
 
 
 @pytest.mark.parametrize("method", ["catmull-rom", "bilinear"])

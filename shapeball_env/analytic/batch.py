@@ -8,7 +8,7 @@
 With ``config.randomization`` each world's seed also draws that world's physical parameters at its
 reset (actuator lag, rate and delay, gain spread, dissipation, the square pads' edge, the camera's
 latency; the ball's mass cancels out of rolling and of equal-mass contacts).
-Per control period and world: the actuators (``sim.actuators``, shared with ``SimDisplay``) follow the
+Per control period and world: the actuators (``models.actuators``, shared with ``SimDisplay``) follow the
 command, the skin is
 updated ``skin_updates_per_step`` times (``surface``), between updates the balls roll on it at
 ``analytic.physics_hz`` (``dynamics``), then the edges and ball-ball contacts act (``contacts``); the
@@ -26,7 +26,7 @@ from .. import units
 from ..batch_display import BatchDisplay, BatchState
 from ..config import Randomization, SensingConfig, SimConfig, from_dict, require_sim_config
 from ..display import BallSpec
-from ..sim.actuators import Actuators
+from ..models.actuators import Actuators
 from .camera import BatchCamera
 from .config import AnalyticConfig
 from .contacts import BallContacts, Edges

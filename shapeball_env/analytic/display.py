@@ -59,10 +59,6 @@ class AnalyticDisplay(Display):
         pos, vel = self.batch.true_state()
         return {"true_ball_positions": pos[0], "true_ball_velocities": vel[0]}
 
-    def as_batch(self) -> AnalyticBatch:
-        """The one-world ``AnalyticBatch`` behind this display (the batch core drives it directly)."""
-        return self.batch
-
     def close(self) -> None:
         if not self._closed:
             self.batch.actuators.command[:] = 0.0

@@ -21,7 +21,7 @@ MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
 def _weights(t, mode, inv_w):
     if mode == 1:
         return 0.0, 1.0 - t, t, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    if mode == 2:  # sim.skin.square_weights
+    if mode == 2:  # models.skin.square_weights
         u = min(max((t - 0.5) * inv_w + 0.5, 0.0), 1.0)
         v = 1.0 - u
         sq, ds, dds = (

@@ -1,12 +1,12 @@
 """The skin as the analytic backend sees it: height and its first and second derivatives at points.
 
-Same interpolation as ``shapeball_env.sim.skin`` (the PyBullet skin's vertices): actuator (i, j) at
+Same interpolation as ``shapeball_env.models.skin`` (the PyBullet skin's vertices): actuator (i, j) at
 (i + 0.5, j + 0.5) pixel, s = x - 0.5 in actuator-index units, i0 = floor(s), t = s - i0, knots
 i0-1 .. i0+2 (indices clamped to the grid, i.e. the edge heights held beyond the outer centres) with
 
   Catmull-Rom: w(t) = 0.5 [-t + 2t^2 - t^3, 2 - 5t^2 + 3t^3, t + 4t^2 - 3t^3, -t^2 + t^3]
   bilinear:    w(t) = [0, 1 - t, t, 0]
-  square:      w(t) = [0, 1 - s, s, 0], s the C2 edge of width w pixel (``sim.skin.square_weights``)
+  square:      w(t) = [0, 1 - s, s, 0], s the C2 edge of width w pixel (``models.skin.square_weights``)
 
 h(x, y) = sum_ab wx_a wy_b H[i0x - 1 + a, i0y - 1 + b]; derivatives use dw/dt, d^2w/dt^2 of the same
 polynomials divided by the pitch (per metre). The analytic surface is the continuous spline, where
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.skin import square_weights
+from ..models.skin import square_weights
 
 PAD = 2  # heights padded by 2 edge copies per side: knots i0-1 .. i0+2 for i0 in [-1, n-1]
 METHODS = ("catmull-rom", "bilinear", "square")

@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..batch_display import as_batch
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import TASKS, make_task
@@ -78,7 +79,7 @@ class MultiBallCore(BatchCore):
         self.world_display = display
         spec = ObservationSpec.for_task(task_, dcfg, self.config.observe_heights, dict_goals=False)
         super().__init__(
-            display.as_batch(),
+            as_batch(display),
             task_,
             spec,
             self.config.off_surface_penalty,

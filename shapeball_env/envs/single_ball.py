@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..batch_display import as_batch
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import make_task
@@ -57,7 +58,7 @@ class ShapeBallEnv(gym.Env):
             display = self.config.make_display(ball_specs(1, len(self.task.obstacles)))
         self.display = display
         self.observation_spec = ObservationSpec.for_task(self.task, dcfg, self.config.observe_heights, dict_goals=True)
-        self.core = BatchCore(display.as_batch(), self.task, self.observation_spec, self.config.off_surface_penalty)
+        self.core = BatchCore(as_batch(display), self.task, self.observation_spec, self.config.off_surface_penalty)
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
         self.action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
         self.observation_space = self.observation_spec.space()

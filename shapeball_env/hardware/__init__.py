@@ -1,9 +1,10 @@
 """Real-hardware backend: a shape display driven over a serial link, balls tracked by a camera.
 
 Needs the ``hardware`` extra (opencv-python-headless, pyserial); the rest of the package imports
-without it. Modules: ``actuator_link`` (the device-adapter interface the safety layer drives: open,
-send heights, status, heartbeat, close), its adapters (protocol v1: ``protocol`` wire format,
-docs/hardware-protocol.md, over ``serial_link``; ``ascii_link``, a line-based example,
+without it. Modules: ``adapter`` (the device-adapter interface the safety layer drives: open, send
+heights, status, heartbeat, close, and its ``DeviceInfo`` / ``Status``), its adapters (protocol v1:
+``actuator_link`` over ``serial_link`` in the ``protocol`` wire format, docs/hardware-protocol.md;
+``ascii_link``, a line-based example,
 docs/connect-your-display.md), ``link_adapters`` (the config's choice, a lab's own class by dotted
 path), ``link_errors``, ``actuator_session`` (the host's safety layer above any adapter: ``safety``
 clamp and slew limits, ``heartbeat``, flat ramp), ``camera`` / ``tracker`` / ``homography`` /

@@ -1,48 +1,18 @@
-"""The actuator link: the narrow interface through which the host's safety layer drives a device.
-
-Every device adapter implements ``ActuatorLink``: ``open()`` starts a session (the device commands
-0 mm everywhere) and returns its ``DeviceInfo`` (geometry, height and slew limits, watchdog period,
-control period); ``send_heights(mm)`` sends one command for every actuator and returns the device's
-``Status`` (READY or not, latched faults, violations, measured heights where the device has them,
-else None); ``heartbeat()`` keeps the current command and feeds the device's watchdog; ``status`` is
-the newest ``Status`` (None before any); ``close()`` releases the port; ``is_open``; ``port`` names
-the device in messages; ``stats`` counts retries and bad frames (``LinkStats``). Heights in mm,
-already on the 0.01 mm grid. Failures raise the ``link_errors`` (``LinkTimeout``,
-``LinkDisconnected``, ``LinkReconnected``, all ``LinkError``). The link checks nothing: clamping,
-slew limiting, the heartbeat schedule and the flat ramp live above it (``actuator_session``), the
-same for every adapter. ``SerialActuatorLink`` speaks protocol v1 (``docs/hardware-protocol.md``)
-over ``serial_link.SerialLink``; ``ascii_link`` is a second, simple adapter; ``link_adapters``
-picks one from the hardware config.
-"""
+"""``SerialActuatorLink``: the device adapter (``adapter.ActuatorLink``) for this project's protocol v1
+(``docs/hardware-protocol.md``, ``protocol``) over ``serial_link.SerialLink``."""
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .hardware_config import SerialConfig
+from .adapter import DeviceInfo, Status
 from .link_errors import LinkError, LinkStats
-from .protocol import DeviceInfo, Heartbeat, SetHeights, Status
+from .protocol import Heartbeat, SetHeights
 
-
-class ActuatorLink(Protocol):
-    port: str
-    status: Status | None
-
-    def open(self) -> DeviceInfo: ...
-
-    def send_heights(self, heights_mm: np.ndarray) -> Status: ...
-
-    def heartbeat(self) -> Status: ...
-
-    def close(self) -> None: ...
-
-    @property
-    def is_open(self) -> bool: ...
-
-    @property
-    def stats(self) -> LinkStats: ...
+if TYPE_CHECKING:
+    from .hardware_config import SerialConfig
 
 
 class SerialActuatorLink:

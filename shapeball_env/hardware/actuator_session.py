@@ -20,11 +20,10 @@ from collections.abc import Callable
 import numpy as np
 
 from ..config import DisplayConfig
-from .actuator_link import ActuatorLink
+from .adapter import STATUS_READY, STATUS_WATCHDOG_FLAT, ActuatorLink, DeviceInfo, Status
 from .hardware_config import SafetyConfig
 from .heartbeat import HeartbeatThread
 from .link_errors import LinkReconnected
-from .protocol import STATUS_READY, STATUS_WATCHDOG_FLAT, DeviceInfo, Status
 from .safety import SafetyLimiter
 
 log = logging.getLogger(__name__)

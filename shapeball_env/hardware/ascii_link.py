@@ -11,7 +11,7 @@ answered ``ERR <seq> <reason>`` and not applied. The device reports no measured 
 violation count, no geometry beyond rows and cols: its height limit, slew limit and watchdog period
 are the adapter's options (what the firmware enforces), and the control period is the display's.
 
-``AsciiActuatorLink(display_config, port, ...)`` implements ``actuator_link.ActuatorLink`` over
+``AsciiActuatorLink(display_config, port, ...)`` implements ``adapter.ActuatorLink`` over
 pyserial: one request at a time, a fresh ``seq`` per try, a reply with another seq or a bad
 checksum is discarded (counted), ``retries`` re-sends, then ``LinkTimeout``; an I/O error is
 ``LinkDisconnected`` (no reconnection: the device's watchdog flattens a surface the host lost).
@@ -25,8 +25,9 @@ import numpy as np
 import serial
 
 from ..config import DisplayConfig
+from .adapter import FAULT_WATCHDOG, STATUS_READY, STATUS_WATCHDOG_FLAT, DeviceInfo, Status
 from .link_errors import LinkDisconnected, LinkError, LinkStats, LinkTimeout
-from .protocol import FAULT_WATCHDOG, HEIGHT_LSB_MM, STATUS_READY, STATUS_WATCHDOG_FLAT, DeviceInfo, Status
+from .protocol import HEIGHT_LSB_MM
 
 MAX_LINE_BYTES = 4096
 

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..config import SIMULATOR_FIELDS, DisplayConfig, from_dict
+from .link_adapters import check_link_config
 
 
 @dataclass(frozen=True)
@@ -141,8 +142,6 @@ class HardwareConfig:
     lockstep_frames: int = 0
 
     def __post_init__(self):
-        from .link_adapters import check_link_config
-
         check_link_config(self.link)
         if self.lockstep_frames < 0:
             raise ValueError(f"lockstep_frames must be >= 0, got {self.lockstep_frames}")

@@ -5,7 +5,7 @@ configured by the ``serial`` section. ``{"kind": "ascii", "port": ..., ...}``: t
 example adapter (``ascii_link.AsciiActuatorLink``). ``{"kind": "mypkg.mylink:MyLink", ...}``: a
 lab's own adapter, imported from a module on the Python path. Every key but ``kind`` is passed to the
 adapter as a keyword argument after the display's ``DisplayConfig``:
-``MyLink(display_config, **options)``; the class implements ``actuator_link.ActuatorLink``.
+``MyLink(display_config, **options)``; the class implements ``adapter.ActuatorLink``.
 Whatever the adapter, the host's safety layer (``actuator_session``) sits above it.
 
 **A ``module:Class`` kind runs code.** Loading the config imports that module (running whatever
@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..config import DisplayConfig
+from .actuator_link import SerialActuatorLink
 
 BUILTIN = {"ascii": "shapeball_env.hardware.ascii_link:AsciiActuatorLink"}
 _DOTTED = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
@@ -70,7 +71,7 @@ def resolve(kind: str):
 
 
 ADAPTER_METHODS = ("open", "send_heights", "heartbeat", "close")
-"""What a class must define to be taken as an ``actuator_link.ActuatorLink``."""
+"""What a class must define to be taken as an ``adapter.ActuatorLink``."""
 
 
 def check_adapter(kind: str, found) -> None:
@@ -79,14 +80,14 @@ def check_adapter(kind: str, found) -> None:
         raise ValueError(
             f"link.kind {kind!r} is {type(found).__name__} {found!r}, not an adapter class: a 'module:Class' "
             "link kind runs code from that module, so it must name a class implementing "
-            "shapeball_env.hardware.actuator_link.ActuatorLink"
+            "shapeball_env.hardware.adapter.ActuatorLink"
         )
     missing = [m for m in ADAPTER_METHODS if not callable(inspect.getattr_static(found, m, None))]
     if missing:
         raise ValueError(
             f"link.kind {kind!r}: {found.__qualname__} lacks the adapter method(s) {', '.join(missing)}; a "
             "'module:Class' link kind runs code from that module, so it must name a class implementing "
-            "shapeball_env.hardware.actuator_link.ActuatorLink"
+            "shapeball_env.hardware.adapter.ActuatorLink"
         )
 
 
@@ -94,8 +95,6 @@ def make_link(link: Mapping[str, Any], serial, display: DisplayConfig):
     """The ``ActuatorLink`` of the ``link`` section (``serial``: the ``SerialConfig`` for kind 'v1')."""
     check_link_config(link)
     if link["kind"] == "v1":
-        from .actuator_link import SerialActuatorLink
-
         return SerialActuatorLink(serial)
     cls = resolve(link["kind"])
     options = {k: v for k, v in link.items() if k != "kind"}

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import struct
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+from .adapter import DeviceInfo, Status
 
 PROTOCOL_VERSION = 1
 HEIGHT_LSB_MM = 0.01
@@ -25,25 +27,6 @@ MAX_FRAME_BYTES = 1024
 # message types: host -> device below 0x80, device -> host from 0x80
 HELLO, SET_HEIGHTS, HEARTBEAT = 0x01, 0x02, 0x03
 INFO, STATUS = 0x81, 0x82
-
-# status bits
-STATUS_READY = 0x01
-STATUS_WATCHDOG_FLAT = 0x02  # the watchdog flattened the surface since the previous status
-STATUS_CLAMPED = 0x04  # the device clamped the last command to its own limits
-
-# fault bits (latched until the next HELLO)
-FAULT_HEIGHT_LIMIT = 0x0001
-FAULT_SLEW_LIMIT = 0x0002
-FAULT_BAD_FRAME = 0x0004
-FAULT_WATCHDOG = 0x0008
-FAULT_ACTUATOR = 0x0010
-FAULT_NAMES = {
-    FAULT_HEIGHT_LIMIT: "height_limit",
-    FAULT_SLEW_LIMIT: "slew_limit",
-    FAULT_BAD_FRAME: "bad_frame",
-    FAULT_WATCHDOG: "watchdog",
-    FAULT_ACTUATOR: "actuator",
-}
 
 _HEADER = struct.Struct("<BBH")
 _CRC = struct.Struct("<I")
@@ -75,46 +58,6 @@ class SetHeights:
 
     def __eq__(self, other):
         return isinstance(other, SetHeights) and np.array_equal(self.heights_mm, other.heights_mm)
-
-
-@dataclass(frozen=True)
-class DeviceInfo:
-    """Device -> host: geometry and limits. max_slew_mm: largest change of one actuator's command
-    between consecutive SetHeights; watchdog_s: silence after which the device flattens itself;
-    control_period_s: the device's nominal control period; measures_heights: Status carries heights."""
-
-    rows: int
-    cols: int
-    max_height_mm: float
-    max_slew_mm: float
-    watchdog_s: float
-    control_period_s: float
-    measures_heights: bool
-
-
-@dataclass(frozen=True)
-class Status:
-    """Device -> host: status bits, latched fault bits, the count of out-of-limit commands the device
-    received since power-up, and the measured heights (mm, (rows, cols)) or None."""
-
-    status: int
-    faults: int
-    violations: int
-    measured_mm: np.ndarray | None = field(default=None)
-
-    def __eq__(self, other):
-        if not isinstance(other, Status) or (self.status, self.faults, self.violations) != (
-            other.status,
-            other.faults,
-            other.violations,
-        ):
-            return False
-        if self.measured_mm is None or other.measured_mm is None:
-            return self.measured_mm is None and other.measured_mm is None
-        return np.array_equal(self.measured_mm, other.measured_mm)
-
-    def fault_names(self) -> list[str]:
-        return [name for bit, name in FAULT_NAMES.items() if self.faults & bit]
 
 
 Message = Hello | Heartbeat | SetHeights | DeviceInfo | Status

@@ -27,8 +27,9 @@ try:
 except ImportError:  # not POSIX
     _IO_ERRORS = (serial.SerialException, OSError)
 
+from .adapter import DeviceInfo, Status
 from .link_errors import LinkDisconnected, LinkError, LinkReconnected, LinkStats, LinkTimeout
-from .protocol import DeviceInfo, FrameDecoder, Hello, Message, ProtocolError, Status, encode
+from .protocol import FrameDecoder, Hello, Message, ProtocolError, encode
 
 __all__ = ["LinkDisconnected", "LinkError", "LinkReconnected", "LinkStats", "LinkTimeout", "SerialLink"]
 

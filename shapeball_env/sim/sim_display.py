@@ -38,9 +38,9 @@ import pybullet as p
 from .. import units
 from ..config import Randomization, SensingConfig, SimConfig, require_sim_config
 from ..display import BallSpec, BallState, Display
+from ..models.actuators import Actuators
+from ..models.skin import Skin
 from ..sensing import CameraSensor
-from .actuators import Actuators
-from .skin import Skin
 
 _cbt_in_force: list[float | None] = [None]  # PyBullet's process-global contactBreakingThreshold
 # The skin's collision filter: Bullet's static group, colliding with everything but static bodies (PyBullet's

@@ -3,7 +3,7 @@
 ``fit(trajectories)`` works in two stages on the ``.npz`` episodes of the evaluation harness
 (``evaluation.trajectory``: commanded heights, actual heights, ball positions and velocities per step):
 
-1. **Actuators** from commands against heights alone (``sim.actuators``' model replayed on the
+1. **Actuators** from commands against heights alone (``models.actuators``' model replayed on the
    recorded commands): the delay d (whole control periods, scanned), the lag tau (s) and the top speed
    (mm/s, 0 = none) by least squares over every actuator and step, then each actuator's gain as the
    regression of its recorded heights on the unit-gain model: ``gain_spread`` is their spread.

@@ -14,7 +14,7 @@ from ..analytic.config import AnalyticConfig
 from ..config import Dissipation, SensingConfig, SimConfig, rates_for_period
 from ..display import BallSpec
 from ..evaluation.trajectory import Trajectory
-from ..sim.actuators import Actuators
+from ..models.actuators import Actuators
 
 DEFAULT_PERIOD_S = SimConfig().control_period_s  # 1/26 s, the paper's display
 

@@ -119,7 +119,7 @@ LAB_LINK = textwrap.dedent('''
     """A lab's adapter in one file: here an in-memory device that records what it receives."""
     import numpy as np
     from shapeball_env.hardware.link_errors import LinkStats
-    from shapeball_env.hardware.protocol import STATUS_READY, DeviceInfo, Status
+    from shapeball_env.hardware.adapter import STATUS_READY, DeviceInfo, Status
 
     RECEIVED = []
 

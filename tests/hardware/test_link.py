@@ -7,17 +7,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from shapeball_env.hardware.protocol import (
+from shapeball_env.hardware.adapter import (
     FAULT_SLEW_LIMIT,
     FAULT_WATCHDOG,
     STATUS_READY,
     STATUS_WATCHDOG_FLAT,
     DeviceInfo,
-    Heartbeat,
-    SetHeights,
     Status,
-    quantize_mm,
 )
+from shapeball_env.hardware.protocol import Heartbeat, SetHeights, quantize_mm
 from shapeball_env.hardware.safety import SafetyLimiter
 from shapeball_env.hardware.serial_link import LinkDisconnected, LinkTimeout, SerialLink
 

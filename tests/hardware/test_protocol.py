@@ -5,15 +5,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from shapeball_env.hardware import adapter
 from shapeball_env.hardware import protocol as pr
+from shapeball_env.hardware.adapter import DeviceInfo, Status
 from shapeball_env.hardware.protocol import (
-    DeviceInfo,
     FrameDecoder,
     Heartbeat,
     Hello,
     ProtocolError,
     SetHeights,
-    Status,
     cobs_decode,
     cobs_encode,
     decode_frame,
@@ -26,8 +26,8 @@ MESSAGES = [
     Heartbeat(),
     SetHeights(HEIGHTS),
     DeviceInfo(10, 10, 20.0, 8.0, 0.25, 1 / 26, True),
-    Status(pr.STATUS_READY, pr.FAULT_SLEW_LIMIT | pr.FAULT_WATCHDOG, 3, HEIGHTS),
-    Status(pr.STATUS_READY, 0, 0, None),
+    Status(adapter.STATUS_READY, adapter.FAULT_SLEW_LIMIT | adapter.FAULT_WATCHDOG, 3, HEIGHTS),
+    Status(adapter.STATUS_READY, 0, 0, None),
 ]
 
 

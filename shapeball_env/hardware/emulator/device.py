@@ -44,7 +44,7 @@ from ...config import SimConfig, display_config
 from ...display import BallSpec
 from ...envs.episode import ball_specs
 from ...sim.sim_display import SimDisplay
-from ..protocol import (
+from ..adapter import (
     FAULT_BAD_FRAME,
     FAULT_HEIGHT_LIMIT,
     FAULT_SLEW_LIMIT,
@@ -53,14 +53,9 @@ from ..protocol import (
     STATUS_READY,
     STATUS_WATCHDOG_FLAT,
     DeviceInfo,
-    FrameDecoder,
-    Heartbeat,
-    Hello,
-    ProtocolError,
-    SetHeights,
     Status,
-    encode,
 )
+from ..protocol import FrameDecoder, Heartbeat, Hello, ProtocolError, SetHeights, encode
 from .camera_model import CameraModel
 from .control import FAULT_KINDS, check_fault, check_positions, fault_request, place_request
 from .mjpeg import MjpegServer
