@@ -15,11 +15,13 @@ def _tiny():
     return PE.experiments(3, TINY, speeds=(4, 6), n_thetas=(0, 2), goal_s=4.0, orbit_s=4.0, formation_s=3.0)
 
 
+@pytest.mark.parametrize("physics", ["default", "paper"])  # paper: camera latency and noise, balls lost
 @pytest.mark.parametrize("name", ["step", "position", "obstacle", "limit_cycle", "formation"])
-def test_both_runners_record_the_same_trials_and_values(name):
+def test_both_runners_record_the_same_trials_and_values(name, physics):
     exp = _tiny()[name]
-    batched, task_b = PE.run_batched(exp, {}, BATCHED_POLICIES.factory("apf"))
-    harness, task_h, results = PE.run_with_harness(exp, "apf", {"config": {"backend": "analytic"}})
+    config = {"physics": physics}
+    batched, task_b = PE.run_batched(exp, config, BATCHED_POLICIES.factory("apf"))
+    harness, task_h, results = PE.run_with_harness(exp, "apf", {"config": {**config, "backend": "analytic"}})
     assert batched.keys() == harness.keys() == {g.label for g in exp.groups}
     for label, runs in batched.items():
         other = harness[label]
@@ -59,7 +61,8 @@ def test_a_lost_ball_is_frozen_and_counted_out_of_the_band():
             self.agent_velocities = np.zeros_like(pos)
 
     pos = np.array([[[8.0, 5.0]], [[8.0, 5.2]], [[8.0, 5.4]], [[11.0, 5.4]]])
-    runs = PE.runs_of([T(pos)], steps=6, balls=1)
+    runs = PE.runs_of([T(pos)], steps=6, balls=1, control_period_s=1 / 26)
+    np.testing.assert_allclose(runs.t, np.arange(7) / 26)
     assert runs.positions.shape == (7, 1, 1, 2)
     np.testing.assert_array_equal(runs.positions[3:, 0, 0], np.repeat([[8.0, 5.4]], 4, 0))
     assert runs.lost[:, 0].tolist() == [False] * 3 + [True] * 4

@@ -306,15 +306,16 @@ def _rollout(env, policy, obs, steps: int, balls: int):
     batch = env.unwrapped.core.display
     s = batch.state()
     pos, vel = [s.positions[:, :balls].copy()], [s.velocities[:, :balls].copy()]
-    gone = ~s.on_surface[:, :balls].all(1)
+    gone = np.zeros(env.num_envs, bool)
     lost = [gone.copy()]
     for _ in range(steps):
         # a ball far off the surface can overflow the batched APF's Gaussian into 0 * inf (NaN); such
         # a world is lost already: command it flat
         heights = np.nan_to_num(policy.predict(obs)[0], nan=0.0)
-        obs, _, term, _, _ = env.step(heights)
+        obs, _, term, _, info = env.step(heights)
         s = batch.state()
-        gone |= term | ~s.on_surface[:, :balls].all(1)
+        # lost as the env sees it (the sensed state, as the harness records it), before any autoreset
+        gone |= term | np.asarray(info["balls_lost"])[:, :balls].any(1)
         pos.append(np.where(gone[:, None, None], pos[-1], s.positions[:, :balls]))
         vel.append(np.where(gone[:, None, None], vel[-1], s.velocities[:, :balls]))
         lost.append(gone.copy())
@@ -334,7 +335,8 @@ def run_with_harness(
     from .harness import evaluate
 
     kwargs = dict(env_kwargs or {})
-    steps = exp.steps(env_config(kwargs.get("config")).display_config().control_period_s)
+    period = env_config(kwargs.get("config")).display_config().control_period_s
+    steps = exp.steps(period)
     results, runs = {}, {}
     env = gym.make(exp.env_id, **{"max_episode_steps": steps, **kwargs})
     try:
@@ -343,7 +345,7 @@ def run_with_harness(
                 policy, env, len(g.seeds), seed=g.seeds[0], options=list(g.options), max_steps=steps, progress=False
             )
             (trajs,) = r.trajectories.values()
-            runs[g.label] = runs_of(trajs, steps, exp.balls)
+            runs[g.label] = runs_of(trajs, steps, exp.balls, period)
             results[g.label] = r
         task = TaskFacts.of(env.unwrapped.task)
     finally:
@@ -351,10 +353,11 @@ def run_with_harness(
     return runs, task, results
 
 
-def runs_of(trajectories, steps: int, balls: int) -> Runs:
-    """Harness trajectories as :class:`Runs` of ``steps`` steps, as ``run_batched`` records them: from
-    the step a ball is lost on (the episode ends there) the trial keeps its last state on the surface,
-    marked lost, to the end."""
+def runs_of(trajectories, steps: int, balls: int, control_period_s: float) -> Runs:
+    """Harness trajectories as :class:`Runs` of ``steps`` steps, as ``run_batched`` records them: sample
+    k at k control periods (when the policy saw it; a camera's timestamp lags that by its latency);
+    from the step a ball is lost on (the episode ends there) the trial keeps its last state on the
+    surface, marked lost, to the end."""
     pos, vel, lost = [], [], []
     for tr in trajectories:
         p, v = tr.agent_positions[: steps + 1, :balls], tr.agent_velocities[: steps + 1, :balls]
@@ -366,5 +369,5 @@ def runs_of(trajectories, steps: int, balls: int) -> Runs:
         pos.append(np.concatenate([p[:keep], np.repeat(p[keep - 1 : keep], steps + 1 - keep, 0)]))
         vel.append(np.concatenate([v[:keep], np.repeat(v[keep - 1 : keep], steps + 1 - keep, 0)]))
         lost.append(gone)
-    t = trajectories[0].time_s[0] + np.arange(steps + 1) * float(np.diff(trajectories[0].time_s[:2])[0])
+    t = np.arange(steps + 1) * control_period_s
     return Runs(t, np.stack(pos, 1), np.stack(vel, 1), np.stack(lost, 1))
