@@ -36,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..batch_display import as_batch
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import TASKS, make_task
@@ -84,7 +85,7 @@ class MultiBallCore(BatchCore):
         self.world_display = display
         spec = ObservationSpec.for_task(task_, dcfg, self.config.observe_heights, dict_goals=False)
         super().__init__(
-            display.as_batch(),
+            as_batch(display),
             task_,
             spec,
             self.config.off_surface_penalty,
@@ -98,7 +99,7 @@ class MultiBallCore(BatchCore):
         """After ``close()``, a new display like the one it built (a display it was given stays closed)."""
         if self.closed and self.reopens:
             self.world_display = self.config.make_display(self.world_display.balls)
-            self.reopen(self.world_display.as_batch())
+            self.reopen(as_batch(self.world_display))
 
     def global_vector(self) -> np.ndarray:
         """The world's global state vector (``ObservationSpec.build``)."""

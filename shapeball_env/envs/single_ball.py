@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..batch_display import as_batch
 from ..display import Display
 from ..observation import ObservationSpec
 from ..tasks import make_task
@@ -63,7 +64,7 @@ class ShapeBallEnv(gym.Env):
             display = self.config.make_display(ball_specs(1, len(self.task.obstacles)))
         self.display = display
         self.observation_spec = ObservationSpec.for_task(self.task, dcfg, self.config.observe_heights, dict_goals=True)
-        self.core = BatchCore(display.as_batch(), self.task, self.observation_spec, self.config.off_surface_penalty)
+        self.core = BatchCore(as_batch(display), self.task, self.observation_spec, self.config.off_surface_penalty)
         self.core.reopens = owns_display
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
         self.action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
@@ -78,7 +79,7 @@ class ShapeBallEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if self.core.closed and self.core.reopens:
             self.display = self.config.make_display(self.display.balls)
-            self.core.reopen(self.display.as_batch())
+            self.core.reopen(as_batch(self.display))
         self.core.check_open()
         super().reset(seed=seed)
         self.core.reset([0], [self.np_random], options)

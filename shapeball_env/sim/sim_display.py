@@ -48,9 +48,9 @@ import pybullet as p
 from .. import units
 from ..config import Randomization, SensingConfig, SimConfig, require_sim_config
 from ..display import BallSpec, BallState, Display
+from ..models.actuators import Actuators
+from ..models.skin import Skin
 from ..sensing import CameraSensor
-from .actuators import Actuators
-from .skin import Skin
 
 MAX_LOGGED_COMMANDS = 20_000  # about 16 MB of (10 x 10) commands: a copy replays at most this many
 _cbt_in_force: list[float | None] = [None]  # PyBullet's process-global contactBreakingThreshold
