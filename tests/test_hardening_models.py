@@ -15,6 +15,7 @@ import gymnasium as gym
 import pytest
 
 import shapeball_env  # noqa: F401  (registers the ids)
+from shapeball_env.evaluation import load_policy
 from shapeball_env.model_files import read_regular, sha256_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -447,3 +448,19 @@ def test_broken_plugin_commands_are_skipped_with_one_line_each(broken_commands, 
     with pytest.raises(SystemExit) as e:
         main(["evaluate", "--help"])  # the built-in, not the plugin of that name
     assert e.value.code == 0 and "--policy" in capsys.readouterr().out
+
+
+def test_vecnormalize_with_a_training_run_is_refused_not_ignored(tmp_path):
+    """A training run loads its own statistics; a --vecnormalize given beside one was silently dropped."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yml").write_text("algo: ppo\n")
+    (run / "model.zip").write_bytes(b"not read")
+    stats = tmp_path / "stats.pkl"
+    stats.write_bytes(b"not read either")
+    env = gym.make("ShapeBall-v0", config={"backend": "analytic"})
+    try:
+        with pytest.raises(ValueError, match="training run.*vecnormalize"):
+            load_policy(str(run), env, vecnormalize=str(stats))
+    finally:
+        env.close()

@@ -217,6 +217,11 @@ def load_policy(
     if not path.exists():
         raise FileNotFoundError(f"policy {spec!r}: no such file (and not one of {', '.join(_names())})")
     if _is_run(path):
+        if vecnormalize:
+            raise ValueError(
+                f"policy {spec!r} is a training run, which loads its own vecnormalize.pkl where it normalised "
+                "observations; vecnormalize (--vecnormalize) is for a plain model zip"
+            )
         return RUN_LOADERS.factory("train")(path, env, allow_list=allow_list)
     allowed = allow_list_of(allow_list)
     data = read_checked(path, allowed)  # loaded from these bytes: the file is not opened again
