@@ -216,6 +216,7 @@ def test_train_save_load_evaluate(tmp_path, env, algo, action, her):
     assert length >= 1 and np.isfinite(reward)
 
 
+@pytest.mark.slow
 def test_resume_continues_from_checkpoint(tmp_path):
     spec = small("sac")
     train(spec, tmp_path)

@@ -146,6 +146,7 @@ def test_cli_writes_tables_plots_and_reanalysable_trajectories(tmp_path):
     assert cli_main(["evaluate", "--policy", "apf", "--episodes", "0", "--out", str(out)]) == 2
 
 
+@pytest.mark.slow
 def test_reduced_reproduction_smoke(tmp_path):
     spec = importlib.util.spec_from_file_location("reproduce_paper", ROOT / "benchmarks" / "reproduce_paper.py")
     mod = importlib.util.module_from_spec(spec)

@@ -54,6 +54,7 @@ def _rollout(seed, actions, **kwargs):
     return t, trace
 
 
+@pytest.mark.slow
 def test_500_step_determinism():
     rng = np.random.default_rng(123)
     actions = rng.uniform(0.0, 3.0, (500, 3, 10, 10)).astype(np.float32)

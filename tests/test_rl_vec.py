@@ -144,6 +144,7 @@ def test_analytic_run_resumes_from_its_checkpoint(tmp_path):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray[tune] not installed")
+@pytest.mark.slow
 def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import sweep_rl

@@ -36,6 +36,7 @@ def recorded():
     return trajs
 
 
+@pytest.mark.slow
 def test_recovers_hidden_parameters(recorded):
     r = fit(recorded, max_delay_steps=3, max_shift_steps=3, evals=48)
     assert r.values["actuator_delay_s"] == pytest.approx(HIDDEN["actuator_delay_s"])
@@ -47,6 +48,7 @@ def test_recovers_hidden_parameters(recorded):
     assert all(np.isfinite(r.sigma[k]) for k in ("actuator_tau_s", "rolling_resistance_mm", "damping_per_s"))
 
 
+@pytest.mark.slow
 def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
     save_all(recorded[:2], tmp_path / "rec", "ep")
     out = tmp_path / "fit.json"

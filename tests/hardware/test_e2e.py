@@ -13,6 +13,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import shapeball_env  # noqa: F401  (registers the ids)
 from baselines.apf.multi_policy import CentralAPFPolicy
@@ -40,6 +41,7 @@ def _run(env, policy, max_steps, hold_steps=13):
     return info, reached
 
 
+@pytest.mark.realtime
 def test_single_ball_position_control_reaches_goal_in_real_time(make_emulator, emulator_host_config, wait_until):
     emu = make_emulator(start_px=[[4.5, 5.5]], noise_std=2.0, k1=-0.1)
     start, goal = [3.5, 6.5], [6.5, 3.5]

@@ -134,6 +134,7 @@ def test_ctrl_c_flattens_before_propagating(running, wait_until):
     assert _flat(emu, wait_until) and emu.status()["violations"] == 0
 
 
+@pytest.mark.realtime
 def test_interpreter_exit_flattens(make_emulator, emulator_host_config, wait_until):
     """A host process that exits without close(): the atexit handler ramps the surface flat."""
     emu = make_emulator(start_px=[START])

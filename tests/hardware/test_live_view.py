@@ -79,6 +79,7 @@ def test_frames_decode_and_the_overlay_moves_with_the_ball(viewed):
     assert timing <= set(state)
 
 
+@pytest.mark.realtime
 def test_the_mjpeg_stream_serves_decodable_frames_at_the_view_rate(viewed):
     emu, d, view = viewed
     stop = threading.Event()
