@@ -5,6 +5,8 @@ Units everywhere: positions in pixels (1 pixel = one actuator pitch), velocities
 heights in mm, time in s.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from gymnasium.envs.registration import register, registry
 
 from .batch_display import BatchDisplay, BatchState, DisplayList
@@ -12,7 +14,10 @@ from .config import DisplayConfig, Dissipation, SensingConfig, SimConfig, displa
 from .display import BallSpec, BallState, Display
 from .observation import ObservationSpec
 
-__version__ = "0.1.0"
+try:  # pyproject.toml holds the number; the installed package's metadata carries it here
+    __version__ = version("shapeball")
+except PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
 
 # id -> (entry point, kwargs, max_episode_steps at 26 Hz)
 ENV_IDS = {
@@ -48,7 +53,7 @@ HARDWARE_ENV_IDS = {
     ),
 }
 
-# The simulated ids also vectorise natively on the batched analytic backend (issue 12):
+# The simulated ids also vectorise natively on the batched analytic backend:
 # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point").
 _VECTOR_ENTRY = {
     "shapeball_env.envs.single_ball": "shapeball_env.envs.vector:ShapeBallVectorEnv",
