@@ -22,3 +22,13 @@ def _ruff() -> list[str]:
 def test_the_tree_passes_ruff(args):
     r = subprocess.run(_ruff() + args, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+
+
+def test_the_pre_commit_config_runs_both_ruff_hooks():
+    exe = shutil.which("pre-commit") or str(Path(sys.executable).with_name("pre-commit"))
+    if not Path(exe).exists():
+        pytest.skip("pre-commit is not installed (it is in the test extra)")
+    r = subprocess.run([exe, "validate-config", ".pre-commit-config.yaml"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    config = (ROOT / ".pre-commit-config.yaml").read_text()
+    assert "id: ruff-check" in config and "id: ruff-format" in config
