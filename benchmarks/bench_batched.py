@@ -1,4 +1,4 @@
-"""The batched analytic backend (issue 12): its physics rate, its agreement with PyBullet, and speed.
+"""The batched analytic backend: its physics rate, its agreement with PyBullet, and speed.
 
 1. Physics rate: semi-implicit Euler path of the APF position run at 260 / 520 / 1040 Hz against
    the same integrator at 8320 Hz (max distance, pixel).
@@ -274,7 +274,7 @@ def main(argv=None):
 def markdown(r: dict) -> str:
     ag, pr = r["agreement"], r["physics_rate_path_error_px"]
     lines = [
-        "# Batched analytic backend (issue 12)",
+        "# Batched analytic backend",
         "",
         f"`python benchmarks/bench_batched.py` on {r['machine']} "
         f"(load average {r['load_average_start'][0]:.2f} at the start, "

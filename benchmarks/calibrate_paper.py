@@ -1,4 +1,4 @@
-"""Calibrate the physical model to the paper's experiments, all figures at once (issue 13, item 2).
+"""Calibrate the physical model to the paper's experiments, all figures at once.
 
     python benchmarks/calibrate_paper.py --generations 25            # CMA-ES, resumable (--out folder)
     python benchmarks/calibrate_paper.py --report                     # tables and the Pareto plot only

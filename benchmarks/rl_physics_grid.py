@@ -1,4 +1,4 @@
-"""The kept RL models and the APF across a grid of physics variations, on PyBullet (issue 14, item 4).
+"""The kept RL models and the APF across a grid of physics variations, on PyBullet.
 
 For every task with a kept model (``benchmarks/results/rl/models/<env id>/*.zip``): both policies on
 the same unseen seeded episodes at each point of the grid (damping 0.05 / 0.5 /s x camera latency

@@ -1,7 +1,7 @@
 """Seeds x tasks x algorithms as one Ray Tune sweep (local by default, a cluster with ``--address``).
 
   python benchmarks/sweep_rl.py --tasks ShapeBall-v0 ShapeBallVelocityField-v0 --seeds 0 1 2
-  python benchmarks/sweep_rl.py --address ray://head:10001 --runs /shared/runs/rl     # a cluster
+  python benchmarks/sweep_rl.py --address ray://head:10001 --runs /mnt/cluster/runs/rl   # a cluster
 
 Each trial is one ``benchmarks/train_rl.py`` configuration and seed (``train_one``: trains, or resumes
 an interrupted run, or skips a finished one), writing its run folder under ``--runs`` (a path every node

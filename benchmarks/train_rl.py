@@ -1,4 +1,4 @@
-"""APF vs RL at scale: PPO trained on the batched analytic backend, judged on PyBullet (issue 14).
+"""APF vs RL at scale: PPO trained on the batched analytic backend, judged on PyBullet.
 
   python benchmarks/train_rl.py train [--only ShapeBall-v0/ppo_repulsor] [--runs runs/rl]
         every configuration x seed below, one after the other (skips finished runs, resumes
@@ -14,7 +14,7 @@
   python benchmarks/train_rl.py overview
         every task's table from summary.json -> benchmarks/results/rl/README.md
 
-The physics is the DEFAULT preset of this commit (the calibration issue had not landed). Run it on an
+The physics is the DEFAULT preset of this commit (before the physics calibration). Run it on an
 otherwise idle core: one training process at a time, torch with one thread.
 """
 
@@ -101,8 +101,8 @@ METRICS = {
 }
 TIE_REL, TIE_ABS = 0.05, 0.01  # |RL - APF| <= 5 % of the APF's value + 0.01: "within 5 %", neither better nor worse
 PHYSICS_NOTE = (
-    "Physics: the DEFAULT preset (PyBullet, default dissipation) of this commit; the calibration issue had not "
-    "landed, so the robustness sweep over the physics grid is not done."
+    "Physics: the DEFAULT preset (PyBullet, default dissipation) of this commit, before the physics calibration; "
+    "the robustness across physics variations is in physics_grid/ (benchmarks/rl_physics_grid.py)."
 )
 
 

@@ -10,7 +10,7 @@ of an episode (max and mean over its steps, pixel) and the experiment's own figu
   obstacle      (2, 8) -> (8, 2) around the static ball at (5, 5): clearance (pixel), time to goal
   formation     three balls from three corners, Table II, 10 s: time to formation (s)
 
-Issue 12's targets: max path distance <= 0.15 pixel over a 10 s position episode, time to goal and
+The targets: max path distance <= 0.15 pixel over a 10 s position episode, time to goal and
 steady speed within 3 %.
 
     python benchmarks/validate_analytic.py
@@ -111,7 +111,7 @@ def main() -> None:
         "# Analytic backend against PyBullet (default preset and physics, APF in the loop)",
         "",
         f"`python benchmarks/validate_analytic.py` ({wall:.0f} s). Same seeded episodes on both backends; path "
-        "distance between the two runs of each episode over their common steps. Targets (issue 12): max path "
+        "distance between the two runs of each episode over their common steps. Targets: max path "
         "distance <= 0.15 pixel over a 10 s position episode, time to goal and steady speed within 3 %.",
         "",
         "| experiment | episodes | max path distance (pixel) | mean (pixel) | figure | PyBullet | analytic "

@@ -1,4 +1,4 @@
-"""The batched analytic backend (issue 12): physics truths, batch independence, the batched APF,
+"""The batched analytic backend: physics truths, batch independence, the batched APF,
 the vector env and its SB3 adapter, and agreement with the PyBullet display."""
 
 import math

@@ -1,4 +1,4 @@
-"""The APF policies on batches (issue 12): a batch of B observations is one ``BatchedAPF`` call and
+"""The APF policies on batches: a batch of B observations is one ``BatchedAPF`` call and
 equals B single predictions (each ``APFController.surface``), velocity filters run per world, and
 the policies read every env through its ``ObservationSpec``."""
 

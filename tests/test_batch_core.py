@@ -1,4 +1,4 @@
-"""The batch-first core (issue 12, item 2): one observation spec, stateless batched tasks, every env a
+"""The batch-first core: one observation spec, stateless batched tasks, every env a
 view on ``BatchCore``, PyBullet worlds and analytic worlds behind one ``BatchDisplay``."""
 
 import gymnasium as gym

@@ -1,4 +1,4 @@
-"""The physics knobs of issue 13 on both backends, the paper's criteria and the physics presets."""
+"""The physics knobs (delays, lags, top speed, skin shape) on both backends, the paper's criteria, the presets."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""DisplayConfig holds what every backend shares; SimConfig adds what only a simulator has (issue 12)."""
+"""DisplayConfig holds what every backend shares; SimConfig adds what only a simulator has."""
 
 from __future__ import annotations
 

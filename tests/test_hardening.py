@@ -1,4 +1,4 @@
-"""What a careless or hostile user could break (issue 11): configs, options, resets, AEC actions,
+"""What a careless or hostile user could break: configs, options, resets, AEC actions,
 untrusted model files, interrupted training and evaluation output."""
 
 from __future__ import annotations

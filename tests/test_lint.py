@@ -1,6 +1,7 @@
 """The tree passes the project's ruff config (pyproject: line length 120, pyflakes, pycodestyle, isort,
 bugbear, pyupgrade) and its formatter, so style problems fail here, not in review."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -32,3 +33,22 @@ def test_the_pre_commit_config_runs_both_ruff_hooks():
     assert r.returncode == 0, r.stdout + r.stderr
     config = (ROOT / ".pre-commit-config.yaml").read_text()
     assert "id: ruff-check" in config and "id: ruff-format" in config
+
+
+def test_no_references_to_issue_numbers_or_to_files_outside_the_repository():
+    """Code, comments and docs say what the code does: no "issue 12" (a tracker the reader may not have),
+    no paths into the workspace around the repository."""
+    patterns = {
+        "an issue number": re.compile(r"\b[Ii]ssues? (?:#\s*)?\d+"),
+        "a path outside the repository": re.compile(r"(?<![\w.-])(?:/?shared/|/work/)"),
+    }
+    files = [ROOT / name for name in ("README.md", "CHANGELOG.md", "mkdocs.yml", "pyproject.toml", ".ci/run")]
+    for folder in ("shapeball_env", "baselines", "agents", "benchmarks", "tests", "docs"):
+        files += [p for p in (ROOT / folder).rglob("*") if p.suffix in {".py", ".md", ".yml", ".yaml", ".txt"}]
+    found = []
+    for path in files:
+        if not path.is_file() or path == Path(__file__):
+            continue
+        for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            found += [f"{path.relative_to(ROOT)}:{n}: {what}" for what, rx in patterns.items() if rx.search(line)]
+    assert not found, "\n".join(found)

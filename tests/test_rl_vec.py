@@ -1,4 +1,4 @@
-"""RL at scale (issue 14): batched action maps, training on the analytic vector env, the model on the
+"""RL at scale: batched action maps, training on the analytic vector env, the model on the
 PyBullet env unchanged, the residual agent exactly the APF before training, resume, the Ray sweep."""
 
 from __future__ import annotations

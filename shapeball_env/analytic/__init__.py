@@ -1,4 +1,4 @@
-"""The batched analytic backend (issue 12): N displays x n balls as arrays, no PyBullet.
+"""The batched analytic backend: N displays x n balls as arrays, no PyBullet.
 
 One file per idea: ``surface`` (skin stencils and derivatives), ``dynamics`` (the rolling ball on
 the offset surface, dissipation), ``actuators`` (lag, gain spread), ``contacts`` (edges, rim,

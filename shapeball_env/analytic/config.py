@@ -5,7 +5,7 @@ physics_hz: integration rate of the semi-implicit Euler substeps (Hz), a whole m
     Default 520 Hz, 20 substeps per 1/26 s control period: the APF position run's max path error is
     0.031 pixel against the same integrator at 8320 Hz (0.064 at 260 Hz, 0.015 at 1040 Hz;
     benchmarks/bench_batched.py), well under the 0.15 pixel budget against PyBullet, at half the cost
-    of 1040 Hz (issue 12's prototype: 0.052 / 0.027 / 0.014 against RK2 at 4160 Hz).
+    of 1040 Hz (the first prototype's errors: 0.052 / 0.027 / 0.014 against RK2 at 4160 Hz).
 backend: "numpy" (the reference), "numba" (``kernel_numba``, the same equations compiled; needs the
     numba package) or "auto" (default: numba where it imports, else numpy). Both give batch-size
     independent numbers and agree to rounding.

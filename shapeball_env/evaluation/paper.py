@@ -2,8 +2,8 @@
 
 ``criteria(values)`` turns measured values into the list ``[{name, bound, value, pass}]`` that
 ``benchmarks/reproduce_paper.py`` writes to ``summary.json`` (PyBullet) and the calibration
-(``benchmarks/calibrate_paper.py``) scores (analytic). The bounds are the paper's (Sec. IV, Figs. 4-6;
-``shared/paper/NOTES.md``); where the paper gives a qualitative statement the bound makes it a number:
+(``benchmarks/calibrate_paper.py``) scores (analytic). The bounds are the paper's (Sec. IV, Figs. 4-6);
+where the paper gives a qualitative statement the bound makes it a number:
 
 ==========================  ===========================================================  =========
 name                        measured                                                     bound

@@ -3,7 +3,7 @@
 The only module of the package that calls pybullet. SI units appear only here (converted through
 ``shapeball_env.units``); the interface speaks pixels, pixel/s, mm and seconds.
 
-Settings follow ``shared/design/pybullet-skin-facts.md``: maximal-coordinate bodies, split impulse,
+Settings: maximal-coordinate bodies, split impulse,
 contactBreakingThreshold 2 mm (process-global in PyBullet: set again whenever another display in
 this process changed it), physics at 26*k Hz, the skin's heightfield created once with data spanning
 its whole range and replaced in place.

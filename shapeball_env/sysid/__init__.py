@@ -1,4 +1,4 @@
-"""System identification: fit the physical model's parameters to recorded episodes (issue 13, item 3).
+"""System identification: fit the physical model's parameters to recorded episodes.
 
 ``fit(trajectories)`` works in two stages on the ``.npz`` episodes of the evaluation harness
 (``evaluation.trajectory``: commanded heights, actual heights, ball positions and velocities per step):
