@@ -92,7 +92,7 @@ class Board:
         gray = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY) if frame_bgr.ndim == 3 else frame_bgr
         if self.kind == "checkerboard":
             ok, corners = cv2.findChessboardCornersSB(
-                gray, (self.cols - 1, self.rows - 1), cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+                gray, (self.cols - 1, self.rows - 1), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
             )
             return (corners.reshape(-1, 2).astype(np.float64), self.inner_corners()) if ok else None
         corners, ids, _, _ = cv2.aruco.CharucoDetector(self._charuco()).detectBoard(gray)

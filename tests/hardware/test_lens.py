@@ -166,3 +166,19 @@ def test_bad_lens_fields_are_config_errors(config, why):
 
     with pytest.raises(ConfigError, match=why):
         load_hardware_config(config)
+
+
+def test_checkerboard_detection_asks_opencv_for_its_exhaustive_accurate_search(camera, monkeypatch):
+    """The flags reach OpenCV as flags (a third positional argument would be its ``corners`` output)."""
+    board = Board.parse("checkerboard:9x7:25")
+    frame = next(iter(board_views(camera, board, 1)))
+    seen = []
+    real = cv2.findChessboardCornersSB
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("flags", args[3] if len(args) > 3 else 0))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cv2, "findChessboardCornersSB", spy)
+    board.detect(frame)
+    assert seen == [cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY]
