@@ -6,6 +6,7 @@ heights in mm, time in s.
 """
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
@@ -20,7 +21,7 @@ except PackageNotFoundError:  # imported from a source tree that was never insta
     __version__ = "0+unknown"
 
 # id -> (entry point, kwargs, max_episode_steps at 26 Hz)
-ENV_IDS = {
+ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
     "ShapeBall-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "position"}, 260),
     "ShapeBallObstacle-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
     "ShapeBallVelocityField-v0": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
@@ -37,7 +38,7 @@ ENV_IDS = {
 
 # The physical display (shapeball_env.hardware, the `hardware` extra): the same envs on a
 # HardwareDisplay, real time; gym.make(id, hardware="config.json"). Not deterministic.
-HARDWARE_ENV_IDS = {
+HARDWARE_ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
     "ShapeBallHardware-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "position"}, 260),
     "ShapeBallHardwareObstacle-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "obstacle"}, 260),
     "ShapeBallHardwareVelocityField-v0": (

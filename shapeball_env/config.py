@@ -206,7 +206,9 @@ class Randomization:
     @staticmethod
     def apply(display: SimConfig, sensing: SensingConfig, values: Mapping[str, float]):
         """(display, sensing) with ``values`` applied (randomisation itself switched off in the copy)."""
-        d = {k: v for k, v in values.items() if k not in ("rolling_resistance_mm", "damping_per_s", "latency_s")}
+        d: dict[str, Any] = {
+            k: v for k, v in values.items() if k not in ("rolling_resistance_mm", "damping_per_s", "latency_s")
+        }
         diss = {k: values[k] for k in ("rolling_resistance_mm", "damping_per_s") if k in values}
         if diss:
             d["dissipation"] = dataclasses.replace(display.dissipation, **diss)
@@ -468,8 +470,9 @@ def rates_for_period(
     }
 
 
-def from_dict(cls, values: Mapping[str, Any] | None):
-    """Build dataclass ``cls`` from a mapping, rejecting unknown keys with a clear message."""
+def from_dict(cls, values: Any):
+    """Build dataclass ``cls`` from a mapping (or return an instance of it, or the default for None),
+    rejecting unknown keys with a clear message."""
     if values is None:
         return cls()
     if isinstance(values, cls):

@@ -171,7 +171,8 @@ class ObservationSpec:
         lo, hi = [], []
         for name, count in names_counts:
             low, high = self._bounds(name)
-            lo.append(np.tile(low, count)), hi.append(np.tile(high, count))
+            lo.append(np.tile(low, count))
+            hi.append(np.tile(high, count))
         return spaces.Box(
             np.concatenate(lo).astype(np.float32), np.concatenate(hi).astype(np.float32), dtype=np.float32
         )
@@ -240,14 +241,15 @@ class ObservationSpec:
         vec = np.clip(np.concatenate(parts, axis=1).astype(np.float32), low, high)
         if not self.goal_dict:
             return vec
-        return {"observation": vec, "achieved_goal": vec[:, :2].copy(), "desired_goal": goals[:, 0].astype(np.float32)}
+        desired_goal = np.asarray(goals)[:, 0].astype(np.float32)
+        return {"observation": vec, "achieved_goal": vec[:, :2].copy(), "desired_goal": desired_goal}
 
     def agent_vectors(self, vectors: np.ndarray) -> np.ndarray:
         """(B, n, agent size) PettingZoo agent vectors from B global vectors (B, size)."""
         vec = np.asarray(vectors)
         b, n, e, s = len(vec), self.n_balls, self.block_size, self.slices
         balls = vec[:, s["balls"]].reshape(b, n, 4)
-        block = vec[:, s[self.task_block]].reshape(b, n, e) if e else np.zeros((b, n, 0), vec.dtype)
+        block = vec[:, s[str(self.task_block)]].reshape(b, n, e) if e else np.zeros((b, n, 0), vec.dtype)
         tail = vec[:, 4 * n + e * n :]
         out = []
         for i in range(n):

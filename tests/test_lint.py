@@ -1,6 +1,7 @@
 """The tree passes the project's ruff config (pyproject: line length 120, pyflakes, pycodestyle, isort,
 bugbear, pyupgrade) and its formatter, so style problems fail here, not in review."""
 
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -52,3 +53,13 @@ def test_no_references_to_issue_numbers_or_to_files_outside_the_repository():
         for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
             found += [f"{path.relative_to(ROOT)}:{n}: {what}" for what, rx in patterns.items() if rx.search(line)]
     assert not found, "\n".join(found)
+
+
+@pytest.mark.slow
+def test_the_package_passes_mypy():
+    """``mypy`` with the config in pyproject.toml (the package, untyped bodies checked too; libraries
+    without type information ignored)."""
+    if importlib.util.find_spec("mypy") is None:
+        pytest.skip("mypy is not installed (it is in the test extra)")
+    r = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-6000:] + r.stderr[-2000:]

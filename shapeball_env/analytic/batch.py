@@ -35,6 +35,8 @@ from .surface import SurfaceSampler, padded_heights
 
 
 class AnalyticBatch(BatchDisplay):
+    config: SimConfig  # a simulator's config
+
     def __init__(
         self,
         num_worlds: int,

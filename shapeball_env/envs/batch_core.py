@@ -12,7 +12,7 @@ first, then the task's static obstacles. Positions in pixels, velocities in pixe
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -57,7 +57,9 @@ class BatchCore:
         self._renderer: TopViewRenderer | None = None
 
     # -- episodes ------------------------------------------------------------------------------
-    def reset(self, worlds: Sequence[int], rngs: Sequence[np.random.Generator], options: Mapping | None) -> None:
+    def reset(
+        self, worlds: Sequence[int] | np.ndarray, rngs: Sequence[np.random.Generator], options: Mapping | None
+    ) -> None:
         """New episodes in ``worlds`` from their generators ``rngs`` (one each). Every world's draw
         (options included) is validated before any display is reset; a failed reset leaves those
         worlds not started (``step`` refuses until a reset succeeds)."""
@@ -110,12 +112,12 @@ class BatchCore:
     @property
     def positions(self) -> np.ndarray:
         """(B, n, 2) controlled balls' positions (pixel)."""
-        return self.state.positions[:, : self.n]
+        return cast(BatchState, self.state).positions[:, : self.n]
 
     @property
     def velocities(self) -> np.ndarray:
         """(B, n, 2) controlled balls' velocities (pixel/s)."""
-        return self.state.velocities[:, : self.n]
+        return cast(BatchState, self.state).velocities[:, : self.n]
 
     def _once(self, key: str, compute):
         """``compute()``, evaluated once per step or reset."""
@@ -157,7 +159,8 @@ class BatchCore:
         minus the collision penalty while too close to another ball. Goal tasks with Dict observations
         score the float32 goals of ``observations`` (as ``compute_reward`` does for HER)."""
         if self.spec.goal_dict and observations is not None:
-            reward = self.task.goal_reward(observations["achieved_goal"], observations["desired_goal"])[:, None]
+            goal_task = cast(Any, self.task)  # goal_dict: a goal task, which has goal_reward
+            reward = goal_task.goal_reward(observations["achieved_goal"], observations["desired_goal"])[:, None]
         else:
             reward = self.task.reward(self.episode, self.positions, self.velocities)
         reward = np.asarray(reward, dtype=np.float64)
@@ -169,13 +172,13 @@ class BatchCore:
 
     def terminated(self) -> np.ndarray:
         """(B,) the episode is over: any ball lost where a loss is a failure, else every ball."""
-        return self.lost.any(axis=1) if self.task.lost_is_failure else self.lost.all(axis=1)
+        return np.asarray(self.lost.any(axis=1) if self.task.lost_is_failure else self.lost.all(axis=1))
 
     def info(self) -> dict[str, Any]:
         """The info arrays of every world (leading B): ball states, heights, time, losses, the task's
         success, goals or desired velocities (pixel/s) and metrics, the ball clearance (several balls)
         and the display's own entries."""
-        s, pos, vel = self.state, self.positions, self.velocities
+        s, pos, vel = cast(BatchState, self.state), self.positions, self.velocities
         info: dict[str, Any] = {
             "ball_positions": s.positions.copy(),
             "ball_velocities": s.velocities.copy(),
@@ -206,11 +209,12 @@ class BatchCore:
         if self._renderer is None:
             self._renderer = TopViewRenderer(c.rows, c.cols, c.max_height_mm, scale, c.skin_interpolation)
         colours = [BALL_COLOURS[spec.colour] for spec in self.display.balls]
-        balls = list(zip(self.state.positions[world], colours))
+        balls = list(zip(cast(BatchState, self.state).positions[world], colours))
         goals = list(zip(self.episode["goals"][world], colours)) if "goals" in self.episode else []
         rings = []
-        if hasattr(self.task, "r_inner"):
-            rings = [(self.task.centre, r, (235, 235, 235)) for r in (self.task.r_inner, self.task.r_outer)]
+        if hasattr(self.task, "r_inner"):  # the limit cycle's band
+            band = cast(Any, self.task)
+            rings = [(band.centre, r, (235, 235, 235)) for r in (band.r_inner, band.r_outer)]
         return self._renderer.render(self.heights_mm()[world], balls, goals, rings, c.ball_radius_px)
 
 

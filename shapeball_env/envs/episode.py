@@ -20,7 +20,7 @@ def ball_specs(n_agents: int, n_obstacles: int) -> list[BallSpec]:
 
 
 def validate_heights(
-    action: Any, shape: tuple[int, int], max_mm: float, what: str = "action"
+    action: Any, shape: tuple[int, ...], max_mm: float, what: str = "action"
 ) -> tuple[np.ndarray, int]:
     """(heights clipped to [0, max_mm], number of clipped entries); ValueError on bad shape/NaN/inf."""
     a = np.asarray(action, dtype=np.float64)

@@ -26,7 +26,7 @@ Both envs are views on a ``BatchCore`` of one world (``MultiBallCore``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -89,17 +89,18 @@ class MultiBallCore(BatchCore):
 
     def global_vector(self) -> np.ndarray:
         """The world's global state vector (``ObservationSpec.build``)."""
-        return self.observations()[0]
+        return cast(np.ndarray, self.observations())[0]  # several balls: a vector, never a Dict
 
     def agent_vectors(self) -> np.ndarray:
         """(n, agent size) every agent's vector (``ObservationSpec.agent_vectors``)."""
-        return self.spec.agent_vectors(self.observations())[0]
+        return self.spec.agent_vectors(cast(np.ndarray, self.observations()))[0]
 
 
 class MultiBallEnv(gym.Env):
     """Centralised control of several balls (see the module docstring for spaces and rewards)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 26}
+    action_space: spaces.Box  # the actuator heights (mm)
 
     def __init__(
         self,

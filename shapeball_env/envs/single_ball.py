@@ -35,6 +35,7 @@ class ShapeBallEnv(gym.Env):
     """Single ball on a field task (velocity field, limit cycle): Box observations."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 26}
+    action_space: spaces.Box  # the actuator heights (mm)
 
     def __init__(
         self,
@@ -106,7 +107,8 @@ class ShapeBallGoalEnv(ShapeBallEnv):
 
         Works on single transitions and on batches (leading dimensions; ``info`` a dict or an array
         of dicts), as HER relabelling needs."""
-        reward = self.task.goal_reward(achieved_goal, desired_goal)
+        reward = self.task.goal_reward(achieved_goal, desired_goal)  # type: ignore[attr-defined]  # a goal task's
+        lost: float | np.ndarray
         if isinstance(info, dict):
             lost = float(info.get("ball_lost_now", False))
         else:

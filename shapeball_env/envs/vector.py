@@ -39,7 +39,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..analytic import AnalyticBatch
-from ..batch_display import DisplayList
+from ..batch_display import BatchDisplay, DisplayList
 from ..observation import ObservationSpec
 from ..tasks import make_task
 from .batch_core import BatchCore
@@ -104,7 +104,7 @@ class BatchVectorEnv(VectorEnv):
         analytic = self.config.analytic if analytic is None else analytic
         specs = ball_specs(n_balls, len(self.task.obstacles))
         if backend == "analytic":
-            batch = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
+            batch: BatchDisplay = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
         else:
             pybullet = env_config({**dataclasses.asdict(self.config), "backend": "pybullet"})
             batch = DisplayList([pybullet.make_display(specs) for _ in range(n)])
@@ -129,6 +129,7 @@ class BatchVectorEnv(VectorEnv):
         mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
+        seeds: list[int | None]
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
@@ -229,7 +230,7 @@ class BatchVectorEnv(VectorEnv):
             info["_" + key] = self._all_worlds
         return info
 
-    def _world_obs(self, obs, w: int):
+    def _world_obs(self, obs, w: int | np.integer):
         return {k: v[w].copy() for k, v in obs.items()} if isinstance(obs, dict) else obs[w].copy()
 
 

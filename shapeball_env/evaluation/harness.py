@@ -127,10 +127,10 @@ class EvaluationResult:
         summ = self.summary
         keys = sorted({k for s in summ.values() for k in s})
         with open(out / "summary.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["policy"] + keys)
+            sw = csv.writer(f)
+            sw.writerow(["policy"] + keys)
             for p in self.policies:
-                w.writerow([p] + [summ[p].get(k, math.nan) for k in keys])
+                sw.writerow([p] + [summ[p].get(k, math.nan) for k in keys])
         (out / "results.json").write_text(
             json.dumps(
                 _nan_to_none(
@@ -270,7 +270,7 @@ def record_episode(
     if hasattr(policy, "reset") and callable(policy.reset):
         policy.reset()
     obs, info = env.reset(seed=seed, options=dict(options) if options else None)
-    base = env.unwrapped
+    base: Any = env.unwrapped  # a shapeball env: its task, core and display
     task = base.task
     m = int(getattr(task, "n_agents", 1))
     rec = _Recorder(m)
@@ -356,9 +356,18 @@ def _same_start_and_goal(trajs: Sequence[Trajectory], start_tol_px: float = 1.0)
 class _Recorder:
     def __init__(self, m: int):
         self.m = m
-        self.t, self.pos, self.vel, self.vis, self.h, self.lost, self.succ, self.des = ([] for _ in range(8))
-        self.actions, self.commands, self.rewards = [], [], []
-        self.goals = None
+        self.t: list = []
+        self.pos: list = []
+        self.vel: list = []
+        self.vis: list = []
+        self.h: list = []
+        self.lost: list = []
+        self.succ: list = []
+        self.des: list = []
+        self.actions: list = []
+        self.commands: list = []
+        self.rewards: list = []
+        self.goals: np.ndarray | None = None
         self.has_success = False
 
     def add_state(self, info):

@@ -29,6 +29,7 @@ calibration minimises their sum.
 from __future__ import annotations
 
 import math
+from typing import Any, cast
 
 import numpy as np
 
@@ -149,7 +150,7 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     # Fig. 4: speeds at n_theta = 0 and directions at v = 4, one batch
     conds = [(v, 0) for v in SPEEDS] + [(4, n) for n in N_THETAS]
     k = tr["step"]
-    env = ShapeBallVectorEnv(len(conds) * k, "velocity_field", cfg)
+    env: ShapeBallVectorEnv | MultiBallVectorEnv = ShapeBallVectorEnv(len(conds) * k, "velocity_field", cfg)
     groups = []
     for c, (v, n) in enumerate(conds):
         mask = np.zeros(env.num_envs, bool)
@@ -194,8 +195,8 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     k = tr["limit_cycle"]
     env = ShapeBallVectorEnv(k, "limit_cycle", cfg)
     obs = _reset_groups(env, [(np.ones(k, bool), {})], seed)
-    task = env.unwrapped.task
-    centre, r_in, r_out = task.centre, task.r_inner, task.r_outer
+    band = cast(Any, env.unwrapped.task)  # the limit-cycle task
+    centre, r_in, r_out = band.centre, band.r_inner, band.r_outer
     t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(orbit_s / dt)))
     env.close()
     values["limit_cycle_in_band"] = float(
@@ -208,7 +209,7 @@ def batched_paper_values(config: dict, seed: int = 0, orbit_s: float = ORBIT_S, 
     k = tr["formation"]
     env = MultiBallVectorEnv(k, "formation", 3, cfg)
     obs = _reset_groups(env, [(np.ones(k, bool), {})], seed)
-    side = env.unwrapped.task.target_side_px
+    side = cast(Any, env.unwrapped.task).target_side_px  # the formation task
     t, pos, _, lost = _rollout(env, make_apf(env), obs, int(round(GOAL_S / dt)), balls=3)
     env.close()
     times = [M.time_to_formation(t, pos[:, w], side) if not lost[-1, w] else math.nan for w in range(k)]

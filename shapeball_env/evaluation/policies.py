@@ -169,8 +169,8 @@ def load_policy(
     head, _, arg = name.partition(":")
     if head in POLICIES.names():
         return POLICIES.factory(head)(env, arg or None, **kwargs)
-    algo, path = spec.split(":", 1) if _has_algo_prefix(spec) else (None, spec)
-    path = Path(path)
+    algo, file = spec.split(":", 1) if _has_algo_prefix(spec) else (None, spec)
+    path = Path(file)
     if not path.exists() and path.with_suffix(".zip").exists():
         path = path.with_suffix(".zip")
     if not path.exists():

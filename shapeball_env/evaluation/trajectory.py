@@ -108,7 +108,7 @@ class Trajectory:
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {k: np.asarray(getattr(self, k)) for k in _ARRAYS}
+        arrays: dict[str, Any] = {k: np.asarray(getattr(self, k)) for k in _ARRAYS}
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as f:

@@ -55,7 +55,7 @@ class SerialActuatorLink:
         self.config = config
         self.port = config.port
         self.status: Status | None = None
-        self._link = None
+        self._link: SerialLink | None = None
 
     def open(self) -> DeviceInfo:
         """Open the port if needed and say HELLO: the device flattens and re-arms its watchdog."""

@@ -161,6 +161,7 @@ class AsciiActuatorLink:
         )
 
     def _read_reply(self, accept) -> list[str] | None:
+        assert self._serial is not None, "_request() reads from an open port only"
         deadline = time.monotonic() + self.reply_timeout_s
         while time.monotonic() < deadline:
             self._buffer += self._serial.read(max(1, self._serial.in_waiting))

@@ -76,7 +76,7 @@ def _grab(args, cam_cfg) -> np.ndarray:
         reader.close()
 
 
-def _board_views(args, board, cam_cfg) -> tuple[list, tuple[int, int]]:
+def _board_views(args, board, cam_cfg) -> tuple[list, tuple[int, int] | None]:
     """(detected views, image size) from --images or the live camera."""
     import cv2
 
@@ -128,7 +128,7 @@ def _run_intrinsics(args, base) -> int:
             file=sys.stderr,
         )
         views, size = _board_views(args, board, base.camera)
-        lens = calibrate_lens(views, size)
+        lens = calibrate_lens(views, size or (0, 0))  # no size: no frame, so no views, which it refuses
     except (ValueError, RuntimeError) as e:
         print(f"shapeball calibrate: {e}", file=sys.stderr)
         return 1

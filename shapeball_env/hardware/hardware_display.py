@@ -64,8 +64,9 @@ class HardwareDisplay(Display):
         self._failed = False  # after a failure the device's command is unknown: reset() re-arms it
         self.steps = 0
         self.scheduler = ControlScheduler(self.config.control_period_s, self.hw.late_tolerance_s)
-        self.actuators: ActuatorSession | None = None
-        self.tracking: BallTracking | None = None
+        # both set below; None only while a failing __init__ closes what it opened (close() checks)
+        self.actuators: ActuatorSession = None  # type: ignore[assignment]
+        self.tracking: BallTracking = None  # type: ignore[assignment]
         try:
             link = make_link(self.hw.link, self.hw.serial, self.config)
             self.actuators = ActuatorSession(link, self.config, self.hw.safety)
@@ -74,7 +75,12 @@ class HardwareDisplay(Display):
             self.close()
             raise
         ref = weakref.ref(self)
-        self._atexit = lambda: (d := ref()) is not None and d.close()
+
+        def close_at_exit() -> None:
+            if (d := ref()) is not None:
+                d.close()
+
+        self._atexit = close_at_exit
         atexit.register(self._atexit)
 
     @property
@@ -101,6 +107,7 @@ class HardwareDisplay(Display):
             self.scheduler.start()
             state = wait_visible(self._period, self.balls, self.config, r, deadline)
             if r.mode == "apf":
+                assert self.reset_driver is not None  # __init__ takes the registered one in mode apf
                 drive_to(self._period, state, positions_px, self.balls, self.config, r, deadline, self.reset_driver)
             else:
                 STRATEGIES[r.mode](self._period, state, positions_px, self.balls, self.config, r, deadline)
@@ -127,9 +134,9 @@ class HardwareDisplay(Display):
             raise RuntimeError(f"HardwareDisplay failed earlier ({self.last_error}); call reset() to re-arm it")
         try:
             self.actuators.heartbeat.raise_error()
-            self._period(self._command)
+            state = self._period(self._command)
             self.steps += 1
-            return self._state
+            return state
         except BaseException as e:
             self._fail(e)
             raise
@@ -182,7 +189,7 @@ class HardwareDisplay(Display):
             "camera_fps": self.tracking.camera.measured_fps,
             "unseen_s": self.tracking.unseen_s(),
         }
-        out = {"hardware": hw}
+        out: dict = {"hardware": hw}
         if self.tracking.truncated_reason:
             out["truncated_reason"] = self.tracking.truncated_reason
         return out

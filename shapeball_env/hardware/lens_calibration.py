@@ -61,6 +61,7 @@ class Board:
 
     def _charuco(self):
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        assert self.marker_mm is not None  # Board.parse gives a ChArUco board its marker size
         return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, d)
 
     def inner_corners(self) -> np.ndarray:
@@ -124,4 +125,4 @@ def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple
     obj = [v[1].astype(np.float32) for v in views]
     img = [v[0].astype(np.float32).reshape(-1, 1, 2) for v in views]
     rms, K, D, _, _ = cv2.calibrateCamera(obj, img, tuple(image_size), None, None)
-    return LensModel(K, D.ravel()[:5], float(rms), tuple(image_size), len(views))
+    return LensModel(K, D.ravel()[:5], float(rms), (image_size[0], image_size[1]), len(views))

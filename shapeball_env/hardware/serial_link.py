@@ -120,6 +120,7 @@ class SerialLink:
 
     def _try_once(self, msg: Message) -> Message | None:
         ser = self._serial
+        assert ser is not None, "request() and _reconnect() call this on an open port only"
         self._seq = (self._seq + 1) & 0xFFFF
         seq = self._seq
         ser.reset_input_buffer()
@@ -141,9 +142,10 @@ class SerialLink:
                 return reply
         return None
 
-    def _reconnect(self, cause: Exception) -> None:
+    def _reconnect(self, cause: BaseException) -> None:
         try:
-            self._serial.close()
+            if self._serial is not None:
+                self._serial.close()
         except _IO_ERRORS + (AttributeError,):
             pass
         self._serial = None

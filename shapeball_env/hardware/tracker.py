@@ -14,7 +14,9 @@ when a ball reappears.
 from __future__ import annotations
 
 import colorsys
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -40,14 +42,14 @@ class ColourRange:
         for lo, hi in self.boxes:
             part = cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
             m = part if m is None else cv2.bitwise_or(m, part)
-        return m
+        return cast(np.ndarray, m)
 
     def to_list(self) -> list:
         return [[list(lo), list(hi)] for lo, hi in self.boxes]
 
     @classmethod
     def from_list(cls, boxes) -> ColourRange:
-        return cls(tuple((tuple(int(v) for v in lo), tuple(int(v) for v in hi)) for lo, hi in boxes))
+        return cls(cast(tuple, tuple((tuple(int(v) for v in lo), tuple(int(v) for v in hi)) for lo, hi in boxes)))
 
     @classmethod
     def around_hue(cls, hue: float, half_width: float, s_min: int, v_min: int) -> ColourRange:
@@ -171,7 +173,8 @@ class BallTracker:
         self.velocities = np.zeros((n, 2))
         self.visible = np.zeros(n, dtype=bool)
         self._centroids: np.ndarray | None = None
-        self.skin_height_mm = None  # optional callable (n, 2) px -> (n,) mm for the parallax height
+        # optional callable (n, 2) px -> (n,) mm for the parallax height
+        self.skin_height_mm: Callable[[np.ndarray], np.ndarray] | None = None
 
     def set_rate(self, rate_hz: float) -> None:
         """Camera rate (Hz) of the velocity filter; restarts the filters."""

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 import pybullet as p
@@ -55,6 +56,8 @@ def _disconnect(cid: int) -> None:
 
 class SimDisplay(Display):
     """A simulated soft shape display. Each instance owns its own PyBullet physics client."""
+
+    config: SimConfig  # a simulator's config: the physics rate, skin resolution, actuator model, dissipation
 
     def __init__(self, config: SimConfig, balls: Sequence[BallSpec], sensing: SensingConfig | None = None):
         require_sim_config(config, "SimDisplay")
@@ -375,7 +378,7 @@ class SimDisplay(Display):
 
     def _sample_camera(self, substep: int):
         t = (self._step_count + substep / self.config.substeps) * self.config.control_period_s
-        self._camera.sample(t, *self._true_state())
+        cast(CameraSensor, self._camera).sample(t, *self._true_state())  # called only with camera sensing
 
     def _read_state(self) -> BallState:
         if self._camera is None:

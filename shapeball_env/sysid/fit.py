@@ -6,6 +6,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +37,7 @@ class SysIdResult:
         control period other than 1/26 s also that period and simulation rates that fit it
         (``config.rates_for_period``)."""
         v = self.values
-        out = {
+        out: dict[str, Any] = {
             "display": {
                 "actuator_delay_s": v["actuator_delay_s"],
                 "actuator_tau_s": v["actuator_tau_s"],
@@ -152,6 +153,7 @@ def fit_actuators(
         )
         if best is None or f < best[2]:
             best = (d, x, f)
+    assert best is not None  # max_delay_steps >= 0: at least one delay was fitted
     d, x, _ = best
     unit = data.replay(d, x[0], x[1])[data.mask]  # (samples, rows, cols)
     H = data.H[data.mask]

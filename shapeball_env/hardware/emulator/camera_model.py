@@ -119,7 +119,7 @@ class CameraModel:
         frame = ideal
         if self._maps is not None:
             frame = cv2.remap(frame, self._maps[0], self._maps[1], cv2.INTER_LINEAR, borderValue=(20, 20, 20))
-        if self.noise_std > 0:  # a frame of a pre-drawn bank (fresh normals per frame cost ~6 ms)
+        if self._noise is not None:  # noise_std > 0: a frame of a pre-drawn bank (fresh normals per frame cost ~6 ms)
             noise = self._noise[self._rng.integers(len(self._noise))]
             frame = cv2.add(frame, noise, dtype=cv2.CV_8U)  # saturating
         return frame

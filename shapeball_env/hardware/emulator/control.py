@@ -42,7 +42,7 @@ def check_fault(kind, count=0, duration_s=0.0, index=0, n_balls: int = 1) -> Non
         or duration_s < 0
     ):
         raise ValueError(f"duration_s must be a finite number >= 0 (s), got {duration_s!r}")
-    if isinstance(index, bool) or not isinstance(index, Integral) or not 0 <= index < n_balls:
+    if isinstance(index, bool) or not isinstance(index, Integral) or not 0 <= int(index) < n_balls:
         raise ValueError(f"index must name a ball, an integer in [0, {n_balls - 1}], got {index!r}")
 
 

@@ -36,6 +36,7 @@ import threading
 import time
 import tty
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -437,7 +438,7 @@ def host_config(emulator: DeviceEmulator, **overrides) -> dict:
     """A hardware config dict for a host talking to ``emulator``, with its true camera calibration
     (``shapeball calibrate`` recovers the same from the markers; see tests/hardware)."""
     c, cam = emulator.cfg, emulator.camera
-    cfg = {
+    cfg: dict[str, Any] = {
         "serial": {"port": emulator.port},
         "camera": {
             "source": emulator.stream_url,
