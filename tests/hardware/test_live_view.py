@@ -154,6 +154,7 @@ def test_run_with_view_serves_while_running_and_stops_with_the_run(make_emulator
         _get(f"http://127.0.0.1:{port}/", timeout=1.0)
 
 
+@pytest.mark.realtime  # no deadline miss while a browser renders beside the loop
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium package (headless)")
 def test_the_page_renders_in_headless_chromium(viewed, tmp_path):
     emu, d, view = viewed
