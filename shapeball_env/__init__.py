@@ -5,6 +5,9 @@ Units everywhere: positions in pixels (1 pixel = one actuator pitch), velocities
 heights in mm, time in s.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+from typing import Any
+
 from gymnasium.envs.registration import register, registry
 
 from .batch_display import BatchDisplay, BatchState, DisplayList
@@ -12,10 +15,13 @@ from .config import DisplayConfig, Dissipation, SensingConfig, SimConfig, displa
 from .display import BallSpec, BallState, Display
 from .observation import ObservationSpec
 
-__version__ = "0.1.0"
+try:  # pyproject.toml holds the number; the installed package's metadata carries it here
+    __version__ = version("shapeball")
+except PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
 
 # id -> (entry point, kwargs, max_episode_steps at 26 Hz)
-ENV_IDS = {
+ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
     "ShapeBall-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "position"}, 260),
     "ShapeBallObstacle-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
     "ShapeBallVelocityField-v0": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
@@ -32,7 +38,7 @@ ENV_IDS = {
 
 # The physical display (shapeball_env.hardware, the `hardware` extra): the same envs on a
 # HardwareDisplay, real time; gym.make(id, hardware="config.json"). Not deterministic.
-HARDWARE_ENV_IDS = {
+HARDWARE_ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
     "ShapeBallHardware-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "position"}, 260),
     "ShapeBallHardwareObstacle-v0": ("shapeball_env.hardware.envs:make_hardware_env", {"task": "obstacle"}, 260),
     "ShapeBallHardwareVelocityField-v0": (
@@ -48,7 +54,7 @@ HARDWARE_ENV_IDS = {
     ),
 }
 
-# The simulated ids also vectorise natively on the batched analytic backend (issue 12):
+# The simulated ids also vectorise natively on the batched analytic backend:
 # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point").
 _VECTOR_ENTRY = {
     "shapeball_env.envs.single_ball": "shapeball_env.envs.vector:ShapeBallVectorEnv",

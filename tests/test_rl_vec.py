@@ -1,4 +1,4 @@
-"""RL at scale (issue 14): batched action maps, training on the analytic vector env, the model on the
+"""RL at scale: batched action maps, training on the analytic vector env, the model on the
 PyBullet env unchanged, the residual agent exactly the APF before training, resume, the Ray sweep."""
 
 from __future__ import annotations
@@ -144,6 +144,7 @@ def test_analytic_run_resumes_from_its_checkpoint(tmp_path):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray[tune] not installed")
+@pytest.mark.slow
 def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import sweep_rl

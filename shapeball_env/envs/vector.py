@@ -43,7 +43,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..analytic import AnalyticBatch
-from ..batch_display import DisplayList
+from ..batch_display import BatchDisplay, DisplayList
 from ..observation import ObservationSpec
 from ..tasks import make_task
 from .batch_core import BatchCore
@@ -126,7 +126,7 @@ class BatchVectorEnv(VectorEnv):
         analytic = self.config.analytic if analytic is None else analytic
         specs = ball_specs(n_balls, len(self.task.obstacles))
         if backend == "analytic":
-            batch = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
+            batch: BatchDisplay = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
         else:
             check_pybullet_worlds(n, self.config.preset, max_pybullet_worlds)
             pybullet = env_config({**dataclasses.asdict(self.config), "backend": "pybullet"})
@@ -152,6 +152,7 @@ class BatchVectorEnv(VectorEnv):
         mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
+        seeds: list[int | None]
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
@@ -259,7 +260,7 @@ class BatchVectorEnv(VectorEnv):
             info["_" + key] = self._all_worlds
         return info
 
-    def _world_obs(self, obs, w: int):
+    def _world_obs(self, obs, w: int | np.integer):
         return {k: v[w].copy() for k, v in obs.items()} if isinstance(obs, dict) else obs[w].copy()
 
 

@@ -77,6 +77,7 @@ class Board:
 
     def _charuco(self):
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        assert self.marker_mm is not None  # Board.parse gives a ChArUco board its marker size
         return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, d)
 
     def inner_corners(self) -> np.ndarray:
@@ -108,7 +109,7 @@ class Board:
         gray = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY) if frame_bgr.ndim == 3 else frame_bgr
         if self.kind == "checkerboard":
             ok, corners = cv2.findChessboardCornersSB(
-                gray, (self.cols - 1, self.rows - 1), cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+                gray, (self.cols - 1, self.rows - 1), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
             )
             return (corners.reshape(-1, 2).astype(np.float64), self.inner_corners()) if ok else None
         corners, ids, _, _ = cv2.aruco.CharucoDetector(self._charuco()).detectBoard(gray)

@@ -3,7 +3,7 @@
 The only module of the package that calls pybullet. SI units appear only here (converted through
 ``shapeball_env.units``); the interface speaks pixels, pixel/s, mm and seconds.
 
-Settings follow ``shared/design/pybullet-skin-facts.md``: maximal-coordinate bodies, split impulse,
+Settings: maximal-coordinate bodies, split impulse,
 contactBreakingThreshold 2 mm (process-global in PyBullet: set again whenever another display in
 this process changed it), physics at 26*k Hz, the skin's heightfield created once with data spanning
 its whole range and replaced in place.
@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 import pybullet as p
@@ -66,6 +67,8 @@ def _disconnect(cid: int) -> None:
 
 class SimDisplay(Display):
     """A simulated soft shape display. Each instance owns its own PyBullet physics client."""
+
+    config: SimConfig  # a simulator's config: the physics rate, skin resolution, actuator model, dissipation
 
     def __init__(self, config: SimConfig, balls: Sequence[BallSpec], sensing: SensingConfig | None = None):
         require_sim_config(config, "SimDisplay")
@@ -443,7 +446,7 @@ class SimDisplay(Display):
 
     def _sample_camera(self, substep: int):
         t = (self._step_count + substep / self.config.substeps) * self.config.control_period_s
-        self._camera.sample(t, *self._true_state())
+        cast(CameraSensor, self._camera).sample(t, *self._true_state())  # called only with camera sensing
 
     def _read_state(self) -> BallState:
         if self._camera is None:
