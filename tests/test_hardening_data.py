@@ -314,10 +314,9 @@ def test_the_output_is_checked_before_the_fit_and_written_atomically(recording, 
 def test_long_recordings_replay_in_chunks_that_match_the_whole_replay():
     """An actuator replay costs at most CHUNK_STEPS + warm periods whatever the episode's length, and
     the chunks (each started from the recorded heights) give the whole replay's heights (mm)."""
-    from shapeball_env.models.actuators import Actuators
-
     from shapeball_env.config import SimConfig
     from shapeball_env.evaluation.trajectory import Trajectory
+    from shapeball_env.models.actuators import Actuators
 
     f = importlib.import_module("shapeball_env.sysid.fit")
 

@@ -4,7 +4,7 @@ worlds out, an episode limit that is not a positive int, more PyBullet worlds th
 import numpy as np
 import pytest
 
-from shapeball_env.envs import vector, world_memory
+from shapeball_env.envs import backends, world_memory
 from shapeball_env.envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
 
 BACKENDS = ["analytic", "pybullet"]
@@ -45,7 +45,7 @@ def _first(obs):
 )
 def test_max_episode_steps_is_checked_at_construction(backend, limit, error, why, monkeypatch):
     built = []
-    monkeypatch.setattr(vector, "check_pybullet_worlds", lambda *a: built.append(a))
+    monkeypatch.setattr(backends, "check_pybullet_worlds", lambda *a: built.append(a))
     with pytest.raises(error, match=f"max_episode_steps must be a positive int.*{why}"):
         ShapeBallVectorEnv(2, max_episode_steps=limit, backend=backend)
     assert not built  # refused before any PyBullet world was considered

@@ -11,14 +11,14 @@ first, then the task's static obstacles. Positions in pixels, velocities in pixe
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from ..batch_display import BatchDisplay, BatchState
+from ..batch_display import BatchDisplay, BatchState, as_batch
 from ..config import BALL_COLOURS
-from ..display import on_surface
+from ..display import Display, on_surface
 from ..observation import ObservationSpec
 from ..render import TopViewRenderer
 from ..tasks import Task
@@ -54,7 +54,8 @@ class BatchCore:
         self.state: BatchState | None = None
         self._step_cache: dict[str, Any] = {}  # what one step's rewards, observations and info share
         self.closed = False
-        self.reopens = False  # set by an env that builds its own display again at reset() after close()
+        self.world: Display | None = None  # the one world's Display, where the core drives one
+        self._rebuild: Callable[[], Display] | None = None  # builds that world again after close()
         self._renderer: TopViewRenderer | None = None
 
     # -- episodes ------------------------------------------------------------------------------
@@ -90,6 +91,24 @@ class BatchCore:
         newly_lost = ~on & ~self.lost
         self.lost |= ~on
         return newly_lost
+
+    def rebuilds_with(self, world: Display, rebuild: Callable[[], Display] | None) -> None:
+        """The core drives ``world`` (its one world's ``Display``) and, after ``close()``,
+        ``reopen_if_closed`` replaces it with ``rebuild()`` (None: a closed core stays closed, as one
+        on a display it was given does)."""
+        self.world, self._rebuild = world, rebuild
+
+    @property
+    def reopens(self) -> bool:
+        """Whether a reset after ``close()`` builds a new world."""
+        return self._rebuild is not None
+
+    def reopen_if_closed(self) -> None:
+        """After ``close()``, drive a new world like the one it built (a display it was given stays closed)."""
+        if self.closed and self._rebuild is not None:
+            world = self._rebuild()
+            self.reopen(as_batch(world))
+            self.world = world
 
     def check_open(self) -> None:
         if self.closed:

@@ -6,9 +6,10 @@ of the task class; ``observe_heights`` appends the 10x10 actual heights (mm) to 
 ``off_surface_penalty`` (1000) is subtracted from the reward of a step in which a ball is lost where
 the task counts that as failure (large enough that dropping the ball early never beats staying on:
 a 10 s episode far from the goal costs about -d x 260, a few hundred to a thousand); ``render_scale`` is
-image pixels per surface pixel; ``backend`` the simulator an env builds when it is given no display:
-``"pybullet"`` (default, the reference physics: ``SimDisplay``) or ``"analytic"`` (the batched rolling
-model of ``shapeball_env.analytic``, one world: ``AnalyticDisplay``), with ``analytic`` the fields of
+image pixels per surface pixel; ``backend`` the simulator an env builds when it is given no display
+(``backends.BACKENDS``, in every env kind): ``"pybullet"`` (default, the reference physics:
+``SimDisplay``) or ``"analytic"`` (the batched rolling model of ``shapeball_env.analytic``), with
+``analytic`` the fields of
 ``AnalyticConfig`` (physics rate, numpy/numba, skin push); ``physics`` a named physical model of
 ``config.PHYSICS_PRESETS`` (``"default"``, or ``"paper"``: calibrated to the paper's experiments), its
 display and sensing values applied under the ``display`` and ``sensing`` overrides.
@@ -16,11 +17,10 @@ display and sensing values applied under the ``display`` and ``sensing`` overrid
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..analytic import AnalyticConfig, AnalyticDisplay
+from ..analytic import AnalyticConfig
 from ..config import (
     SensingConfig,
     SimConfig,
@@ -30,11 +30,9 @@ from ..config import (
     from_dict,
     physics_preset,
 )
-from ..display import BallSpec, Display
-from ..sim.sim_display import SimDisplay
+from .backends import backend
 
 MAX_RENDER_SCALE = 256  # image pixels per surface pixel (a 10 x 10 display renders at most 2560 x 2560)
-BACKENDS = ("pybullet", "analytic")
 
 
 @dataclass(frozen=True)
@@ -52,8 +50,7 @@ class EnvConfig:
 
     def __post_init__(self):
         check_fields(self)
-        if self.backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        backend(self.backend)  # a name of backends.BACKENDS
         physics_preset(self.physics)
         check_number("off_surface_penalty", self.off_surface_penalty, 0)
         check_number("render_scale", self.render_scale, 4, MAX_RENDER_SCALE, integer=True)
@@ -70,12 +67,6 @@ class EnvConfig:
 
     def analytic_config(self) -> AnalyticConfig:
         return from_dict(AnalyticConfig, self.analytic)
-
-    def make_display(self, balls: Sequence[BallSpec]) -> Display:
-        """The simulated display of ``backend`` for ``balls`` (a new physics world)."""
-        if self.backend == "analytic":
-            return AnalyticDisplay(self.display_config(), balls, self.sensing_config(), self.analytic_config())
-        return SimDisplay(self.display_config(), balls, self.sensing_config())
 
 
 def env_config(config: EnvConfig | dict | None) -> EnvConfig:

@@ -36,16 +36,42 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..batch_display import as_batch
 from ..display import Display
-from ..observation import ObservationSpec
-from ..tasks import TASKS, make_task
+from ..tasks import task_class
 from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import BatchCore, world_info
-from .env_config import EnvConfig, env_config
-from .episode import ball_specs, validate_heights
+from .build import Built, build_core
+from .env_config import EnvConfig
+from .episode import validate_heights
 
 DEFAULT_N_BALLS = 2
+
+
+def multi_ball_core(
+    task: str,
+    n_balls: int | None,
+    config: EnvConfig | dict | None,
+    display: Display | None,
+    ball_clearance_px: float = 1.0,
+    ball_collision_penalty: float = 1.0,
+) -> Built:
+    """``build_core`` for n controlled balls (default: ``default_n_balls``) sharing one surface: the
+    global vector observation and the collision penalty."""
+    if ball_clearance_px < 0 or ball_collision_penalty < 0:
+        raise ValueError("ball_clearance_px and ball_collision_penalty must be >= 0")
+    n = default_n_balls(task, display) if n_balls is None else int(n_balls)
+    if n < 1:
+        raise ValueError(f"n_balls must be >= 1, got {n_balls}")
+    return build_core(
+        task,
+        n,
+        config,
+        display=display,
+        dict_goals=False,
+        ball_clearance_px=ball_clearance_px,
+        ball_collision_penalty=ball_collision_penalty,
+        core_class=MultiBallCore,
+    )
 
 
 def default_n_balls(task: str, display: Display | None) -> int:
@@ -53,53 +79,17 @@ def default_n_balls(task: str, display: Display | None) -> int:
     count (3 for formation), else 2."""
     if display is not None:
         return sum(not b.static for b in display.balls)
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
-    return getattr(TASKS[task], "n_agents_required", DEFAULT_N_BALLS)
+    return getattr(task_class(task), "n_agents_required", DEFAULT_N_BALLS)
 
 
 class MultiBallCore(BatchCore):
-    """One world of n controlled balls (a ``BatchCore`` on a ``DisplayList`` of one display), as the
-    multi-ball Gymnasium env and the PettingZoo env share it."""
+    """One world of n controlled balls, as the multi-ball Gymnasium env and the PettingZoo env share it
+    (``multi_ball_core`` builds it)."""
 
-    def __init__(
-        self,
-        task: str,
-        n_balls: int | None,
-        config: EnvConfig | dict | None,
-        display: Display | None,
-        ball_clearance_px: float = 1.0,
-        ball_collision_penalty: float = 1.0,
-    ):
-        self.config = env_config(config)
-        if ball_clearance_px < 0 or ball_collision_penalty < 0:
-            raise ValueError("ball_clearance_px and ball_collision_penalty must be >= 0")
-        n = default_n_balls(task, display) if n_balls is None else int(n_balls)
-        if n < 1:
-            raise ValueError(f"n_balls must be >= 1, got {n_balls}")
-        dcfg = display.config if display is not None else self.config.display_config()
-        task_ = make_task(task, dcfg.rows, dcfg.cols, n, **self.config.task_params)
-        owns_display = display is None
-        if owns_display:
-            display = self.config.make_display(ball_specs(n, len(task_.obstacles)))
-        self.world_display = display
-        spec = ObservationSpec.for_task(task_, dcfg, self.config.observe_heights, dict_goals=False)
-        super().__init__(
-            as_batch(display),
-            task_,
-            spec,
-            self.config.off_surface_penalty,
-            ball_clearance_px,
-            ball_collision_penalty,
-        )
-        self.colours = [b.colour for b in display.balls[:n]]
-        self.reopens = owns_display  # a display it built, it builds again at reset() after close()
-
-    def reopen_if_closed(self) -> None:
-        """After ``close()``, a new display like the one it built (a display it was given stays closed)."""
-        if self.closed and self.reopens:
-            self.world_display = self.config.make_display(self.world_display.balls)
-            self.reopen(as_batch(self.world_display))
+    @property
+    def colours(self) -> list[str]:
+        """The controlled balls' colour names."""
+        return [b.colour for b in self.display.balls[: self.n]]
 
     def global_vector(self) -> np.ndarray:
         """The world's global state vector (``ObservationSpec.build``)."""
@@ -127,8 +117,8 @@ class MultiBallEnv(gym.Env):
     ):
         self.render_mode = render_mode
         self._viewer = make_viewer(render_mode, f"shapeball: {task}")
-        self.core = MultiBallCore(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task = self.core.config, self.core.task
+        built = multi_ball_core(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
+        self.config, self.task, self.core = built.config, built.task, built.core
         self.observation_spec = self.core.spec
         self.n_balls = self.core.n
         dcfg = self.core.cfg
@@ -139,7 +129,7 @@ class MultiBallEnv(gym.Env):
     @property
     def display(self) -> Display:
         """The display the balls roll on (a new one after a reset that followed ``close()``)."""
-        return self.core.world_display
+        return self.core.world
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self.core.reopen_if_closed()

@@ -54,7 +54,7 @@ from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import world_info
 from .env_config import EnvConfig
 from .episode import validate_heights
-from .multi_ball import MultiBallCore
+from .multi_ball import multi_ball_core
 
 
 class ShapeBallParallelEnv(ParallelEnv):
@@ -80,8 +80,8 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.render_mode, self.max_cycles = render_mode, int(max_cycles)
         self.reward_mix, self.lost_ball_ends_episode = float(reward_mix), bool(lost_ball_ends_episode)
         self._viewer = make_viewer(render_mode, f"shapeball: {task}")
-        self.core = MultiBallCore(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task = self.core.config, self.core.task
+        built = multi_ball_core(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
+        self.config, self.task, self.core = built.config, built.task, built.core
         self.observation_spec = self.core.spec
         dcfg = self.core.cfg
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
@@ -105,7 +105,7 @@ class ShapeBallParallelEnv(ParallelEnv):
     @property
     def display(self) -> Display:
         """The display the balls roll on (a new one after a reset that followed ``close()``)."""
-        return self.core.world_display
+        return self.core.world
 
     # -- spaces -----------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:

@@ -28,14 +28,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..batch_display import as_batch
 from ..display import Display
-from ..observation import ObservationSpec
-from ..tasks import make_task
+from ..tasks import goal_conditioned
 from ..viewer import RENDER_MODES, make_viewer
-from .batch_core import BatchCore, world_info
-from .env_config import EnvConfig, env_config
-from .episode import ball_specs, validate_heights
+from .batch_core import world_info
+from .build import build_core
+from .env_config import EnvConfig
+from .episode import validate_heights
 
 
 class ShapeBallEnv(gym.Env):
@@ -50,25 +49,22 @@ class ShapeBallEnv(gym.Env):
         render_mode: str | None = None,
         display: Display | None = None,
     ):
-        self.config = env_config(config)
         self.render_mode = render_mode
+        goal = goal_conditioned(task)
+        if goal != isinstance(self, ShapeBallGoalEnv):
+            raise ValueError(f"task {task!r} needs {'ShapeBallGoalEnv' if goal else 'ShapeBallEnv'}")
+        built = build_core(task, 1, config, display=display, dict_goals=True)
+        self.config, self.task, self.observation_spec, self.core = built.config, built.task, built.spec, built.core
         self._viewer = make_viewer(render_mode, f"shapeball: {task}")
-        dcfg = display.config if display is not None else self.config.display_config()
-        self.task = make_task(task, dcfg.rows, dcfg.cols, 1, **self.config.task_params)
-        if self.task.goal_conditioned != isinstance(self, ShapeBallGoalEnv):
-            raise ValueError(
-                f"task {task!r} needs {'ShapeBallGoalEnv' if self.task.goal_conditioned else 'ShapeBallEnv'}"
-            )
-        owns_display = display is None
-        if owns_display:
-            display = self.config.make_display(ball_specs(1, len(self.task.obstacles)))
-        self.display = display
-        self.observation_spec = ObservationSpec.for_task(self.task, dcfg, self.config.observe_heights, dict_goals=True)
-        self.core = BatchCore(as_batch(display), self.task, self.observation_spec, self.config.off_surface_penalty)
-        self.core.reopens = owns_display
+        dcfg = self.core.cfg
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
         self.action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
         self.observation_space = self.observation_spec.space()
+
+    @property
+    def display(self) -> Display:
+        """The display the ball rolls on (a new one after a reset that followed ``close()``)."""
+        return self.core.world
 
     def _observation(self, batched):
         if isinstance(batched, dict):
@@ -77,9 +73,7 @@ class ShapeBallEnv(gym.Env):
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if self.core.closed and self.core.reopens:
-            self.display = self.config.make_display(self.display.balls)
-            self.core.reopen(as_batch(self.display))
+        self.core.reopen_if_closed()
         self.core.check_open()
         super().reset(seed=seed)
         self.core.reset([0], [self.np_random], options)

@@ -20,7 +20,8 @@ first reset must reset every world: a mask leaving out a world never reset raise
 Truncation after ``max_episode_steps`` (the registered limit under ``make_vec``): None (no limit) or
 a positive int; anything else (0, -1, "3", True) raises at construction.
 
-``backend``: ``"analytic"`` (default; an ``AnalyticBatch``, N worlds as arrays) or ``"pybullet"``
+``backend`` (or ``config={"backend": ...}``; ``backends.BACKENDS``): ``"analytic"`` (the vector envs'
+default; an ``AnalyticBatch``, N worlds as arrays) or ``"pybullet"``
 (N PyBullet worlds stepped in turn through a ``DisplayList``: the reference physics for evaluation,
 at the single env's speed per world, and about 34-42 MB of memory per world by preset: an N whose
 estimate exceeds the available memory, or ``max_pybullet_worlds``, raises ``ValueError`` before any
@@ -42,15 +43,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..analytic import AnalyticBatch
-from ..batch_display import DisplayList
-from ..observation import ObservationSpec
-from ..tasks import make_task
-from .batch_core import BatchCore
-from .env_config import BACKENDS, EnvConfig, env_config
-from .episode import ball_specs
+from .build import build_core
+from .env_config import EnvConfig, env_config
 from .multi_ball import default_n_balls
-from .world_memory import check_pybullet_worlds
 
 
 def autoreset(mode: str | AutoresetMode) -> AutoresetMode:
@@ -80,6 +75,19 @@ def episode_limit(max_episode_steps: Any) -> int | None:
     return int(max_episode_steps)
 
 
+def vector_config(config: EnvConfig | dict | None, backend: str | None) -> EnvConfig:
+    """The env config a vector env runs: its backend is ``backend`` where given, else the one the
+    config names (a dict with a ``"backend"`` key, or an ``EnvConfig``), else ``"analytic"`` (the
+    vector envs' default); a config naming another backend than ``backend`` is a ValueError."""
+    named = config.backend if isinstance(config, EnvConfig) else (config or {}).get("backend")
+    if backend is not None and named is not None and named != backend:
+        raise ValueError(
+            f"backend={backend!r} but config names backend {named!r}: give one of them (or the same in both)"
+        )
+    cfg = env_config(config)
+    return dataclasses.replace(cfg, backend=backend or named or "analytic")
+
+
 class BatchVectorEnv(VectorEnv):
     """Seeding, resets, validation and autoreset over a ``BatchCore`` of N worlds.
 
@@ -93,46 +101,42 @@ class BatchVectorEnv(VectorEnv):
         self,
         num_envs: int,
         task: str,
-        n_balls: int,
-        multi: bool,
-        config: EnvConfig | dict | None,
-        max_episode_steps: int | None,
-        analytic: dict | None,
-        autoreset_mode: str | AutoresetMode,
-        render_mode: str | None,
+        *,
+        n_balls: int = 1,
+        multi: bool = False,
+        config: EnvConfig | dict | None = None,
+        max_episode_steps: int | None = None,
+        analytic: dict | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
-        backend: str = "analytic",
+        backend: str | None = None,
         max_pybullet_worlds: int | None = None,
     ):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = n = int(num_envs)
-        self.config = env_config(config)
-        self.dcfg = dcfg = self.config.display_config()
         self.autoreset_mode = autoreset(autoreset_mode)
-        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode, "render_fps": dcfg.control_hz}
         self.max_episode_steps = episode_limit(max_episode_steps)
-        self.task = make_task(task, dcfg.rows, dcfg.cols, n_balls, **self.config.task_params)
         self.multi = multi
-        self.observation_spec = ObservationSpec.for_task(
-            self.task, dcfg, self.config.observe_heights, dict_goals=not multi
+        built = build_core(
+            task,
+            n_balls,
+            vector_config(config, backend),
+            num_worlds=n,
+            dict_goals=not multi,
+            ball_clearance_px=ball_clearance_px if multi else None,
+            ball_collision_penalty=ball_collision_penalty if multi else 0.0,
+            analytic=analytic,
+            max_pybullet_worlds=max_pybullet_worlds,
         )
-        analytic = self.config.analytic if analytic is None else analytic
-        specs = ball_specs(n_balls, len(self.task.obstacles))
-        if backend == "analytic":
-            batch = AnalyticBatch(n, dcfg, specs, self.config.sensing_config(), analytic)
-        else:
-            check_pybullet_worlds(n, self.config.preset, max_pybullet_worlds)
-            pybullet = env_config({**dataclasses.asdict(self.config), "backend": "pybullet"})
-            batch = DisplayList([pybullet.make_display(specs) for _ in range(n)])
-        clearance = (ball_clearance_px, ball_collision_penalty) if multi else (None, 0.0)
-        self.core = BatchCore(batch, self.task, self.observation_spec, self.config.off_surface_penalty, *clearance)
+        self.config, self.task, self.observation_spec, self.core = built.config, built.task, built.spec, built.core
+        self.dcfg = dcfg = self.core.cfg
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode, "render_fps": dcfg.control_hz}
         self.n_agents = n_balls
         self.single_observation_space = self.observation_spec.space()
         self.single_action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
@@ -275,19 +279,17 @@ class ShapeBallVectorEnv(BatchVectorEnv):
         analytic: dict | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
-        backend: str = "analytic",
+        backend: str | None = None,
         max_pybullet_worlds: int | None = None,
     ):
         super().__init__(
             num_envs,
             task,
-            1,
-            False,
-            config,
-            max_episode_steps,
-            analytic,
-            autoreset_mode,
-            render_mode,
+            config=config,
+            max_episode_steps=max_episode_steps,
+            analytic=analytic,
+            autoreset_mode=autoreset_mode,
+            render_mode=render_mode,
             backend=backend,
             max_pybullet_worlds=max_pybullet_worlds,
         )
@@ -308,7 +310,7 @@ class MultiBallVectorEnv(BatchVectorEnv):
         render_mode: str | None = None,
         ball_clearance_px: float = 1.0,
         ball_collision_penalty: float = 1.0,
-        backend: str = "analytic",
+        backend: str | None = None,
         max_pybullet_worlds: int | None = None,
     ):
         m = default_n_balls(task, None) if n_balls is None else int(n_balls)
@@ -317,15 +319,15 @@ class MultiBallVectorEnv(BatchVectorEnv):
         super().__init__(
             num_envs,
             task,
-            m,
-            True,
-            config,
-            max_episode_steps,
-            analytic,
-            autoreset_mode,
-            render_mode,
-            ball_clearance_px,
-            ball_collision_penalty,
-            backend,
-            max_pybullet_worlds,
+            n_balls=m,
+            multi=True,
+            config=config,
+            max_episode_steps=max_episode_steps,
+            analytic=analytic,
+            autoreset_mode=autoreset_mode,
+            render_mode=render_mode,
+            ball_clearance_px=ball_clearance_px,
+            ball_collision_penalty=ball_collision_penalty,
+            backend=backend,
+            max_pybullet_worlds=max_pybullet_worlds,
         )

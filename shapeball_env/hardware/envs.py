@@ -15,9 +15,9 @@ from typing import Any
 
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from ..envs.build import task_balls
 from ..envs.env_config import env_config
-from ..envs.episode import ball_specs
-from ..tasks import make_task
+from ..tasks import goal_conditioned
 from .hardware_config import load_hardware_config
 from .hardware_display import HardwareDisplay
 from .reset_strategies import ResetDriver
@@ -42,9 +42,10 @@ class ParallelHardwareInfo(BaseParallelWrapper):
 
 
 def _display(hw, task: str, n_balls: int, cfg, reset_driver: ResetDriver | None) -> HardwareDisplay:
+    """The hardware display with the balls ``task`` puts on it (``n_balls`` agents, then its obstacles)."""
     dcfg = hw.display_config()
-    probe = make_task(task, dcfg.rows, dcfg.cols, n_balls, **cfg.task_params)
-    return HardwareDisplay(hw, ball_specs(n_balls, len(probe.obstacles)), reset_driver=reset_driver)
+    _, balls = task_balls(task, n_balls, cfg, dcfg.rows, dcfg.cols)
+    return HardwareDisplay(hw, balls, reset_driver=reset_driver)
 
 
 def make_hardware_env(
@@ -68,8 +69,7 @@ def make_hardware_env(
     display = _display(hw, task, n_balls or 1, cfg, reset_driver)
     try:
         if n_balls is None:
-            probe = make_task(task, display.config.rows, display.config.cols, 1, **cfg.task_params)
-            cls = ShapeBallGoalEnv if probe.goal_conditioned else ShapeBallEnv
+            cls = ShapeBallGoalEnv if goal_conditioned(task) else ShapeBallEnv
             return cls(task, cfg, render_mode=render_mode, display=display)
         from ..envs.multi_ball import MultiBallEnv
 

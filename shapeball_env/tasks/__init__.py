@@ -12,12 +12,23 @@ TASKS: dict[str, type[Task]] = {
 }
 
 
-def make_task(name: str, rows: int = 10, cols: int = 10, n_agents: int = 1, **kwargs) -> Task:
-    """Build a task by name with keyword parameters; unknown names or parameters raise ValueError."""
+def task_class(name: str) -> type[Task]:
+    """The task class called ``name``; ValueError naming the choices."""
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}")
+    return TASKS[name]
+
+
+def goal_conditioned(name: str) -> bool:
+    """Whether the task called ``name`` has goals (a goal-conditioned env) rather than a field."""
+    return task_class(name).goal_conditioned
+
+
+def make_task(name: str, rows: int = 10, cols: int = 10, n_agents: int = 1, **kwargs) -> Task:
+    """Build a task by name with keyword parameters; unknown names or parameters raise ValueError."""
+    cls = task_class(name)
     try:
-        return TASKS[name](rows=rows, cols=cols, n_agents=n_agents, **kwargs)
+        return cls(rows=rows, cols=cols, n_agents=n_agents, **kwargs)
     except TypeError as e:
         raise ValueError(f"bad parameters for task {name!r}: {e}") from None
 
@@ -26,6 +37,8 @@ __all__ = [
     "Task",
     "TASKS",
     "make_task",
+    "task_class",
+    "goal_conditioned",
     "PositionTask",
     "ObstacleTask",
     "VelocityFieldTask",
