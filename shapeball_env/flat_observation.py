@@ -10,6 +10,7 @@ entries); the harness still recognises a model trained under ``FlattenObservatio
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import cast
 
 import numpy as np
 from gymnasium import spaces
@@ -19,7 +20,7 @@ KEYS = ("observation", "desired_goal")
 
 def flat_goal_space(space: spaces.Dict) -> spaces.Box:
     """The Box of ``flatten_goal``'s output for a goal Dict ``space`` (float32)."""
-    o, g = (space[k] for k in KEYS)
+    o, g = (cast(spaces.Box, space[k]) for k in KEYS)
     return spaces.Box(np.concatenate([o.low, g.low]), np.concatenate([o.high, g.high]), dtype=np.float32)
 
 

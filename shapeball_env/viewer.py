@@ -61,6 +61,7 @@ class Viewer:
             return
         pygame.surfarray.blit_array(self._window, np.ascontiguousarray(np.transpose(frame, (1, 0, 2))))
         pygame.display.flip()
+        assert self._clock is not None  # made with the window
         self._clock.tick(fps)
 
     @property
@@ -79,7 +80,7 @@ class Viewer:
         return {"title": self.title}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["title"])
+        Viewer.__init__(self, state["title"])
 
 
 def make_viewer(render_mode: str | None, title: str) -> Viewer | None:

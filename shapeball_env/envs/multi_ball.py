@@ -119,7 +119,8 @@ class MultiBallEnv(gym.Env):
         self.render_mode = render_mode
         self._viewer = make_viewer(render_mode, f"shapeball: {task}")
         built = multi_ball_core(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task, self.core = built.config, built.task, built.core
+        self.config, self.task = built.config, built.task
+        self.core = cast(MultiBallCore, built.core)
         self.observation_spec = self.core.spec
         self.n_balls = self.core.n
         dcfg = self.core.cfg
@@ -130,6 +131,7 @@ class MultiBallEnv(gym.Env):
     @property
     def display(self) -> Display:
         """The display the balls roll on (a new one after a reset that followed ``close()``)."""
+        assert self.core.world is not None  # an env's core drives one world
         return self.core.world
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

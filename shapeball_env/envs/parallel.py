@@ -41,7 +41,7 @@ after the env's last one: one extra transition with zero observations and reward
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import logger, spaces
@@ -54,7 +54,7 @@ from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import world_info
 from .env_config import EnvConfig
 from .episode import validate_heights
-from .multi_ball import multi_ball_core
+from .multi_ball import MultiBallCore, multi_ball_core
 
 
 class ShapeBallParallelEnv(ParallelEnv):
@@ -81,7 +81,8 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.reward_mix, self.lost_ball_ends_episode = float(reward_mix), bool(lost_ball_ends_episode)
         self._viewer = make_viewer(render_mode, f"shapeball: {task}")
         built = multi_ball_core(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
-        self.config, self.task, self.core = built.config, built.task, built.core
+        self.config, self.task = built.config, built.task
+        self.core = cast(MultiBallCore, built.core)
         self.observation_spec = self.core.spec
         dcfg = self.core.cfg
         self.metadata = {**self.metadata, "render_fps": dcfg.control_hz}
@@ -105,6 +106,7 @@ class ShapeBallParallelEnv(ParallelEnv):
     @property
     def display(self) -> Display:
         """The display the balls roll on (a new one after a reset that followed ``close()``)."""
+        assert self.core.world is not None  # an env's core drives one world
         return self.core.world
 
     # -- spaces -----------------------------------------------------------------------------------
@@ -186,7 +188,7 @@ class ShapeBallParallelEnv(ParallelEnv):
         frame = self.core.render(0, self.config.render_scale)
         if self._viewer is None:
             return frame
-        self._viewer.show(frame, self.metadata["render_fps"])
+        self._viewer.show(frame, float(self.core.cfg.control_hz))
         return None
 
     def close(self):

@@ -65,6 +65,7 @@ class ShapeBallEnv(gym.Env):
     @property
     def display(self) -> Display:
         """The display the ball rolls on (a new one after a reset that followed ``close()``)."""
+        assert self.core.world is not None  # an env's core drives one world
         return self.core.world
 
     def _observation(self, batched):

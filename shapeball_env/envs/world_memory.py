@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from ..config import check_number
 
+resource: Any
 try:
     import resource
 except ImportError:  # not on Windows

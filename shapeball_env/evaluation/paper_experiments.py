@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -128,6 +128,7 @@ def _measure_step(exp: Experiment, runs: Mapping[str, Runs], task: TaskFacts) ->
     values: dict[str, float] = {}
     errors = []
     for g in exp.groups:
+        assert g.speed is not None and g.n_theta is not None  # a step-response condition
         r, e = runs[g.label], direction(g.n_theta)
         trials = range(r.positions.shape[1])
         if g.label.startswith("speed"):
@@ -179,6 +180,7 @@ def _measure_limit_cycle(exp: Experiment, runs: Mapping[str, Runs], task: TaskFa
 
 def _measure_formation(exp: Experiment, runs: Mapping[str, Runs], task: TaskFacts) -> dict[str, float]:
     (r,) = runs.values()
+    assert task.target_side_px is not None  # a formation task
     times = [
         M.time_to_formation(r.t, r.positions[:, w], task.target_side_px) if not r.lost[-1, w] else math.nan
         for w in range(r.positions.shape[1])
@@ -261,25 +263,17 @@ def run_batched(exp: Experiment, config: Mapping[str, Any], make_policy) -> tupl
     """Every trial of ``exp`` at once: one analytic vector env of all its trials (world = trial), reset
     group by group with each trial's seed and options, stepped ``exp.steps`` times by
     ``make_policy(env)`` (a batched policy with ``predict``)."""
-    from ..envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
+    from ..envs.vector import BatchVectorEnv, MultiBallVectorEnv, ShapeBallVectorEnv
 
     cfg = {**config, "backend": "analytic"}
     n = sum(len(g.seeds) for g in exp.groups)
+    env: BatchVectorEnv
     if exp.balls > 1:
-        env = MultiBallVectorEnv(
-            n,
-            exp.task,
-            exp.balls,
-            cfg,
-        )
+        env = MultiBallVectorEnv(n, exp.task, exp.balls, cfg)
     else:
-        env = ShapeBallVectorEnv(
-            n,
-            exp.task,
-            cfg,
-        )
+        env = ShapeBallVectorEnv(n, exp.task, cfg)
     try:
-        seeds = [s for g in exp.groups for s in g.seeds]
+        seeds: list[int | None] = [s for g in exp.groups for s in g.seeds]
         obs, _ = env.reset(seed=seeds)
         start = 0
         for g in exp.groups:
@@ -347,7 +341,7 @@ def run_with_harness(
             (trajs,) = r.trajectories.values()
             runs[g.label] = runs_of(trajs, steps, exp.balls, period)
             results[g.label] = r
-        task = TaskFacts.of(env.unwrapped.task)
+        task = TaskFacts.of(cast(Any, env.unwrapped).task)
     finally:
         env.close()
     return runs, task, results

@@ -271,7 +271,7 @@ def physics_grid(
     env_kwargs: Mapping[str, Any] | None = None,
     progress: bool = True,
     max_points: int = MAX_GRID_POINTS,
-    on_point: Callable[[GridResult, int], None] | None = None,
+    on_point: Callable[[GridResult, int], object] | None = None,
     done: Mapping[int, Mapping[str, Any]] | None = None,
     run: Mapping[str, Any] | None = None,
     **evaluate_kwargs,

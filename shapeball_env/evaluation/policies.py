@@ -149,7 +149,7 @@ def _flattener(env_space: spaces.Space, model_space: spaces.Space) -> Callable[[
     if shape == flat_goal_space(env_space).shape:
         return flatten_goal
     if shape == (spaces.flatdim(env_space),):
-        return lambda observation: spaces.flatten(env_space, observation)
+        return lambda observation: np.asarray(spaces.flatten(env_space, observation))
     raise ValueError(
         f"the model takes observations of shape {shape}, the env's flatten to "
         f"{flat_goal_space(env_space).shape} ([observation, desired_goal]) or ({spaces.flatdim(env_space)},) "
@@ -163,10 +163,10 @@ def _check_normalizer(normalizer, model_space: spaces.Space) -> None:
     rms = getattr(normalizer, "obs_rms", None)
     if rms is None or isinstance(model_space, spaces.Dict) or not getattr(normalizer, "norm_obs", True):
         return
-    if tuple(rms.mean.shape) != tuple(model_space.shape):
+    if tuple(rms.mean.shape) != tuple(model_space.shape or ()):
         raise ValueError(
             f"the VecNormalize statistics are for observations of shape {tuple(rms.mean.shape)}, the model takes "
-            f"{tuple(model_space.shape)}: pass the statistics saved with this model"
+            f"{tuple(model_space.shape or ())}: pass the statistics saved with this model"
         )
 
 
@@ -176,8 +176,9 @@ def policy_name(spec: Any) -> str:
         if spec.split(":")[0] in _names():
             return spec
         path = Path(spec.split(":", 1)[1] if _has_algo_prefix(spec) else spec)
-        if path.suffix == ".zip" and path.is_file() and zoo_run(path) is not None:  # an rl-zoo3 log folder's
-            final = zoo_run(path)[0].name == path.stem
+        zoo = zoo_run(path) if path.suffix == ".zip" and path.is_file() else None
+        if zoo is not None:  # an rl-zoo3 log folder's
+            final = zoo[0].name == path.stem
             return path.parent.name if final else f"{path.parent.name}.{path.stem}"
         if path.stem in ("model", "best_model") or path.parent.name == "checkpoints":  # a file of a training run
             run = path.parent.parent if path.parent.name == "checkpoints" else path.parent

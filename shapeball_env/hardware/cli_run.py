@@ -150,7 +150,7 @@ def run(args) -> int:
     try:
         return _run(args, hw, task_params, record, fail)
     finally:
-        if made_record and record.is_dir() and not any(record.iterdir()):
+        if made_record and record is not None and record.is_dir() and not any(record.iterdir()):
             record.rmdir()  # nothing recorded: leave no empty folder behind
 
 

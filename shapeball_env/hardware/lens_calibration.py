@@ -140,7 +140,7 @@ def distinct_views(views: list[tuple[np.ndarray, np.ndarray]]) -> list[int]:
     """Indices of the views that are no repeat of an earlier kept one (common corners within
     ``DUPLICATE_PX`` RMS, image pixels)."""
     maps = [{tuple(np.round(o, 6)): uv for uv, o in zip(img, obj)} for img, obj in views]
-    kept = []
+    kept: list[int] = []
     for i, m in enumerate(maps):
         repeat = False
         for j in kept:
@@ -194,7 +194,13 @@ def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple
         )
     obj = [v[1].astype(np.float32) for v in distinct]
     img = [v[0].astype(np.float32).reshape(-1, 1, 2) for v in distinct]
-    rms, K, D, rvecs, _, std, _, _ = cv2.calibrateCameraExtended(obj, img, tuple(image_size), None, None)
+    rms, K, D, rvecs, _, std, _, _ = cv2.calibrateCameraExtended(
+        obj,
+        img,
+        (int(image_size[0]), int(image_size[1])),
+        None,
+        None,  # type: ignore[call-overload]
+    )
     tilts = sorted((view_tilt_deg(r) for r in rvecs), reverse=True)
     if tilts[1] < MIN_TILT_DEG:
         raise ValueError(
@@ -202,7 +208,8 @@ def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple
             f"{tilts[0]:.1f} degrees; at least 2 views at {MIN_TILT_DEG:g} degrees or more needed), which leaves "
             f"the focal length free; tilt the board 20-40 degrees ({hint})"
         )
-    sigma = tuple(float(v) for v in np.asarray(std).ravel()[:4])
+    s = np.asarray(std, dtype=float).ravel()
+    sigma = (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
     limit = MAX_SIGMA * image_size[0]
     if not all(np.isfinite(sigma)) or max(sigma) > limit:
         raise ValueError(
@@ -211,5 +218,12 @@ def calibrate_lens(views: list[tuple[np.ndarray, np.ndarray]], image_size: tuple
             f"more than {limit:.3g}); tilt the board more and vary its position ({hint})"
         )
     return LensModel(
-        K, D.ravel()[:5], float(rms), tuple(image_size), len(distinct), covered, len(views) - len(kept), sigma
+        K,
+        D.ravel()[:5],
+        float(rms),
+        (int(image_size[0]), int(image_size[1])),
+        len(distinct),
+        covered,
+        len(views) - len(kept),
+        sigma,
     )
