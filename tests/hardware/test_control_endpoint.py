@@ -1,6 +1,7 @@
 """The emulator's HTTP control endpoint (POST /fault, /place) accepts only well-formed JSON requests:
 a web page cannot forge one (text/plain needs no CORS preflight), every field is checked, the body
-is bounded and a slow or stalled client cannot hold the server."""
+is bounded, a slow or stalled client cannot hold the server, and a request naming another host
+(DNS rebinding: a page from another name that resolves to 127.0.0.1) is refused."""
 
 import json
 import math
@@ -12,9 +13,10 @@ import urllib.request
 import pytest
 
 
-def _post(emu, path, body, ctype="application/json", timeout=3.0):
+def _post(emu, path, body, ctype="application/json", timeout=3.0, host=None):
     data = body if isinstance(body, bytes) else json.dumps(body).encode()
-    req = urllib.request.Request(emu.server.url + path, data=data, headers={"Content-Type": ctype}, method="POST")
+    headers = {"Content-Type": ctype} | ({"Host": host} if host else {})
+    req = urllib.request.Request(emu.server.url + path, data=data, headers=headers, method="POST")
     try:
         with urllib.request.urlopen(req, timeout=timeout) as r:
             return r.status, json.loads(r.read())
@@ -96,3 +98,35 @@ def test_a_stalled_client_does_not_block_others_and_is_dropped(make_emulator):
         assert time.monotonic() - t < 5.0 and (reply == b"" or reply.startswith(b"HTTP/1.0 408")), reply
     finally:
         slow.close()
+
+
+def _raw_get(host, port, path, host_header) -> bytes:
+    with socket.create_connection((host, port), timeout=3.0) as s:
+        s.sendall(f"GET {path} HTTP/1.1\r\nHost: {host_header}\r\nConnection: close\r\n\r\n".encode())
+        reply = b""
+        while chunk := s.recv(65536):
+            reply += chunk
+            if b"\r\n\r\n" in reply and not path.startswith("/stream"):
+                break
+        return reply
+
+
+@pytest.mark.parametrize("host", ["rebound.example.com:{port}", "rebound.example.com", "127.0.0.1:1", "evil:{port}"])
+def test_a_request_naming_another_host_is_refused(make_emulator, host):
+    emu = make_emulator()
+    host = host.format(port=emu.server.port)
+    code, out = _post(emu, "/fault", {"kind": "disconnect"}, host=host)
+    assert code == 421 and "Host" in out["error"], out
+    assert not emu.status()["disconnected"]
+    code, out = _post(emu, "/place", {"positions": [[3.0, 4.0]]}, host=host)
+    assert code == 421 and emu.status()["ball_positions"] != [[3.0, 4.0]]
+    assert _raw_get(emu.server.host, emu.server.port, "/status", host).startswith(b"HTTP/1.0 421")
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1:{port}", "localhost:{port}", "LOCALHOST:{port}", "[::1]:{port}"])
+def test_the_local_names_are_answered(make_emulator, host):
+    emu = make_emulator()
+    host = host.format(port=emu.server.port)
+    assert _post(emu, "/fault", {"kind": "clear"}, host=host) == (200, {"ok": True})
+    reply = _raw_get(emu.server.host, emu.server.port, "/status", host)
+    assert reply.startswith(b"HTTP/1.0 200"), reply[:200]

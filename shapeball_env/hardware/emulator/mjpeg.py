@@ -11,7 +11,10 @@ cross-origin without a CORS preflight; JSON needs one, which this server never g
 at most ``MAX_BODY_BYTES`` with a Content-Length, and answers 400 (``control`` raised ValueError or
 TypeError), 404 (KeyError), 408, 411, 413 or 415 with ``{"error": why}``. Every connection has a
 socket timeout of ``TIMEOUT_S`` (s) and its own thread, so a slow or stalled client is dropped and
-never holds up another.
+never holds up another; at most ``http_guard.MAX_CONNECTIONS`` at once, a request header within
+``http_guard.HEADER_TIMEOUT_S``. Every request must name the server as ``Host`` (127.0.0.1:PORT,
+localhost:PORT, [::1]:PORT or one of ``allowed_hosts``), else 421: a page served from another name
+that resolves to 127.0.0.1 (DNS rebinding) is refused.
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ import json
 import threading
 from collections import deque
 from collections.abc import Callable
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from urllib.parse import urlsplit
+
+from ..http_guard import BoundedHTTPServer, GuardedHandler, local_hosts
 
 BOUNDARY = b"shapeballframe"
 MAX_BODY_BYTES = 4096
@@ -37,6 +41,7 @@ class MjpegServer:
         host: str = "127.0.0.1",
         port: int = 0,
         every_frame: bool = False,
+        allowed_hosts=(),
     ):
         self._cond = threading.Condition()
         self._jpeg: bytes | None = None
@@ -47,12 +52,9 @@ class MjpegServer:
         self.status, self.control = status, control
         server_self = self
 
-        class Handler(BaseHTTPRequestHandler):
+        class Handler(GuardedHandler):
             protocol_version = "HTTP/1.0"
             timeout = TIMEOUT_S
-
-            def log_message(self, *args):
-                pass
 
             def do_GET(self):
                 if self.path.startswith("/stream.mjpg"):
@@ -89,6 +91,9 @@ class MjpegServer:
                     return self._error(400, str(e))
                 self._reply(200, "application/json", json.dumps(out).encode())
 
+            def refuse(self, code, why):
+                self._error(code, why)
+
             def _error(self, code, why):
                 self._reply(code, "application/json", json.dumps({"error": why}).encode())
 
@@ -99,9 +104,9 @@ class MjpegServer:
                 self.end_headers()
                 self.wfile.write(data)
 
-        self._httpd = ThreadingHTTPServer((host, port), Handler)
-        self._httpd.daemon_threads = True
+        self._httpd = BoundedHTTPServer((host, port), Handler)
         self.host, self.port = self._httpd.server_address[:2]
+        self._httpd.allowed_hosts = local_hosts(self.port, (f"{self.host}:{self.port}", *allowed_hosts))
         self._thread = threading.Thread(
             target=self._httpd.serve_forever, kwargs={"poll_interval": 0.1}, name="mjpeg", daemon=True
         )
