@@ -9,8 +9,9 @@ rebinding) sends its own name as ``Host`` and gets 421 (``host_refusal``); a req
 ``GuardedHandler``: a request handler that applies both (``server.allowed_hosts``; its
 ``refuse(code, why)`` answers, plain text unless a server overrides it).
 
-``BoundedHTTPServer``: a threading server with at most ``max_connections`` connections at once (one
-more is closed at once, without a thread) and ``header_timeout_s`` (s) for a whole request header:
+``BoundedHTTPServer``: a threading server with at most ``max_connections`` connections at once (it
+accepts no more until one ends: the rest wait in the kernel's backlog, costing no thread and no CPU)
+and ``header_timeout_s`` (s) for a whole request header:
 a client trickling header bytes is dropped when it runs out, however often it sends a byte.
 """
 
@@ -23,6 +24,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 HEADER_TIMEOUT_S = 2.0
 MAX_CONNECTIONS = 32
+ACCEPT_WAIT_S = 0.05  # s
 
 
 def local_hosts(port: int, allowed=()) -> frozenset[str]:
@@ -59,16 +61,23 @@ class BoundedHTTPServer(ThreadingHTTPServer):
         self._slots = threading.BoundedSemaphore(max_connections)
         self._reading: dict[socket.socket, float] = {}  # connections still reading a header: since (monotonic s)
         self._reading_lock = threading.Lock()
-        self.refused = 0
         super().__init__(address, handler)
 
-    def process_request(self, request, client_address):
-        if not self._slots.acquire(blocking=False):
-            self.refused += 1
-            self.shutdown_request(request)
-            return
+    def get_request(self):
+        """Accept only with a free slot (waiting ``ACCEPT_WAIT_S`` at most, so that serve_forever
+        still drops late headers and can shut down)."""
+        if not self._slots.acquire(timeout=ACCEPT_WAIT_S):
+            raise OSError("all connection slots taken")
+        try:
+            request, client_address = super().get_request()
+        except BaseException:
+            self._slots.release()
+            raise
         with self._reading_lock:
             self._reading[request] = time.monotonic()
+        return request, client_address
+
+    def process_request(self, request, client_address):
         try:
             super().process_request(request, client_address)
         except BaseException:

@@ -1,116 +1,80 @@
 """A live view of a hardware run, served on 127.0.0.1 only: what the host sees while a policy runs.
 
-``LiveView(display, port=0)`` starts an HTTP server (``url``) with: ``/`` a page showing the view
-and the loop timing (refreshing itself; no external resources); ``/frame.jpg`` the newest view (the
-camera frame with the tracked balls, their velocities and the goals drawn on it, the commanded
-surface beside it, ``view_overlay``); ``/stream.mjpg`` the same as an MJPEG stream;
-``/state.json`` the numbers (ball positions pixel, velocities pixel/s, visibility, goals, command
-mm, steps, deadline misses, worst lateness s, link round trip s, age of the camera frame s, camera
-and view frame rates Hz). A view is drawn when a client asks and the camera has a newer frame, at
-most ``max_fps`` a second, shared by all clients. ``set_goals`` tells it the task's goals (the
-display does not know them). ``close()`` stops the server: the run stops it when it ends.
+``LiveView(display, port=0)`` starts the view's own process (``view_server``) and a thread in the
+run's process that sends it, ``max_fps`` times a second, the numbers (``state()``) and, while a
+client watches, the newest camera frame. The control loop never waits for either: clients, their
+connections and the drawing all live in the other process (lower priority, its own interpreter
+lock), so a flood of clients or a busy browser cannot delay a control period.
+
+It serves ``url``: ``/`` a page showing the view and the run's status (running, waiting to see the
+ball, ended; no external resources); ``/frame.jpg`` the newest view (the camera frame with the
+tracked balls, their velocities and the goals drawn on it, the commanded surface beside it with its
+scale in mm on axes in surface pixels, and a strip of speed and distance to goal over the last
+10 s, ``view_overlay``); ``/stream.mjpg`` the same as an MJPEG stream; ``/state.json`` the numbers
+(strict JSON, null where unknown: ball positions pixel, velocities pixel/s, speed pixel/s, distance
+to goal pixel, visibility, goals, command mm, steps, deadline misses, worst lateness s, link round
+trip s, age of the camera frame s, camera and view frame rates Hz, ``running``). Requests must name
+the view as ``Host`` (127.0.0.1:PORT, localhost:PORT, [::1]:PORT or one of ``allowed_hosts``), else
+421. ``set_goals`` tells it the task's goals (the display does not know them). ``close()`` stops the
+process and the thread: the run calls it when it ends.
 """
 
 from __future__ import annotations
 
-import json
 import logging
+import math
+import multiprocessing
 import threading
 import time
-from collections import deque
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
-import cv2
 import numpy as np
 
 from .camera import CameraError
-from .view_overlay import SurfaceToImage, draw_view
+from .view_overlay import SurfaceToImage
+from .view_server import serve
 
 log = logging.getLogger(__name__)
-BOUNDARY = "shapeballview"
-TIMEOUT_S = 5.0
+START_TIMEOUT_S = 30.0  # s, for the view's process to import and bind its port
 
-PAGE = """<!doctype html>
-<html><head><meta charset="utf-8"><title>shapeball live view</title>
-<style>body{background:#111;color:#ddd;font:13px monospace;margin:12px} img{max-width:100%}</style></head>
-<body data-frames="0">
-<h3>shapeball live view</h3>
-<img id="view" alt="camera view with the tracked balls, velocities, goals and the commanded surface">
-<pre id="state">waiting for the first frame</pre>
-<script>
-const img = document.getElementById("view"), pre = document.getElementById("state");
-let frames = 0;
-function next() { img.src = "/frame.jpg?n=" + frames; }
-img.onload = () => { document.body.dataset.frames = ++frames; setTimeout(next, 50); };
-img.onerror = () => setTimeout(next, 500);
-next();
-async function poll() {
-  try {
-    const s = await (await fetch("/state.json")).json();
-    const balls = s.balls.map((b, i) => `ball ${i} (${b.colour}) at ${b.position.map(v => v.toFixed(2))} px, ` +
-      `v ${b.velocity.map(v => v.toFixed(2))} px/s${b.visible ? "" : ", NOT SEEN"}`).join("\\n");
-    pre.textContent = `step ${s.steps}   deadline misses ${s.deadline_misses}   worst late ` +
-      `${(1e3 * s.worst_lateness_s).toFixed(1)} ms   round trip ${(1e3 * s.round_trip_s).toFixed(1)} ms   ` +
-      `frame age ${(1e3 * s.frame_age_s).toFixed(1)} ms   camera ${s.camera_fps.toFixed(1)} Hz   ` +
-      `view ${s.view_fps.toFixed(1)} Hz\\n` + balls + (s.goals ? `\\ngoals ${JSON.stringify(s.goals)}` : "");
-  } catch (e) { pre.textContent = "run ended (" + e + ")"; }
-  setTimeout(poll, 250);
-}
-poll();
-</script></body></html>
-"""
+
+def _finite(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _point(p) -> list | None:
+    p = [float(v) for v in p]
+    return p if all(math.isfinite(v) for v in p) else None
 
 
 class LiveView:
-    def __init__(self, display, port: int = 0, max_fps: float = 15.0):
+    def __init__(self, display, port: int = 0, max_fps: float = 15.0, allowed_hosts=()):
         self.display, self.max_fps = display, max_fps
-        self._to_image = SurfaceToImage(display.hw)
-        self._ball_z_mm = display.config.ball_diameter_mm / 2
         self._goals: np.ndarray | None = None
-        self._lock = threading.RLock()  # frame() draws with state(), both under it
-        self._jpeg: bytes | None = None
-        self._frame_index = -1
-        self._rendered_at = 0.0
-        self._times: deque[float] = deque(maxlen=30)
-        self._stopping = threading.Event()
-        view = self
-
-        class Handler(BaseHTTPRequestHandler):
-            protocol_version = "HTTP/1.0"
-            timeout = TIMEOUT_S
-
-            def log_message(self, *args):
-                pass
-
-            def do_GET(self):
-                path = self.path.split("?")[0]
-                if path == "/":
-                    return self._reply(200, "text/html; charset=utf-8", PAGE.encode())
-                if path == "/state.json":
-                    return self._reply(200, "application/json", json.dumps(view.state()).encode())
-                if path == "/frame.jpg":
-                    jpeg = view.frame()
-                    return self._reply(
-                        200 if jpeg else 503, "image/jpeg" if jpeg else "text/plain", jpeg or b"no camera frame yet"
-                    )
-                if path == "/stream.mjpg":
-                    return view._stream(self)
-                self._reply(404, "text/plain", b"not found")
-
-            def _reply(self, code, ctype, data):
-                self.send_response(code)
-                self.send_header("Content-Type", ctype)
-                self.send_header("Content-Length", str(len(data)))
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                self.wfile.write(data)
-
-        self._httpd = ThreadingHTTPServer(("127.0.0.1", port), Handler)
-        self._httpd.daemon_threads = True
-        self.port = self._httpd.server_address[1]
-        self._thread = threading.Thread(
-            target=self._httpd.serve_forever, kwargs={"poll_interval": 0.1}, name="live view", daemon=True
+        ctx = multiprocessing.get_context("spawn")  # no fork of a process with link and camera threads
+        self._conn, child = ctx.Pipe()
+        self._wanted = ctx.Value("d", 0.0, lock=False)  # time.monotonic s until which frames are wanted
+        static = {
+            "to_image": SurfaceToImage(display.hw),
+            "ball_z_mm": display.config.ball_diameter_mm / 2,
+            "max_height_mm": display.config.max_height_mm,
+        }
+        self._process = ctx.Process(
+            target=serve,
+            args=(child, port, max_fps, tuple(allowed_hosts), self._wanted, static),
+            name="shapeball live view",
+            daemon=True,
         )
+        self._process.start()
+        child.close()
+        reply = self._conn.recv() if self._conn.poll(START_TIMEOUT_S) else ("error", "the view did not start")
+        if reply[0] != "ready":
+            self._stop_process()
+            raise OSError(reply[1])
+        self.port = reply[1]
+        self._stopping = threading.Event()
+        self._send_state()  # a client's first request already has the numbers
+        self._thread = threading.Thread(target=self._publish, name="live view publisher", daemon=True)
         self._thread.start()
         log.info("live view at %s", self.url)
 
@@ -123,100 +87,86 @@ class LiveView:
         self._goals = None if goals_px is None else np.asarray(goals_px, float).reshape(-1, 2).copy()
 
     def state(self) -> dict:
+        """The run's numbers, JSON-ready (None where unknown, never NaN). A ball's goal is the goal of
+        its index when there is one per ball, else the nearest."""
         d = self.display
         hw = d.extra_info()["hardware"]
         st = d.latest_state
         n = d.n_balls
         pos = st.positions if st is not None else np.full((n, 2), np.nan)
-        vel = st.velocities if st is not None else np.zeros((n, 2))
+        vel = st.velocities if st is not None else np.full((n, 2), np.nan)
         vis = st.visible if st is not None else np.zeros(n, bool)
+        goals = self._goals
         try:
             frame_age = time.monotonic() - d.tracking.camera.latest(float("inf"))[1]
         except CameraError:
-            frame_age = float("nan")
-        with self._lock:
-            times = list(self._times)
-        return {
-            "steps": hw["steps"],
-            "deadline_misses": hw["deadline_misses"],
-            "worst_lateness_s": hw["worst_lateness_s"],
-            "round_trip_s": hw["round_trip_s"],
-            "frame_age_s": frame_age,
-            "camera_fps": hw["camera_fps"],
-            "view_fps": (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0,
-            "balls": [
+            frame_age = None
+        balls = []
+        for i, (b, p, u, s) in enumerate(zip(d.balls, pos, vel, vis)):
+            if goals is None or not len(goals):
+                dist = None
+            elif len(goals) == n:
+                dist = _finite(np.linalg.norm(p - goals[i]))
+            else:
+                dist = _finite(np.min(np.linalg.norm(goals - p, axis=1)))
+            balls.append(
                 {
                     "colour": b.colour,
-                    "position": [float(v) for v in p],
-                    "velocity": [float(v) for v in u],
+                    "position": _point(p),
+                    "velocity": _point(u),
+                    "speed_px_s": _finite(np.linalg.norm(u)),
+                    "distance_to_goal_px": dist,
                     "visible": bool(s),
                 }
-                for b, p, u, s in zip(d.balls, pos, vel, vis)
-            ],
-            "goals": None if self._goals is None else self._goals.tolist(),
-            "command_mm": d.actuators.commanded_mm.tolist(),
+            )
+        return {
+            "steps": int(hw["steps"]),
+            "deadline_misses": int(hw["deadline_misses"]),
+            "worst_lateness_s": _finite(hw["worst_lateness_s"]),
+            "round_trip_s": None if hw["round_trip_s"] is None else _finite(hw["round_trip_s"]),
+            "frame_age_s": None if frame_age is None else _finite(frame_age),
+            "camera_fps": None if hw["camera_fps"] is None else _finite(hw["camera_fps"]),
+            "balls": balls,
+            "goals": None if goals is None else goals.tolist(),
+            "command_mm": np.asarray(d.actuators.commanded_mm, float).tolist(),
         }
-
-    def frame(self) -> bytes | None:
-        """The newest view as JPEG (drawn now if the camera has a newer frame and max_fps allows)."""
-        with self._lock:
-            if time.monotonic() - self._rendered_at < 1.0 / self.max_fps:
-                return self._jpeg
-            try:
-                frame, _, index, _ = self.display.tracking.camera.latest(float("inf"))
-            except CameraError:
-                return self._jpeg
-            if index != self._frame_index:
-                self._jpeg, self._frame_index = self._draw(frame), index
-                self._rendered_at = time.monotonic()
-                self._times.append(self._rendered_at)
-            return self._jpeg
 
     def close(self) -> None:
         self._stopping.set()
-        self._httpd.shutdown()
-        self._httpd.server_close()
         self._thread.join(2.0)
+        self._stop_process()
 
-    def _draw(self, frame: np.ndarray) -> bytes:
-        d, s = self.display, self.state()
-        lines = [
-            f"step {s['steps']}  deadline misses {s['deadline_misses']}  worst late "
-            f"{1e3 * s['worst_lateness_s']:.1f} ms  round trip {1e3 * s['round_trip_s']:.1f} ms  "
-            f"frame age {1e3 * s['frame_age_s']:.1f} ms  camera {s['camera_fps']:.1f} Hz"
-        ]
-        balls = s["balls"]
-        img = draw_view(
-            frame,
-            self._to_image,
-            self._ball_z_mm,
-            np.array([b["position"] for b in balls]),
-            np.array([b["velocity"] for b in balls]),
-            np.array([b["visible"] for b in balls]),
-            self._goals,
-            np.array(s["command_mm"]),
-            d.config.max_height_mm,
-            lines,
-        )
-        return cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])[1].tobytes()
+    # -- internals ---------------------------------------------------------------------------------
+    def _send_state(self) -> None:
+        self._conn.send(("state", self.state()))
 
-    def _stream(self, handler) -> None:
-        handler.send_response(200)
-        handler.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
-        handler.send_header("Cache-Control", "no-store")
-        handler.end_headers()
-        last = None
+    def _publish(self) -> None:
+        """This thread, not the control loop, sends the numbers and (while watched) new frames."""
+        sent = -1
         while not self._stopping.wait(1.0 / self.max_fps):
-            jpeg = self.frame()
-            if jpeg is None or jpeg is last:
-                continue
-            last = jpeg
             try:
-                handler.wfile.write(
-                    f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n".encode()
-                    + jpeg
-                    + b"\r\n"
-                )
-                handler.wfile.flush()
-            except OSError:
+                self._send_state()
+                if self._wanted.value > time.monotonic():
+                    try:
+                        frame, _, index, _ = self.display.tracking.camera.latest(float("inf"))
+                    except CameraError:
+                        continue
+                    if index != sent:
+                        self._conn.send(("frame", index, frame))
+                        sent = index
+            except (OSError, EOFError) as e:  # the view's process went away: the run goes on without it
+                log.warning("live view stopped (%s)", e)
                 return
+            except Exception as e:  # noqa: BLE001 - a reading of the display failed; try the next one
+                log.debug("live view: %s: %s", type(e).__name__, e)
+
+    def _stop_process(self) -> None:
+        try:
+            self._conn.send(("stop",))
+        except (OSError, ValueError):
+            pass
+        self._process.join(3.0)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join(2.0)
+        self._conn.close()

@@ -1,0 +1,266 @@
+"""The live view's own process: it serves the page and draws the view, so that neither its clients
+nor its drawing share the run's process (its interpreter lock, its threads) with the control loop.
+
+``serve(conn, port, max_fps, allowed_hosts, wanted, static)`` is that process (``live_view.LiveView``
+starts it): it reads ``("state", dict)`` and ``("frame", index, image)`` messages from the run over
+``conn`` (until ``("stop",)`` or the pipe closes), answers ``/``, ``/state.json``, ``/frame.jpg``
+and ``/stream.mjpg`` on 127.0.0.1:``port`` (``http_guard``: Host checked, at most ``MAX_CONNECTIONS``
+clients, a header in ``HEADER_TIMEOUT_S``), draws a view when a client asks and a newer frame has come
+(at most ``max_fps`` a second) and sets ``wanted`` (time.monotonic s) while views are asked for, so
+the run sends camera frames only then. It runs at a lower priority (nice 10) than the run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import threading
+import time
+from collections import deque
+
+import cv2
+import numpy as np
+
+from .http_guard import BoundedHTTPServer, GuardedHandler, local_hosts
+from .view_overlay import HISTORY_S, draw_view
+
+BOUNDARY = "shapeballview"
+TIMEOUT_S = 5.0  # s, a stalled read or write on an answered connection
+WANTED_S = 2.0  # s, camera frames keep coming this long after a view was asked for
+FIRST_FRAME_S = 1.0  # s
+STALE_S = 1.0  # s without a state from the run: it is no longer running
+NICE = 10
+
+PAGE = """<!doctype html>
+<html><head><meta charset="utf-8"><title>shapeball live view</title>
+<style>body{background:#111;color:#ddd;font:13px monospace;margin:12px} img{max-width:100%;display:block}
+#status{font-size:15px;margin:4px 0 8px} .running{color:#7c7} .ended{color:#e77} .waiting{color:#ec6}</style>
+</head><body data-frames="0" data-status="waiting">
+<h3>shapeball live view</h3>
+<div id="status" class="waiting">connecting to the run</div>
+<img id="view" alt="camera view with the tracked balls, velocities and goals; the commanded surface (mm)
+ on axes in surface pixels; speed and distance to goal over the last seconds">
+<pre id="state"></pre>
+<script>
+const img = document.getElementById("view"), pre = document.getElementById("state");
+const status = document.getElementById("status");
+let frames = 0;
+function next() { img.src = "/frame.jpg?n=" + frames; }
+img.onload = () => { document.body.dataset.frames = ++frames; setTimeout(next, 50); };
+img.onerror = () => setTimeout(next, 500);
+next();
+function show(kind, text) { status.className = kind; status.textContent = text; document.body.dataset.status = kind; }
+const num = (v, scale, digits) => v === null ? "?" : (scale * v).toFixed(digits);
+async function poll() {
+  let r;
+  try { r = await fetch("/state.json", {cache: "no-store"}); }
+  catch (e) { show("ended", "run ended (the run's live view no longer answers)"); setTimeout(poll, 1000); return; }
+  try {
+    const s = await r.json();
+    if (!r.ok) throw new Error(s.error || r.status);
+    const seen = s.balls.some(b => b.visible);
+    if (!s.running) show("ended", `run ended or stalled: no news from it for ${num(s.state_age_s, 1, 1)} s`);
+    else show(seen ? "running" : "waiting", `running, step ${s.steps}` + (seen ? "" : ", waiting to see the ball"));
+    const balls = s.balls.map((b, i) => `ball ${i} (${b.colour}) ` + (b.position === null ? "not seen yet" :
+      `at ${b.position.map(v => v.toFixed(2))} px, v ${b.velocity.map(v => v.toFixed(2))} px/s, ` +
+      `${num(b.speed_px_s, 1, 2)} px/s, ${num(b.distance_to_goal_px, 1, 2)} px to goal` +
+      (b.visible ? "" : ", NOT SEEN"))).join("\\n");
+    pre.textContent = `step ${s.steps}   deadline misses ${s.deadline_misses}   worst late ` +
+      `${num(s.worst_lateness_s, 1e3, 1)} ms   round trip ${num(s.round_trip_s, 1e3, 1)} ms   ` +
+      `frame age ${num(s.frame_age_s, 1e3, 1)} ms   camera ${num(s.camera_fps, 1, 1)} Hz   ` +
+      `view ${num(s.view_fps, 1, 1)} Hz\\n` + balls + (s.goals ? `\\ngoals ${JSON.stringify(s.goals)} px` : "");
+  } catch (e) { show("waiting", "could not read the run's state (" + e + ")"); }
+  setTimeout(poll, 250);
+}
+poll();
+</script></body></html>
+"""
+
+
+def _ms(v) -> str:
+    return "?" if v is None else f"{1e3 * v:.1f}"
+
+
+class ViewState:
+    """What the process knows of the run: the newest state and frame, the history, the drawn view."""
+
+    def __init__(self, max_fps: float, wanted, static: dict):
+        self.max_fps, self.wanted, self.static = max_fps, wanted, static
+        self.lock = threading.Lock()
+        self.new_frame = threading.Condition(self.lock)
+        self.frame_at = 0.0
+        self.stopping = threading.Event()
+        self.state: dict | None = None
+        self.state_at = 0.0
+        self.frame: np.ndarray | None = None
+        self.frame_index = -1
+        self.history: deque[tuple[float, list, list]] = deque()
+        self.jpeg: bytes | None = None
+        self.drawn_index = -1
+        self.rendered_at = 0.0
+        self.times: deque[float] = deque(maxlen=30)
+
+    def receive(self, message) -> None:
+        kind = message[0]
+        with self.lock:
+            if kind == "state":
+                s, now = message[1], time.monotonic()
+                self.state, self.state_at = s, now
+                self.history.append(
+                    (now, [b["speed_px_s"] for b in s["balls"]], [b["distance_to_goal_px"] for b in s["balls"]])
+                )
+                while self.history and now - self.history[0][0] > HISTORY_S:
+                    self.history.popleft()
+            elif kind == "frame":
+                self.frame_index, self.frame = message[1], message[2]
+                self.frame_at = time.monotonic()
+                self.new_frame.notify_all()
+
+    def public_state(self) -> dict:
+        with self.lock:
+            s = dict(self.state or {"steps": 0, "balls": [], "goals": None})
+            age = time.monotonic() - self.state_at
+            times = list(self.times)
+        s["running"] = self.state is not None and age < STALE_S
+        s["state_age_s"] = age if self.state is not None else None
+        s["view_fps"] = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0
+        return s
+
+    def view(self) -> bytes | None:
+        """The newest view as JPEG (drawn now if a newer frame came and max_fps allows; the first ask
+        after none for ``WANTED_S`` waits up to ``FIRST_FRAME_S`` for the run to send a fresh frame)."""
+        asked = time.monotonic()
+        watched = self.wanted.value > asked
+        self.wanted.value = asked + WANTED_S
+        with self.lock:
+            if not watched:
+                self.new_frame.wait_for(lambda: self.frame_at >= asked or self.stopping.is_set(), FIRST_FRAME_S)
+            if time.monotonic() - self.rendered_at < 1.0 / self.max_fps or self.frame_index == self.drawn_index:
+                return self.jpeg
+            frame, index, state = self.frame, self.frame_index, self.state
+            history = list(self.history)
+        if frame is None or state is None:
+            return self.jpeg
+        jpeg = self._draw(frame, state, history)
+        with self.lock:
+            self.jpeg, self.drawn_index = jpeg, index
+            self.rendered_at = time.monotonic()
+            self.times.append(self.rendered_at)
+            return self.jpeg
+
+    def _draw(self, frame: np.ndarray, s: dict, history: list) -> bytes:
+        st = self.static
+        now = time.monotonic()
+
+        def arr(key, fill):
+            return np.array([fill if b[key] is None else b[key] for b in s["balls"]], float).reshape(-1, 2)
+
+        def series(k):
+            return np.array([[np.nan if v is None else v for v in h[k]] for h in history], float)
+
+        lines = [
+            f"step {s['steps']}  deadline misses {s['deadline_misses']}  worst late {_ms(s['worst_lateness_s'])} ms  "
+            f"round trip {_ms(s['round_trip_s'])} ms  frame age {_ms(s['frame_age_s'])} ms  "
+            f"camera {s['camera_fps'] or 0:.1f} Hz"
+        ]
+        strip = None
+        if history:
+            strip = (np.array([h[0] for h in history]) - now, series(1), series(2))
+        img = draw_view(
+            frame,
+            st["to_image"],
+            st["ball_z_mm"],
+            arr("position", np.nan),
+            arr("velocity", 0.0),
+            np.array([b["visible"] for b in s["balls"]], bool),
+            None if s["goals"] is None else np.array(s["goals"], float).reshape(-1, 2),
+            np.array(s["command_mm"], float),
+            st["max_height_mm"],
+            lines,
+            strip,
+        )
+        return cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])[1].tobytes()
+
+    def stream(self, handler) -> None:
+        handler.send_response(200)
+        handler.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
+        handler.send_header("Cache-Control", "no-store")
+        handler.end_headers()
+        last = None
+        while not self.stopping.wait(1.0 / self.max_fps):
+            jpeg = self.view()
+            if jpeg is None or jpeg is last:
+                continue
+            last = jpeg
+            try:
+                handler.wfile.write(
+                    f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n".encode()
+                    + jpeg
+                    + b"\r\n"
+                )
+                handler.wfile.flush()
+            except OSError:
+                return
+
+
+def make_server(view: ViewState, port: int, allowed_hosts=()) -> BoundedHTTPServer:
+    class Handler(GuardedHandler):
+        protocol_version = "HTTP/1.0"
+        timeout = TIMEOUT_S
+
+        def do_GET(self):
+            path = self.path.split("?")[0]
+            if path == "/":
+                return self._reply(200, "text/html; charset=utf-8", PAGE.encode())
+            if path == "/state.json":
+                return self._reply(200, "application/json", json.dumps(view.public_state(), allow_nan=False).encode())
+            if path == "/frame.jpg":
+                jpeg = view.view()
+                return self._reply(
+                    200 if jpeg else 503, "image/jpeg" if jpeg else "text/plain", jpeg or b"no camera frame yet"
+                )
+            if path == "/stream.mjpg":
+                return view.stream(self)
+            self._reply(404, "text/plain", b"not found")
+
+        def _reply(self, code, ctype, data):
+            self.send_response(code)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(data)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(data)
+
+    httpd = BoundedHTTPServer(("127.0.0.1", port), Handler)
+    httpd.allowed_hosts = local_hosts(httpd.server_address[1], allowed_hosts)
+    return httpd
+
+
+def serve(conn, port: int, max_fps: float, allowed_hosts, wanted, static: dict) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run handles Ctrl-C and then stops this process
+    with contextlib.suppress(OSError):
+        os.nice(NICE)
+    view = ViewState(max_fps, wanted, static)
+    try:
+        httpd = make_server(view, port, allowed_hosts)
+    except OSError as e:
+        conn.send(("error", f"{type(e).__name__}: {e}"))
+        return
+    conn.send(("ready", httpd.server_address[1]))
+    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
+    thread.start()
+    try:
+        while True:
+            message = conn.recv()
+            if message[0] == "stop":
+                break
+            view.receive(message)
+    except (EOFError, OSError):  # the run went away
+        pass
+    finally:
+        view.stopping.set()
+        httpd.shutdown()
+        httpd.server_close()
+        thread.join(2.0)
