@@ -5,9 +5,10 @@ nor its drawing share the run's process (its interpreter lock, its threads) with
 starts it): it reads ``("state", dict)`` and ``("frame", index, image)`` messages from the run over
 ``conn`` (until ``("stop",)`` or the pipe closes), answers ``/``, ``/state.json``, ``/frame.jpg``
 and ``/stream.mjpg`` on 127.0.0.1:``port`` (``http_guard``: Host checked, at most ``MAX_CONNECTIONS``
-clients, a header in ``HEADER_TIMEOUT_S``), draws a view when a client asks and a newer frame has come
-(at most ``max_fps`` a second) and sets ``wanted`` (time.monotonic s) while views are asked for, so
-the run sends camera frames only then. It runs at a lower priority (nice 10) than the run.
+clients, a header in ``HEADER_TIMEOUT_S``); its drawing thread draws a view of each new frame while
+clients ask for views (at most ``max_fps`` a second; the answers never draw) and it sets ``wanted``
+(time.monotonic s) while views are asked for, so the run sends camera frames only then. It runs at a
+lower priority (``NICE``) than the run.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ TIMEOUT_S = 5.0  # s, a stalled read or write on an answered connection
 WANTED_S = 2.0  # s, camera frames keep coming this long after a view was asked for
 FIRST_FRAME_S = 1.0  # s
 STALE_S = 1.0  # s without a state from the run: it is no longer running
-NICE = 10
+NICE = 5
 
 PAGE = """<!doctype html>
 <html><head><meta charset="utf-8"><title>shapeball live view</title>
@@ -89,8 +90,7 @@ class ViewState:
     def __init__(self, max_fps: float, wanted, static: dict):
         self.max_fps, self.wanted, self.static = max_fps, wanted, static
         self.lock = threading.Lock()
-        self.new_frame = threading.Condition(self.lock)
-        self.frame_at = 0.0
+        self.changed = threading.Condition(self.lock)  # a new frame, a new view, an ask or a stop
         self.stopping = threading.Event()
         self.state: dict | None = None
         self.state_at = 0.0
@@ -115,8 +115,7 @@ class ViewState:
                     self.history.popleft()
             elif kind == "frame":
                 self.frame_index, self.frame = message[1], message[2]
-                self.frame_at = time.monotonic()
-                self.new_frame.notify_all()
+                self.changed.notify_all()
 
     def public_state(self) -> dict:
         with self.lock:
@@ -128,27 +127,45 @@ class ViewState:
         s["view_fps"] = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0
         return s
 
-    def view(self) -> bytes | None:
-        """The newest view as JPEG (drawn now if a newer frame came and max_fps allows; the first ask
-        after none for ``WANTED_S`` waits up to ``FIRST_FRAME_S`` for the run to send a fresh frame)."""
-        asked = time.monotonic()
-        watched = self.wanted.value > asked
-        self.wanted.value = asked + WANTED_S
+    def view(self, after: float = 0.0, wait_s: float = FIRST_FRAME_S) -> tuple[float, bytes | None]:
+        """(when drawn, JPEG) of the newest view, waiting up to ``wait_s`` for one drawn after ``after``
+        (time.monotonic s), up to ``FIRST_FRAME_S`` on the first ask after none for ``WANTED_S``.
+        Asking keeps frames coming for ``WANTED_S``."""
+        now = time.monotonic()
+        if self.wanted.value <= now:
+            wait_s = max(wait_s, FIRST_FRAME_S)
+        self.wanted.value = now + WANTED_S
         with self.lock:
-            if not watched:
-                self.new_frame.wait_for(lambda: self.frame_at >= asked or self.stopping.is_set(), FIRST_FRAME_S)
-            if time.monotonic() - self.rendered_at < 1.0 / self.max_fps or self.frame_index == self.drawn_index:
-                return self.jpeg
-            frame, index, state = self.frame, self.frame_index, self.state
-            history = list(self.history)
-        if frame is None or state is None:
-            return self.jpeg
-        jpeg = self._draw(frame, state, history)
-        with self.lock:
-            self.jpeg, self.drawn_index = jpeg, index
-            self.rendered_at = time.monotonic()
-            self.times.append(self.rendered_at)
-            return self.jpeg
+            self.changed.notify_all()
+            self.changed.wait_for(lambda: self.rendered_at > after or self.stopping.is_set(), wait_s)
+            return self.rendered_at, self.jpeg
+
+    def draw_forever(self) -> None:
+        """The drawing thread: a view of each new frame while asked for, at most ``max_fps`` a second."""
+        while not self.stopping.is_set():
+            with self.lock:
+                self.changed.wait_for(
+                    lambda: (
+                        self.stopping.is_set()
+                        or (self.frame_index != self.drawn_index and self.wanted.value > time.monotonic())
+                    ),
+                    0.5,
+                )
+                wait = self.rendered_at + 1.0 / self.max_fps - time.monotonic()
+            if self.stopping.is_set() or self.frame_index == self.drawn_index:
+                continue
+            if wait > 0:
+                self.stopping.wait(wait)
+            with self.lock:
+                frame, index, state, history = self.frame, self.frame_index, self.state, list(self.history)
+            if frame is None or state is None:
+                continue
+            jpeg = self._draw(frame, state, history)
+            with self.lock:
+                self.jpeg, self.drawn_index = jpeg, index
+                self.rendered_at = time.monotonic()
+                self.times.append(self.rendered_at)
+                self.changed.notify_all()
 
     def _draw(self, frame: np.ndarray, s: dict, history: list) -> bytes:
         st = self.static
@@ -188,12 +205,12 @@ class ViewState:
         handler.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
         handler.send_header("Cache-Control", "no-store")
         handler.end_headers()
-        last = None
-        while not self.stopping.wait(1.0 / self.max_fps):
-            jpeg = self.view()
-            if jpeg is None or jpeg is last:
+        last = 0.0
+        while not self.stopping.is_set():
+            drawn, jpeg = self.view(last)
+            if jpeg is None or drawn <= last:
                 continue
-            last = jpeg
+            last = drawn
             try:
                 handler.wfile.write(
                     f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n".encode()
@@ -203,6 +220,11 @@ class ViewState:
                 handler.wfile.flush()
             except OSError:
                 return
+
+    def stop(self) -> None:
+        with self.lock:
+            self.stopping.set()
+            self.changed.notify_all()
 
 
 def make_server(view: ViewState, port: int, allowed_hosts=()) -> BoundedHTTPServer:
@@ -217,7 +239,8 @@ def make_server(view: ViewState, port: int, allowed_hosts=()) -> BoundedHTTPServ
             if path == "/state.json":
                 return self._reply(200, "application/json", json.dumps(view.public_state(), allow_nan=False).encode())
             if path == "/frame.jpg":
-                jpeg = view.view()
+                # a view drawn after the ask, or the newest if none comes within two view periods
+                jpeg = view.view(time.monotonic(), 2.0 / view.max_fps)[1]
                 return self._reply(
                     200 if jpeg else 503, "image/jpeg" if jpeg else "text/plain", jpeg or b"no camera frame yet"
                 )
@@ -251,6 +274,8 @@ def serve(conn, port: int, max_fps: float, allowed_hosts, wanted, static: dict) 
     conn.send(("ready", httpd.server_address[1]))
     thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
     thread.start()
+    drawer = threading.Thread(target=view.draw_forever, daemon=True)
+    drawer.start()
     try:
         while True:
             message = conn.recv()
@@ -260,7 +285,8 @@ def serve(conn, port: int, max_fps: float, allowed_hosts, wanted, static: dict) 
     except (EOFError, OSError):  # the run went away
         pass
     finally:
-        view.stopping.set()
+        view.stop()
         httpd.shutdown()
         httpd.server_close()
         thread.join(2.0)
+        drawer.join(2.0)

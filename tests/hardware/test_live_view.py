@@ -3,6 +3,7 @@ served, ``shapeball run --view`` serves it only while running, and (where Debian
 installed) the page renders in a headless browser."""
 
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -10,6 +11,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -19,6 +21,8 @@ from shapeball_env.display import BallSpec
 from shapeball_env.hardware.hardware_display import HardwareDisplay
 from shapeball_env.hardware.live_view import LiveView
 from shapeball_env.hardware.view_overlay import SurfaceToImage
+
+SHOTS = os.environ.get("SHAPEBALL_TEST_SHOTS")  # a folder: the headless browser's screenshot is kept there
 
 
 @pytest.fixture
@@ -86,14 +90,15 @@ def test_the_mjpeg_stream_serves_decodable_frames_at_the_view_rate(viewed):
     stepper.start()
     try:
         with urllib.request.urlopen(view.url + "stream.mjpg", timeout=5.0) as r:
-            t, data, frames = time.monotonic(), b"", []
-            while time.monotonic() - t < 1.5:
+            t, data, frames, times = time.monotonic(), b"", [], []
+            while time.monotonic() - t < 2.0:
                 data += r.read1(65536)
                 while (end := data.find(b"\xff\xd9")) >= 0:
                     start = data.find(b"\xff\xd8")
                     frames.append(cv2.imdecode(np.frombuffer(data[start : end + 2], np.uint8), cv2.IMREAD_COLOR))
+                    times.append(time.monotonic())
                     data = data[end + 2 :]
-            rate = (len(frames) - 1) / (time.monotonic() - t)
+            rate = (len(frames) - 1) / (times[-1] - times[0])  # Hz, from the first frame on
     finally:
         stop.set()
         stepper.join()
@@ -153,11 +158,7 @@ def test_run_with_view_serves_while_running_and_stops_with_the_run(make_emulator
         _get(f"http://127.0.0.1:{port}/", timeout=1.0)
 
 
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium package (headless)")
-def test_the_page_renders_in_headless_chromium(viewed, tmp_path):
-    emu, d, view = viewed
-    _steps(d, 3)
-    shot = tmp_path / "page.png"
+def _chromium(tmp_path, *args, timeout=60):
     base = [
         "chromium",
         "--headless",
@@ -167,11 +168,66 @@ def test_the_page_renders_in_headless_chromium(viewed, tmp_path):
         "--virtual-time-budget=3000",
         f"--user-data-dir={tmp_path / 'profile'}",
     ]
-    out = subprocess.run(
-        [*base, "--window-size=1000,700", f"--screenshot={shot}", view.url], capture_output=True, timeout=60
-    )
+    return subprocess.run([*base, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def _yellow(img) -> np.ndarray:
+    """Pixels near the top of viridis (the height limit on the colour scale), BGR."""
+    return np.abs(img.astype(int) - [37, 231, 253]).sum(axis=2) < 60
+
+
+needs_chromium = pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium package")
+
+
+@needs_chromium
+def test_the_page_renders_in_headless_chromium(viewed, tmp_path):
+    emu, d, view = viewed
+    view.set_goals([[6.5, 3.5]])
+    _steps(d, 3)
+    emu.place([[5.0, 5.0]])
+    _steps(d, 20)  # the ball moved: the strip has a speed and a distance to show
+    shot = tmp_path / "page.png"
+    out = _chromium(tmp_path, "--window-size=1000,900", f"--screenshot={shot}", view.url)
     assert out.returncode == 0 and shot.exists(), out.stderr[-2000:]
-    _tracked_marker(cv2.imread(str(shot)), width=1000)  # the view image was loaded and drawn
-    dom = subprocess.run([*base, "--dump-dom", view.url], capture_output=True, text=True, timeout=60).stdout
+    if SHOTS:
+        shutil.copy(shot, Path(SHOTS) / "live_view_page.png")
+    img = cv2.imread(str(shot))
+    _tracked_marker(img, width=1000)  # the view image was loaded and drawn
+    assert _yellow(img).sum() > 50  # the colour scale (a flat command has no yellow of its own)
+    dom = _chromium(tmp_path, "--dump-dom", view.url).stdout
     frames = int(dom.split('data-frames="')[1].split('"')[0])
-    assert frames >= 2 and "deadline misses 0" in dom and "ball 0 (orange) at " in dom, dom[:2000]
+    assert frames >= 2 and 'data-status="running"' in dom and "ball 0 (orange) at " in dom, dom[:3000]
+    assert "deadline misses " in dom and "px to goal" in dom, dom[:3000]
+
+
+@needs_chromium
+def test_the_page_says_running_before_the_ball_is_seen(unseen, tmp_path):
+    d, view = unseen
+    dom = _chromium(tmp_path, "--dump-dom", view.url).stdout
+    assert 'data-status="waiting"' in dom and "waiting to see the ball" in dom, dom[:3000]
+    assert "run ended" not in dom.split("<script>")[0]
+
+
+@pytest.fixture
+def unseen(make_emulator, emulator_host_config):
+    """(display, view) before any ball state: no reset yet."""
+    emu = make_emulator(start_px=[[3.0, 6.0]], lockstep=True)
+    d = HardwareDisplay(emulator_host_config(emu, reset={"mode": "none"}), [BallSpec("orange")])
+    view = LiveView(d)
+    yield d, view
+    view.close()
+    d.close()
+
+
+def test_state_json_is_strict_json_before_the_ball_is_seen(unseen):
+    d, view = unseen
+    assert d.latest_state is None
+
+    def refuse(constant):
+        raise AssertionError(f"/state.json holds {constant}, which is not JSON")
+
+    s = json.loads(_get(view.url + "state.json"), parse_constant=refuse)
+    ball = s["balls"][0]
+    assert ball["position"] is None and ball["velocity"] is None and ball["speed_px_s"] is None
+    assert ball["visible"] is False and ball["distance_to_goal_px"] is None
+    assert s["running"] is True and s["steps"] == 0

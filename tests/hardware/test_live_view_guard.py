@@ -48,7 +48,7 @@ def server():
     thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05})
     thread.start()
     yield httpd.server_address[:2]
-    view.stopping.set()
+    view.stop()
     httpd.shutdown()
     httpd.server_close()
     thread.join(2.0)
