@@ -1,6 +1,6 @@
 """A live view of a hardware run, served on 127.0.0.1 only: what the host sees while a policy runs.
 
-``LiveView(display, port=0)`` starts the view's own process (``view_server``) and a thread in the
+``LiveView(display, port=0)`` starts the view's own process (``view_server``, a new interpreter) and a thread in the
 run's process that sends it, ``max_fps`` times a second, the numbers (``state()``) and, while a
 client watches, the newest camera frame. The control loop never waits for either: clients, their
 connections and the drawing all live in the other process (lower priority, its own interpreter
@@ -23,15 +23,19 @@ from __future__ import annotations
 
 import logging
 import math
-import multiprocessing
+import os
+import socket
+import subprocess
+import sys
 import threading
 import time
+from multiprocessing.connection import Connection
+from pathlib import Path
 
 import numpy as np
 
 from .camera import CameraError
 from .view_overlay import SurfaceToImage
-from .view_server import serve
 
 log = logging.getLogger(__name__)
 START_TIMEOUT_S = 30.0  # s, for the view's process to import and bind its port
@@ -51,29 +55,33 @@ class LiveView:
     def __init__(self, display, port: int = 0, max_fps: float = 15.0, allowed_hosts=()):
         self.display, self.max_fps = display, max_fps
         self._goals: np.ndarray | None = None
-        ctx = multiprocessing.get_context("spawn")  # no fork of a process with link and camera threads
-        self._conn, child = ctx.Pipe()
-        self._wanted = ctx.Value("d", 0.0, lock=False)  # time.monotonic s until which frames are wanted
+        ours, theirs = socket.socketpair()
+        self._conn = Connection(ours.detach())
+        self._wanted_until = 0.0  # time.monotonic s: the view asks for camera frames until then
+        root = str(Path(__file__).resolve().parents[2])  # where this shapeball_env is, for the new interpreter
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "shapeball_env.hardware.view_server", str(theirs.fileno())],
+            pass_fds=[theirs.fileno()],
+            env=env,
+            stdin=subprocess.DEVNULL,
+        )
+        theirs.close()
         static = {
             "to_image": SurfaceToImage(display.hw),
             "ball_z_mm": display.config.ball_diameter_mm / 2,
             "max_height_mm": display.config.max_height_mm,
         }
-        self._process = ctx.Process(
-            target=serve,
-            args=(child, port, max_fps, tuple(allowed_hosts), self._wanted, static),
-            name="shapeball live view",
-            daemon=True,
-        )
-        self._process.start()
-        child.close()
-        reply = self._conn.recv() if self._conn.poll(START_TIMEOUT_S) else ("error", "the view did not start")
+        self._conn.send(("start", port, max_fps, tuple(allowed_hosts), static, self.state()))
+        try:
+            reply = self._conn.recv() if self._conn.poll(START_TIMEOUT_S) else ("error", "the view did not start")
+        except EOFError:
+            reply = ("error", f"the view's process ended (exit status {self._process.wait(5.0)})")
         if reply[0] != "ready":
             self._stop_process()
             raise OSError(reply[1])
         self.port = reply[1]
         self._stopping = threading.Event()
-        self._send_state()  # a client's first request already has the numbers
         self._thread = threading.Thread(target=self._publish, name="live view publisher", daemon=True)
         self._thread.start()
         log.info("live view at %s", self.url)
@@ -145,8 +153,12 @@ class LiveView:
         sent = -1
         while not self._stopping.wait(1.0 / self.max_fps):
             try:
+                while self._conn.poll():
+                    message = self._conn.recv()
+                    if message[0] == "want":
+                        self._wanted_until = message[1]
                 self._send_state()
-                if self._wanted.value > time.monotonic():
+                if self._wanted_until > time.monotonic():
                     try:
                         frame, _, index, _ = self.display.tracking.camera.latest(float("inf"))
                     except CameraError:
@@ -165,8 +177,9 @@ class LiveView:
             self._conn.send(("stop",))
         except (OSError, ValueError):
             pass
-        self._process.join(3.0)
-        if self._process.is_alive():
+        try:
+            self._process.wait(3.0)
+        except subprocess.TimeoutExpired:
             self._process.kill()
-            self._process.join(2.0)
+            self._process.wait(2.0)
         self._conn.close()

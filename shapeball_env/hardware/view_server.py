@@ -1,14 +1,16 @@
 """The live view's own process: it serves the page and draws the view, so that neither its clients
 nor its drawing share the run's process (its interpreter lock, its threads) with the control loop.
 
-``serve(conn, port, max_fps, allowed_hosts, wanted, static)`` is that process (``live_view.LiveView``
-starts it): it reads ``("state", dict)`` and ``("frame", index, image)`` messages from the run over
+``python -m shapeball_env.hardware.view_server FD`` is that process (``live_view.LiveView`` starts
+it, with one end of a socket pair as FD; the run's own ``__main__`` is never imported again there):
+``serve(conn)`` reads ``("start", port, max_fps, allowed_hosts, static, first state)``, answers ``("ready", port)``
+(or ``("error", why)``), then reads ``("state", dict)`` and ``("frame", index, image)`` messages from the run over
 ``conn`` (until ``("stop",)`` or the pipe closes), answers ``/``, ``/state.json``, ``/frame.jpg``
 and ``/stream.mjpg`` on 127.0.0.1:``port`` (``http_guard``: Host checked, at most ``MAX_CONNECTIONS``
 clients, a header in ``HEADER_TIMEOUT_S``); its drawing thread draws a view of each new frame while
-clients ask for views (at most ``max_fps`` a second; the answers never draw) and it sets ``wanted``
-(time.monotonic s) while views are asked for, so the run sends camera frames only then. It runs at a
-lower priority (``NICE``) than the run.
+clients ask for views (at most ``max_fps`` a second; the answers never draw) and it tells the run
+``("want", until)`` (time.monotonic s) while views are asked for, so the run sends camera frames only
+then. It runs at a lower priority (``NICE``) than the run.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import contextlib
 import json
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -87,8 +90,10 @@ def _ms(v) -> str:
 class ViewState:
     """What the process knows of the run: the newest state and frame, the history, the drawn view."""
 
-    def __init__(self, max_fps: float, wanted, static: dict):
-        self.max_fps, self.wanted, self.static = max_fps, wanted, static
+    def __init__(self, max_fps: float, tell, static: dict):
+        """``tell(message)`` sends a message to the run (thread-safe)."""
+        self.max_fps, self.tell, self.static = max_fps, tell, static
+        self.wanted_until = 0.0  # time.monotonic s: views are asked for until then
         self.lock = threading.Lock()
         self.changed = threading.Condition(self.lock)  # a new frame, a new view, an ask or a stop
         self.stopping = threading.Event()
@@ -132,9 +137,11 @@ class ViewState:
         (time.monotonic s), up to ``FIRST_FRAME_S`` on the first ask after none for ``WANTED_S``.
         Asking keeps frames coming for ``WANTED_S``."""
         now = time.monotonic()
-        if self.wanted.value <= now:
+        if self.wanted_until <= now:
             wait_s = max(wait_s, FIRST_FRAME_S)
-        self.wanted.value = now + WANTED_S
+        if now + WANTED_S - self.wanted_until > WANTED_S / 4:  # tell the run now and then, not on every ask
+            self.wanted_until = now + WANTED_S
+            self.tell(("want", self.wanted_until))
         with self.lock:
             self.changed.notify_all()
             self.changed.wait_for(lambda: self.rendered_at > after or self.stopping.is_set(), wait_s)
@@ -147,7 +154,7 @@ class ViewState:
                 self.changed.wait_for(
                     lambda: (
                         self.stopping.is_set()
-                        or (self.frame_index != self.drawn_index and self.wanted.value > time.monotonic())
+                        or (self.frame_index != self.drawn_index and self.wanted_until > time.monotonic())
                     ),
                     0.5,
                 )
@@ -261,17 +268,25 @@ def make_server(view: ViewState, port: int, allowed_hosts=()) -> BoundedHTTPServ
     return httpd
 
 
-def serve(conn, port: int, max_fps: float, allowed_hosts, wanted, static: dict) -> None:
+def serve(conn) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run handles Ctrl-C and then stops this process
     with contextlib.suppress(OSError):
         os.nice(NICE)
-    view = ViewState(max_fps, wanted, static)
+    _, port, max_fps, allowed_hosts, static, state = conn.recv()
+    sending = threading.Lock()
+
+    def tell(message):
+        with sending, contextlib.suppress(OSError, ValueError):
+            conn.send(message)
+
+    view = ViewState(max_fps, tell, static)
+    view.receive(("state", state))  # the first request already has the numbers
     try:
         httpd = make_server(view, port, allowed_hosts)
     except OSError as e:
-        conn.send(("error", f"{type(e).__name__}: {e}"))
+        tell(("error", f"{type(e).__name__}: {e}"))
         return
-    conn.send(("ready", httpd.server_address[1]))
+    tell(("ready", httpd.server_address[1]))
     thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.1}, daemon=True)
     thread.start()
     drawer = threading.Thread(target=view.draw_forever, daemon=True)
@@ -290,3 +305,9 @@ def serve(conn, port: int, max_fps: float, allowed_hosts, wanted, static: dict) 
         httpd.server_close()
         thread.join(2.0)
         drawer.join(2.0)
+
+
+if __name__ == "__main__":
+    from multiprocessing.connection import Connection
+
+    serve(Connection(int(sys.argv[1])))

@@ -40,10 +40,7 @@ def viewed(make_emulator, emulator_host_config):
 def server():
     """A view server in this process (no run behind it): (host, port)."""
 
-    class Wanted:
-        value = 0.0
-
-    view = ViewState(15.0, Wanted(), {})
+    view = ViewState(15.0, lambda message: None, {})
     httpd = make_server(view, 0)
     thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05})
     thread.start()
