@@ -9,7 +9,9 @@ drives the balls to their starts with the reset driver ``plugins.RESET_DRIVERS``
 (baselines' APF), which the display looks up when it is built.
 ``--view`` serves a live view on 127.0.0.1 (``--view-port``, default any free port; the URL is
 logged): the camera image with the tracked balls, their velocities and the goal, the commanded
-surface and the loop timing (``hardware.live_view``); it stops with the run.
+surface and the loop timing (``hardware.live_view``); it stops with the run. It answers only requests
+naming it as 127.0.0.1, localhost or [::1] at its port, plus each ``--view-allow-host NAME[:PORT]``
+(say, the name and port of an SSH tunnel's end).
 Each episode is recorded (``--record DIR``, default ``runs/hardware/<time>``; ``--no-record`` to
 skip) as the evaluation harness's trajectory ``.npz``: ball positions and velocities, commanded and
 measured heights per step, ready for ``shapeball sysid --trajectories DIR``.
@@ -61,6 +63,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true", help="do not save trajectories")
     p.add_argument("--view", action="store_true", help="serve a live view on 127.0.0.1 while running")
     p.add_argument("--view-port", type=int, default=0, help="the live view's port (0: any free port)")
+    p.add_argument(
+        "--view-allow-host",
+        action="append",
+        default=[],
+        metavar="NAME[:PORT]",
+        help="another Host the live view answers (repeatable; default only 127.0.0.1, localhost, [::1])",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -100,7 +109,7 @@ def run(args) -> int:
         from .live_view import LiveView
 
         try:
-            view = LiveView(env.unwrapped.display, args.view_port)
+            view = LiveView(env.unwrapped.display, args.view_port, allowed_hosts=args.view_allow_host)
         except OSError as e:  # the port is taken
             env.close()
             print(

@@ -126,7 +126,11 @@ def test_run_with_view_serves_while_running_and_stops_with_the_run(make_emulator
             try:
                 seen["page"] = _get(f"http://127.0.0.1:{port}/").decode()
                 time.sleep(0.5)
-                seen["state"] = json.loads(_get(f"http://127.0.0.1:{port}/state.json"))
+                req = urllib.request.Request(
+                    f"http://127.0.0.1:{port}/state.json", headers={"Host": f"viewer.lan:{port}"}
+                )
+                with urllib.request.urlopen(req, timeout=5.0) as r:  # a name allowed with --view-allow-host
+                    seen["state"] = json.loads(r.read())
             except (urllib.error.URLError, ConnectionError):
                 time.sleep(0.05)
 
@@ -147,6 +151,8 @@ def test_run_with_view_serves_while_running_and_stops_with_the_run(make_emulator
                 "--view",
                 "--view-port",
                 str(port),
+                "--view-allow-host",
+                "viewer.lan",
             ]
         )
     finally:
