@@ -1,5 +1,6 @@
 """A flood of HTTP clients on loopback, run as its own process (so its own work does not load the
-process under test): ``python view_flood.py PORT SECONDS [SLOW] [HAMMERS]``.
+process under test): ``python view_flood.py PORT SECONDS [SLOW] [HAMMERS]``, at nice 10
+(``VIEW_FLOOD_NICE``).
 
 SLOW connections each trickle a request's header a byte every ``TRICKLE_S`` s and never finish it
 (reconnecting when the server drops them); HAMMERS clients fetch ``/``, ``/state.json`` and
@@ -38,7 +39,7 @@ def _hammer(url: str, until: float, done: list) -> None:
 
 
 def main(port: int, seconds: float, slow: int = 300, hammers: int = 2) -> dict:
-    os.nice(10)  # a client, not a rival of the run for the CPU (elsewhere it would be another machine)
+    os.nice(int(os.environ.get("VIEW_FLOOD_NICE", "10")))  # a client, not the run's rival for the CPU
     url = f"http://127.0.0.1:{port}/"
     done = [0, 0]
     sel = selectors.DefaultSelector()
