@@ -2,15 +2,16 @@
 nor its drawing share the run's process (its interpreter lock, its threads) with the control loop.
 
 ``python -m shapeball_env.hardware.view_server FD`` is that process (``live_view.LiveView`` starts
-it, with one end of a socket pair as FD; the run's own ``__main__`` is never imported again there):
-``serve(conn)`` reads ``("start", port, max_fps, allowed_hosts, static, first state)``, answers ``("ready", port)``
-(or ``("error", why)``), then reads ``("state", dict)`` and ``("frame", index, image)`` messages from the run over
-``conn`` (until ``("stop",)`` or the pipe closes), answers ``/``, ``/state.json``, ``/frame.jpg``
-and ``/stream.mjpg`` on 127.0.0.1:``port`` (``http_guard``: Host checked, at most ``MAX_CONNECTIONS``
-clients, a header in ``HEADER_TIMEOUT_S``); its drawing thread draws a view of each new frame while
-clients ask for views (at most ``max_fps`` a second; the answers never draw) and it tells the run
-``("want", until)`` (time.monotonic s) while views are asked for, so the run sends camera frames only
-then. It runs at a lower priority (``NICE``) than the run.
+it, with one end of a socket pair as FD; the run's own ``__main__`` is never imported again there).
+``serve(conn)`` reads ``("start", port, max_fps, allowed_hosts, static, first state)``, answers
+``("ready", port)`` (or ``("error", why)``), then reads ``("state", dict)`` and ``("frame", index,
+image)`` messages from the run (until ``("stop",)`` or the pipe closes). It answers ``/``,
+``/state.json``, ``/frame.jpg`` and ``/stream.mjpg`` on 127.0.0.1:``port`` (``http_guard``: Host
+checked, at most ``MAX_CONNECTIONS`` clients, a header in ``HEADER_TIMEOUT_S``); its drawing thread
+draws a view of each new frame while clients ask for views (at most ``max_fps`` a second; the
+answers never draw), and it tells the run ``("want", until)`` (time.monotonic s) while views are
+asked for, so the run sends camera frames only then. It runs at a lower priority (``NICE``) than
+the run.
 """
 
 from __future__ import annotations
