@@ -8,6 +8,7 @@ import re
 import numpy as np
 import pytest
 
+from shapeball_env import atomic_file
 from shapeball_env.cli import main
 from shapeball_env.evaluation import physics_grid as pg
 from shapeball_env.evaluation.cli import add_parser
@@ -287,7 +288,6 @@ def test_bad_sysid_input_is_one_line_and_a_non_zero_exit(recording, tmp_path, ca
 
 
 def test_the_output_is_checked_before_the_fit_and_written_atomically(recording, tmp_path, capsys, monkeypatch):
-    import shapeball_env.sysid.cli as sysid_cli
 
     fit_module = importlib.import_module("shapeball_env.sysid.fit")  # the package's "fit" is the function
 
@@ -304,7 +304,7 @@ def test_the_output_is_checked_before_the_fit_and_written_atomically(recording, 
     def disk_full(fd):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(sysid_cli.os, "fsync", disk_full)
+    monkeypatch.setattr(atomic_file.os, "fsync", disk_full)
     assert main(argv + ["--out", str(out)]) == 2
     assert "No space left on device" in capsys.readouterr().err.strip().splitlines()[-1]
     assert out.read_text() == "the previous fit"

@@ -29,8 +29,6 @@ import io
 import itertools
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic_file import write_text_atomically
 from ..config import RANDOMIZABLE, check_number
 from ..envs.env_config import env_config
 from .harness import evaluate
@@ -196,7 +195,7 @@ class GridResult:
         for point, summary in zip(self.points, self.summaries):
             for p in self.policies:
                 w.writerow([point[n] for n in self.grid] + [p] + [summary[p].get(m, math.nan) for m in metrics])
-        write_atomic(out / "grid.csv", buf.getvalue())
+        write_text_atomically(out / "grid.csv", buf.getvalue())
         data = {
             "env_id": self.env_id,
             "seed": self.seed,
@@ -206,10 +205,10 @@ class GridResult:
             "run": self.run,
             "points": [self.record(k) for k in range(len(self.points))],
         }
-        write_atomic(out / "grid.json", json.dumps(data, indent=1))
+        write_text_atomically(out / "grid.json", json.dumps(data, indent=1))
         total = grid_size(self.grid)
         part = "" if self.complete else f"**Interrupted: {len(self.points)} of {total} points completed.**\n\n"
-        write_atomic(
+        write_text_atomically(
             out / "grid.md",
             f"# {self.env_id}: policies across a physics grid\n\n{part}{self.episodes} episode(s) per point and "
             f"policy (seeds {self.seed}..{self.seed + self.episodes - 1}, the same at every point); means over "
@@ -320,7 +319,7 @@ def save_point(out_dir: str | Path, result: GridResult, k: int) -> Path:
     """Write point k of ``result`` to ``out_dir/points/point_NNNNN.json`` (atomically)."""
     path = Path(out_dir) / POINTS_DIR / f"point_{result.indices[k]:05d}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, json.dumps(result.record(k), indent=1))
+    write_text_atomically(path, json.dumps(result.record(k), indent=1))
     return path
 
 
@@ -328,7 +327,7 @@ def save_run(out_dir: str | Path, run: Mapping[str, Any]) -> Path:
     """Write what identifies a grid run (its arguments) to ``out_dir/points/run.json`` (atomically)."""
     path = Path(out_dir) / POINTS_DIR / "run.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, json.dumps(dict(run), indent=1))
+    write_text_atomically(path, json.dumps(dict(run), indent=1))
     return path
 
 
@@ -343,20 +342,6 @@ def load_points(out_dir: str | Path) -> dict[int, dict[str, Any]]:
         except (OSError, ValueError, KeyError, TypeError):
             continue
     return done
-
-
-def write_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _fmt(x: float) -> str:

@@ -36,12 +36,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..atomic_file import write_atomically
 
 FORMAT = "shapeball-trajectory/1"
 _ARRAYS = (
@@ -109,20 +110,8 @@ class Trajectory:
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, Any] = {k: np.asarray(getattr(self, k)) for k in _ARRAYS}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(
-                    f, format=np.array(FORMAT), meta=np.array(json.dumps(_jsonable(self.meta))), **arrays
-                )
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        meta = np.array(json.dumps(_jsonable(self.meta)))
+        return write_atomically(path, lambda f: np.savez_compressed(f, format=np.array(FORMAT), meta=meta, **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Trajectory:

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import warnings
 from pathlib import Path
 
+from ..atomic_file import write_text_atomically
 from .recordings import MAX_BYTES, MAX_STEPS
 
 
@@ -113,8 +113,8 @@ def run(args) -> int:
     print(f"fitted to {len(trajs)} episode(s):\n{result.table()}")
     fit_json = {"values": result.values, "sigma": result.sigma, "residuals": result.residuals}
     try:
-        _write_atomic(out, json.dumps(result.config(), indent=1) + "\n")
-        _write_atomic(out.with_name(out.name + ".fit.json"), json.dumps(fit_json, indent=1) + "\n")
+        write_text_atomically(out, json.dumps(result.config(), indent=1) + "\n")
+        write_text_atomically(out.with_name(out.name + ".fit.json"), json.dumps(fit_json, indent=1) + "\n")
     except OSError as e:
         return fail(f"cannot write {out}: {e.strerror or e}")
     print(f"wrote {out}")
@@ -132,19 +132,3 @@ def _unwritable(out: Path) -> str | None:
     except OSError as e:
         return f"cannot write there ({e.strerror or e})"
     return None
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """``text`` into a temporary file beside ``path``, then renamed over it (a reader sees the old file
-    or the new one, never a part)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
