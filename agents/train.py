@@ -196,8 +196,8 @@ def apply_wrappers(env: gym.Env, wrappers) -> gym.Env:
 
 
 def _reports_success(task) -> bool:
-    """Whether an env of ``task`` puts ``is_success`` in its info (goal tasks and formation)."""
-    return task.goal_conditioned or task.name == "formation"
+    """Whether an env of ``task`` puts ``is_success`` in its info (``Task.reports_success``)."""
+    return bool(task.reports_success)
 
 
 def make_vec_env(

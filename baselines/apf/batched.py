@@ -36,8 +36,9 @@ KPF_MODES = ("goal", "field", "formation")
 
 
 def is_formation(env) -> bool:
-    """Whether a shapeball env runs the formation task (its observation carries no goal or field)."""
-    return core_of(env).task.name == "formation"
+    """Whether a shapeball env's task asks the APF for a formation (``Task.formation``: its
+    observation carries no goal or field)."""
+    return bool(core_of(env).task.formation)
 
 
 def is_batch(spec: ObservationSpec, observation) -> bool:

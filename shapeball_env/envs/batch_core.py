@@ -234,17 +234,16 @@ class BatchCore:
 
     # -- images ------------------------------------------------------------------------------------
     def render(self, world: int, scale: int) -> np.ndarray:
-        """Top view of one world (RGB uint8): surface heights, balls, goals, the limit-cycle band."""
+        """Top view of one world (RGB uint8): surface heights, balls and what the task draws over them
+        (``Task.overlay``: goals in their ball's colour, light rings such as a band)."""
         c = self.cfg
         if self._renderer is None:
             self._renderer = TopViewRenderer(c.rows, c.cols, c.max_height_mm, scale, c.skin_interpolation)
         colours = [BALL_COLOURS[spec.colour] for spec in self.display.balls]
         balls = list(zip(cast(BatchState, self.state).positions[world], colours))
-        goals = list(zip(self.episode["goals"][world], colours)) if "goals" in self.episode else []
-        rings = []
-        if hasattr(self.task, "r_inner"):  # the limit cycle's band
-            band = cast(Any, self.task)
-            rings = [(band.centre, r, (235, 235, 235)) for r in (band.r_inner, band.r_outer)]
+        marks = self.task.overlay({k: v[world] for k, v in self.episode.items()})
+        goals = list(zip(marks["goals"], colours))
+        rings = [(centre, r, (235, 235, 235)) for centre, r in marks["rings"]]
         return self._renderer.render(self.heights_mm()[world], balls, goals, rings, c.ball_radius_px)
 
 

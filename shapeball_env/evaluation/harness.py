@@ -25,25 +25,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..tasks import task_class_of
 from . import metrics as M
 from .output import ResultWriter
 from .policies import RandomPolicy, load_policy, policy_name
 from .trajectory import Trajectory, _jsonable
 
 OptionsSpec = Mapping[str, Any] | Sequence[Mapping[str, Any] | None] | Callable[[int], Mapping[str, Any] | None] | None
-_TASK_FIELDS = {
-    "centre": "centre",
-    "r_inner": "r_inner",
-    "r_outer": "r_outer",
-    "gamma": "gamma",
-    "success_radius": "success_radius",
-    "clearance_px": "clearance_px",
-    "target_side": "target_side",
-    "target_area": "target_area",
-    "target_side_px": "target_side",
-    "side_tolerance_px": "formation_tolerance_px",
-}
-_EPISODE_FIELDS = {"speed": "field_speed", "direction": "field_direction"}  # per-episode task parameters
 
 
 @dataclass
@@ -311,46 +299,20 @@ def record_episode(
 
 
 def task_metadata(task, episode: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Name and the parameters of ``task`` and of its ``episode`` (one world's per-episode arrays,
-    e.g. the field's speed and direction) that the metrics need (JSON-able)."""
-    out: dict[str, Any] = {"name": getattr(task, "name", type(task).__name__)}
-    for name, key in _EPISODE_FIELDS.items():
-        if episode and name in episode:
-            out[key] = _jsonable(np.asarray(episode[name]))
-    for attr, key in _TASK_FIELDS.items():
-        if hasattr(task, attr):
-            value = getattr(task, attr)
-            if value is not None and not callable(value):
-                out[key] = _jsonable(np.asarray(value) if isinstance(value, (list, tuple)) else value)
-    return out
+    """Name and the parameters of ``task`` and of its ``episode`` (one world's per-episode arrays)
+    that its metrics need (JSON-able): the task's own ``metadata``."""
+    if hasattr(task, "metadata"):
+        return task.metadata(episode)
+    return {"name": getattr(task, "name", type(task).__name__)}
 
 
 def bundle_metrics(trajs: Sequence[Trajectory]) -> dict[str, float]:
-    """Metrics over all episodes of one policy: success_rate; for goal tasks the path_spread of the
-    paths up to the goal (agent 0; pixel); for the velocity field the direction error of the
-    normalised mean trajectory (degrees), where all episodes share the field's direction. The spread
-    is only given where the episodes share the goal and start within 1 pixel (a bundle of trials)."""
-    out: dict[str, float] = {}
+    """Metrics over all episodes of one policy, from its task class (``Task.bundle_metrics``, looked
+    up by the stored name): success_rate, and e.g. a bundle's path_spread or the field's mean
+    direction error."""
     if not trajs:
-        return out
-    if trajs[0].meta.get("has_success"):
-        out["success_rate"] = float(np.mean([np.all(t.success[-1] & ~t.lost[-1]) for t in trajs]))
-    task = trajs[0].task
-    if len(trajs[0].goals) and not task.get("target_side") and len(trajs) > 1 and _same_start_and_goal(trajs):
-        r = task.get("success_radius", 0.5)
-        out["path_spread"] = M.path_spread([M.path_until(t.agent_positions[:, 0], t.goals[0], r) for t in trajs])
-    if "field_direction" in task and len(trajs) > 1:
-        dirs = np.array([t.task["field_direction"] for t in trajs])
-        if np.allclose(dirs, dirs[0]):
-            out["mean_direction_error_deg"] = M.direction_error_deg([t.agent_positions[:, 0] for t in trajs], dirs[0])
-    return out
-
-
-def _same_start_and_goal(trajs: Sequence[Trajectory], start_tol_px: float = 1.0) -> bool:
-    """All episodes share agent 0's goal and start within ``start_tol_px`` (a bundle of trials)."""
-    goals = np.array([t.goals[0] for t in trajs])
-    starts = np.array([t.agent_positions[0, 0] for t in trajs])
-    return bool(np.allclose(goals, goals[0]) and np.linalg.norm(starts - starts[0], axis=1).max() <= start_tol_px)
+        return {}
+    return task_class_of(trajs[0].task).bundle_metrics(trajs, trajs[0].task)
 
 
 class _Recorder:

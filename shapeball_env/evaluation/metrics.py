@@ -1,9 +1,9 @@
 """The paper's performance measures as pure functions of recorded arrays.
 
 Units: t in s, positions p(t) in pixel, velocities v(t) in pixel/s, heights in mm. Functions return
-``nan`` where a quantity is undefined (a goal never reached, a speed never attained). ``trajectory_metrics``
-applies the ones that fit a recorded :class:`~shapeball_env.evaluation.trajectory.Trajectory`; the
-columns of the harness's tables are:
+``nan`` where a quantity is undefined (a goal never reached, a speed never attained). The task of a
+recorded :class:`~shapeball_env.evaluation.trajectory.Trajectory` picks the ones that fit it
+(``Task.trajectory_metrics``, called by ``trajectory_metrics``); the columns of the harness's tables are:
 
 ==================== ===========================================================================
 column               definition (g goal, s start, e field direction, c orbit centre)
@@ -264,20 +264,23 @@ def balls_lost(lost: np.ndarray) -> int:
 
 
 # -- per recorded episode ----------------------------------------------------------------------------
+# The task of a recorded episode picks which of these apply (``Task.trajectory_metrics``); each takes a
+# :class:`~shapeball_env.evaluation.trajectory.Trajectory` and averages over its agents where several.
 def trajectory_metrics(traj, success_radius: float | None = None, settle_window_s: float = 1.0) -> dict[str, float]:
-    """The scalar metrics that apply to one recorded episode (averaged over its agents where several).
+    """The scalar metrics of one recorded episode: its task class (``traj.task["name"]`` looked up in
+    ``shapeball_env.tasks.TASKS``) computes them from the arrays and its stored parameters
+    (``Task.trajectory_metrics``); ``success_radius`` (pixel) overrides a goal task's own."""
+    from ..tasks import task_class_of
 
-    Always: return, steps, duration_s, effort (from the applied commands), balls_lost. Goal tasks:
-    success (held the goal at the end), reached (ever within the success radius), time_to_goal,
-    settling_error, overshoot, min_clearance with obstacles. Velocity field: rise_time (speed along
-    the field, toward its speed v: the paper's definition), rise_time_ss (toward the steady speed
-    u_ss, the usual control definition), steady_speed_ratio u_ss / v, peak_speed, direction error
-    of the episode's own path. Limit cycle: radius
-    statistics, time_in_band, orbits. Formation (``task.target_side``): time_to_formation, side/area
-    errors."""
-    t, task = traj.time_s, traj.task
-    pos, vel = traj.agent_positions, traj.agent_velocities
-    m = traj.n_agents
+    return task_class_of(traj.task).trajectory_metrics(
+        traj, traj.task, success_radius=success_radius, settle_window_s=settle_window_s
+    )
+
+
+def episode_totals(traj) -> dict[str, float]:
+    """Any task: return (summed reward per agent), steps, duration_s (s), balls_lost, effort_mean_mm /
+    effort_max_mm (mm, from the applied commands) and, where the task reports success, success."""
+    t, m = traj.time_s, traj.n_agents
     out: dict[str, float] = {
         "return": float(np.sum(traj.rewards) / max(m, 1)),
         "steps": float(traj.n_steps),
@@ -287,44 +290,76 @@ def trajectory_metrics(traj, success_radius: float | None = None, settle_window_
     out.update(actuator_effort(traj.commands_mm))
     if traj.meta.get("has_success"):
         out["success"] = float(np.all(traj.success[-1] & ~traj.lost[-1]))
-    radius = success_radius or task.get("success_radius", 0.5)
-    if len(traj.goals) and not task.get("target_side"):
-        per = [
-            dict(
-                time_to_goal=time_to_goal(t, pos[:, i], traj.goals[i], radius),
-                settling_error=settling_error(t, pos[:, i], traj.goals[i], settle_window_s),
-                overshoot=overshoot(pos[:, i], pos[0, i], traj.goals[i]),
-                final_distance=float(distance_to_goal(pos[-1, i], traj.goals[i])),
-            )
-            for i in range(m)
-        ]
-        out.update(_mean_dicts(per))
-        out["reached"] = float(all(np.isfinite(d["time_to_goal"]) for d in per))
+    return out
+
+
+def contact_metrics(traj) -> dict[str, float]:
+    """Any task: min_clearance to the static obstacles (where there are any) and min_ball_gap between
+    controlled balls (where several), centre to centre (pixel)."""
+    t, pos, m = traj.time_s, traj.agent_positions, traj.n_agents
+    out: dict[str, float] = {}
     if len(traj.obstacles):
         out["min_clearance"] = float(min(min_clearance(pos[:, i], traj.obstacles) for i in range(m)))
     if m > 1:
         others = [np.delete(pos, i, axis=1).reshape(len(t), -1, 2) for i in range(m)]
         out["min_ball_gap"] = float(min(np.linalg.norm(pos[:, i : i + 1] - others[i], axis=-1).min() for i in range(m)))
-    if "field_speed" in task:
-        v, e = task["field_speed"], np.asarray(task["field_direction"], float)
-        out["rise_time"] = float(np.mean([rise_time(t, speed_along(vel[:, i], e), v) for i in range(m)]))
-        out["direction_error_deg"] = float(np.mean([direction_error_deg([pos[:, i]], e) for i in range(m)]))
-        speeds = [speed_along(vel[:, i][~traj.lost[:, i]], e) for i in range(m)]
-        ss = [steady_speed(s) for s in speeds]
-        out["steady_speed_ratio"] = float(np.mean(ss) / v)
-        out["rise_time_ss"] = float(np.mean([rise_time(t[: len(s)], s, u) for s, u in zip(speeds, ss)]))
-        out["peak_speed"] = float(np.max(speed_along(vel, e)))
-    if "r_inner" in task:
-        c = task["centre"]
-        out.update(_mean_dicts([orbit_radius_stats(pos[:, i], c) for i in range(m)]))
-        out["time_in_band"] = float(
-            np.mean([time_in_band(pos[:, i], c, task["r_inner"], task["r_outer"]) for i in range(m)])
+    return out
+
+
+def goal_metrics(traj, radius: float = 0.5, settle_window_s: float = 1.0) -> dict[str, float]:
+    """Goal tasks: time_to_goal (s), settling_error, overshoot, final_distance (pixel), averaged over
+    the agents, and reached (every agent ever within ``radius`` pixel of its goal)."""
+    t, pos = traj.time_s, traj.agent_positions
+    per = [
+        dict(
+            time_to_goal=time_to_goal(t, pos[:, i], traj.goals[i], radius),
+            settling_error=settling_error(t, pos[:, i], traj.goals[i], settle_window_s),
+            overshoot=overshoot(pos[:, i], pos[0, i], traj.goals[i]),
+            final_distance=float(distance_to_goal(pos[-1, i], traj.goals[i])),
         )
-        out["orbits"] = float(np.mean([orbits_completed(pos[:, i], c) for i in range(m)]))
-    if task.get("target_side") and m == 3:
-        side = task["target_side"]
-        out["time_to_formation"] = time_to_formation(t, pos, side, task.get("formation_tolerance_px", 0.5))
-        out.update(formation_errors(t, pos, side, task.get("target_area", equilateral_area(side)), settle_window_s))
+        for i in range(traj.n_agents)
+    ]
+    out = _mean_dicts(per)
+    out["reached"] = float(all(np.isfinite(d["time_to_goal"]) for d in per))
+    return out
+
+
+def field_metrics(traj, speed: float, direction) -> dict[str, float]:
+    """A uniform field of speed v (pixel/s) along ``direction``: rise_time (toward v, s),
+    direction_error_deg (deg), steady_speed_ratio u_ss / v, rise_time_ss (toward u_ss, s), peak_speed
+    (pixel/s)."""
+    t, pos, vel, m = traj.time_s, traj.agent_positions, traj.agent_velocities, traj.n_agents
+    v, e = speed, np.asarray(direction, float)
+    out = {
+        "rise_time": float(np.mean([rise_time(t, speed_along(vel[:, i], e), v) for i in range(m)])),
+        "direction_error_deg": float(np.mean([direction_error_deg([pos[:, i]], e) for i in range(m)])),
+    }
+    speeds = [speed_along(vel[:, i][~traj.lost[:, i]], e) for i in range(m)]
+    ss = [steady_speed(s) for s in speeds]
+    out["steady_speed_ratio"] = float(np.mean(ss) / v)
+    out["rise_time_ss"] = float(np.mean([rise_time(t[: len(s)], s, u) for s, u in zip(speeds, ss)]))
+    out["peak_speed"] = float(np.max(speed_along(vel, e)))
+    return out
+
+
+def band_metrics(traj, centre, r_inner: float, r_outer: float) -> dict[str, float]:
+    """An orbit about ``centre`` in the band [r_inner, r_outer] (pixel): radius_mean/std/min/max
+    (pixel), time_in_band (0..1), orbits (turns), averaged over the agents."""
+    pos, m = traj.agent_positions, traj.n_agents
+    out = _mean_dicts([orbit_radius_stats(pos[:, i], centre) for i in range(m)])
+    out["time_in_band"] = float(np.mean([time_in_band(pos[:, i], centre, r_inner, r_outer) for i in range(m)]))
+    out["orbits"] = float(np.mean([orbits_completed(pos[:, i], centre) for i in range(m)]))
+    return out
+
+
+def formation_metrics(
+    traj, target_side: float, target_area: float, tolerance_px: float = 0.5, settle_window_s: float = 1.0
+) -> dict[str, float]:
+    """Three balls in a triangle of side ``target_side`` (pixel): time_to_formation (s), side_error
+    (pixel), area_error (pixel^2), side_mean, area_mean over the last ``settle_window_s``."""
+    t, pos = traj.time_s, traj.agent_positions
+    out = {"time_to_formation": time_to_formation(t, pos, target_side, tolerance_px)}
+    out.update(formation_errors(t, pos, target_side, target_area, settle_window_s))
     return out
 
 

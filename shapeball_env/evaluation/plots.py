@@ -1,7 +1,8 @@
 """PNG figures of recorded trajectories (matplotlib, Agg backend: no screen needed).
 
-``plot_result`` draws what fits an :class:`EvaluationResult`'s task; the ``fig*`` functions draw the
-paper's Figs. 4-6 from lists of trajectories and are used by ``benchmarks/reproduce_paper.py``.
+``plot_result`` draws the figures an :class:`EvaluationResult`'s task asks for (``Task.plots``, with
+the helpers here) and every task's returns; the ``fig*`` functions draw the paper's Figs. 4-6 from
+lists of trajectories and are used by ``benchmarks/reproduce_paper.py``.
 Positions in pixel, velocities pixel/s, time s.
 """
 
@@ -17,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..fields import multi_agent  # noqa: E402
+from ..tasks import task_class_of  # noqa: E402
 from . import metrics as M  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402
 
@@ -55,15 +57,14 @@ def _mean_std_normalised(curves: Sequence[np.ndarray], samples: int = 201):
 
 
 def fig_bundle(trajs: Sequence[Trajectory], path: Path, title: str = "", until_goal: bool = True) -> Path:
-    """Fig. 5 style: (top) all trials' paths with start, goal, obstacles and the orbit band;
-    (bottom) |v - v_des| over normalised time (mean, +- std shaded)."""
+    """Fig. 5 style: (top) all trials' paths with start, goal, obstacles and the task's rings (e.g.
+    the orbit band, ``Task.rings``); (bottom) |v - v_des| over normalised time (mean, +- std shaded)."""
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(5, 8), gridspec_kw={"height_ratios": [3, 1.4]})
     meta = trajs[0].meta
     _surface_axes(ax, meta.get("rows", 10), meta.get("cols", 10))
     task = trajs[0].task
-    if "r_inner" in task:
-        for r in (task["r_inner"], task["r_outer"]):
-            ax.add_patch(plt.Circle(task["centre"], r, fill=False, ls="--", color="grey"))
+    for centre, r in task_class_of(task).rings(task):
+        ax.add_patch(plt.Circle((float(centre[0]), float(centre[1])), r, fill=False, ls="--", color="grey"))
     curves = []
     for t in trajs:
         p = t.agent_positions[:, 0]
@@ -199,65 +200,24 @@ def fig_over_time(
     return _save(fig, path)
 
 
+def path_bundles(trajectories: Mapping[str, Sequence[Trajectory]], out: Path, title: str) -> list[Path]:
+    """``paths_<policy>.png`` (``fig_bundle``) per policy, titled "<policy> on <title>", where the
+    episodes have one agent; none otherwise."""
+    first = next(iter(trajectories.values()))[0]
+    if first.n_agents != 1:
+        return []
+    return [
+        fig_bundle(ts, out / f"paths_{safe_name(n)}.png", title=f"{n} on {title}") for n, ts in trajectories.items()
+    ]
+
+
 def plot_result(result, out_dir: str | Path) -> list[Path]:
-    """The figures that fit the result's task, one set per policy plus comparisons; returns the PNGs."""
+    """The figures the result's task draws (``Task.plots``, its class looked up by the stored name)
+    and the returns of every policy; returns the PNGs."""
     out = Path(out_dir)
-    pngs: list[Path] = []
     trajs = result.trajectories
-    first = next(iter(trajs.values()))[0]
-    task = first.task
-    for name, ts in trajs.items():
-        if first.n_agents == 1 and (len(first.goals) or "r_inner" in task or "field_direction" in task):
-            pngs.append(fig_bundle(ts, out / f"paths_{_safe(name)}.png", title=f"{name} on {result.env_id}"))
-    if len(first.goals) and not task.get("target_side"):
-        pngs.append(
-            fig_over_time(
-                {
-                    n: [(t.time_s, M.distance_to_goal(t.agent_positions[:, 0], t.goals[0])) for t in ts]
-                    for n, ts in trajs.items()
-                },
-                out / "distance_to_goal.png",
-                "distance to goal (pixel)",
-                hlines=[task.get("success_radius", 0.5)],
-            )
-        )
-    if "field_direction" in task:
-        pngs.append(
-            fig_over_time(
-                {
-                    n: [
-                        (
-                            t.time_s,
-                            M.speed_along(t.agent_velocities[:, 0], t.task["field_direction"]) / t.task["field_speed"],
-                        )
-                        for t in ts
-                    ]
-                    for n, ts in trajs.items()
-                },
-                out / "speed_along_field.png",
-                "speed along field / v",
-                hlines=[0.1, 0.9],
-            )
-        )
-    if "r_inner" in task:
-        pngs.append(
-            fig_over_time(
-                {
-                    n: [(t.time_s, M.orbit_radius(t.agent_positions[:, 0], task["centre"])) for t in ts]
-                    for n, ts in trajs.items()
-                },
-                out / "orbit_radius.png",
-                "orbit radius (pixel)",
-                hlines=[task["r_inner"], task["r_outer"]],
-            )
-        )
-    if task.get("target_side") and first.n_agents == 3:
-        for name, ts in trajs.items():
-            pngs.append(
-                fig_formation(
-                    ts, out / f"formation_{_safe(name)}.png", task["target_side"], task.get("target_area", np.nan)
-                )
-            )
+    task = next(iter(trajs.values()))[0].task
+    pngs = list(task_class_of(task).plots(trajs, task, out, result.env_id))
     pngs.append(_fig_returns(result, out / "returns.png"))
     return pngs
 
@@ -272,5 +232,6 @@ def _fig_returns(result, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _safe(name: str) -> str:
+def safe_name(name: str) -> str:
+    """``name`` with every character but letters, digits and ``-_.`` replaced by ``_`` (a file name)."""
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)

@@ -1,5 +1,9 @@
 """Tasks by name. Each is a pure description of goals and rewards over ball states."""
 
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
 from .base import Task
 from .formation import FormationTask
 from .limit_cycle import LimitCycleTask
@@ -17,6 +21,20 @@ def task_class(name: str) -> type[Task]:
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}")
     return TASKS[name]
+
+
+def task_class_of(params: Mapping[str, Any]) -> type[Task]:
+    """The class of the task a recorded trajectory's ``meta["task"]`` (``params``) names; ``Task``
+    itself (the metrics every task shares) with a warning where the name is not in ``TASKS``."""
+    name = params.get("name")
+    if name in TASKS:
+        return TASKS[name]
+    warnings.warn(
+        f"task {name!r} is not in shapeball_env.tasks.TASKS ({sorted(TASKS)}): only the metrics every task "
+        "shares apply; register the task class to get its own",
+        stacklevel=2,
+    )
+    return Task
 
 
 def goal_conditioned(name: str) -> bool:
@@ -38,6 +56,7 @@ __all__ = [
     "TASKS",
     "make_task",
     "task_class",
+    "task_class_of",
     "goal_conditioned",
     "PositionTask",
     "ObstacleTask",

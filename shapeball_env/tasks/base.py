@@ -8,14 +8,20 @@ from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+if TYPE_CHECKING:  # the evaluation package imports the envs, which import the tasks
+    from ..evaluation.trajectory import Trajectory
 
 import numpy as np
 
 from ..config import check_number
 
 MAX_DRAWS = 10000  # random draws any sampling loop may take before it gives up with a clear error
+
+Ring = tuple[Sequence[float], float]  # a circle the views draw: centre (x, y) pixel, radius pixel
 
 
 class Task(ABC):
@@ -29,12 +35,39 @@ class Task(ABC):
     says whether a ball leaving the surface is a failure (penalised) or the natural end of the
     episode (a ball crossing a uniform field). ``option_keys`` are the ``draw`` options the task
     accepts; ``draw`` validates every option before it draws anything.
+
+    A task also owns its episodes' meaning outside the env: ``metadata`` (the parameters a recorded
+    trajectory stores), ``trajectory_metrics`` and ``bundle_metrics`` (the harness's numbers, computed
+    from a trajectory and those stored parameters, so a loaded file is scored by its task class),
+    ``metric_info`` (label and unit of each number), ``plots`` (its figures), ``overlay`` and
+    ``rings`` (what the top view and the path plots draw), and what a policy needs to know
+    (``reports_success``, ``formation``).
     """
 
     name: str = "task"
     goal_conditioned: bool = False
     lost_is_failure: bool = True
     option_keys: tuple[str, ...] = ("start",)
+    formation: bool = False  # the APF steers the balls to a formation about their centroid (Eqs. 24-25)
+    # metric name -> (label, unit) of the numbers ``trajectory_metrics`` and ``bundle_metrics`` return
+    metric_info: ClassVar[dict[str, tuple[str, str]]] = {
+        "return": ("episode return", "reward"),
+        "steps": ("steps", "steps"),
+        "duration_s": ("duration", "s"),
+        "balls_lost": ("balls lost", "balls"),
+        "effort_mean_mm": ("mean height command", "mm"),
+        "effort_max_mm": ("max height command", "mm"),
+        "success": ("success at the end", "0/1"),
+        "success_rate": ("success rate", "fraction"),
+        "min_clearance": ("min clearance to obstacles", "pixel"),
+        "min_ball_gap": ("min gap between balls", "pixel"),
+        "time_to_goal": ("time to goal", "s"),
+        "settling_error": ("settling error", "pixel"),
+        "overshoot": ("overshoot", "pixel"),
+        "final_distance": ("final distance to goal", "pixel"),
+        "reached": ("goal reached", "0/1"),
+        "path_spread": ("path spread", "pixel"),
+    }
 
     def __init__(self, rows: int = 10, cols: int = 10, n_agents: int = 1, obstacles=()):
         self.rows, self.cols, self.n_agents = rows, cols, n_agents
@@ -56,6 +89,11 @@ class Task(ABC):
         """(B, n_agents) reward of each agent for the state after a step (before any loss penalty);
         positions (B, n_agents, 2) pixel, velocities (B, n_agents, 2) pixel/s."""
 
+    @property
+    def reports_success(self) -> bool:
+        """Whether the task overrides ``success`` (then the envs' ``info`` carries ``is_success``)."""
+        return type(self).success is not Task.success
+
     def success(self, episode, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray | None:
         """(B, n_agents) bool, or None where the task has no notion of success."""
         return None
@@ -72,7 +110,90 @@ class Task(ABC):
         """Task-specific numbers for ``info``, each with a leading B (distance to goal, clearance, ...)."""
         return {}
 
+    # -- the task's episodes outside the env: stored parameters, metrics, figures, drawing --
+    def metadata(self, episode: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """JSON-able name and parameters (of the task and of one world's ``episode``) that the metrics,
+        plots and drawing need; stored as a recorded trajectory's ``meta["task"]``, so keep keys stable."""
+        return {"name": self.name}
+
+    @classmethod
+    def trajectory_metrics(
+        cls,
+        traj: Trajectory,
+        params: Mapping[str, Any],
+        *,
+        success_radius: float | None = None,
+        settle_window_s: float = 1.0,
+    ) -> dict[str, float]:
+        """Scalar metrics of one recorded episode ``traj`` whose stored parameters are ``params``
+        (``metadata``), from ``evaluation.metrics``: any task's totals; with goals, time_to_goal,
+        settling_error, overshoot, final_distance and reached within ``success_radius`` (pixel; default
+        the stored one, else 0.5); contacts (clearance, ball gap). Tasks add their own after these."""
+        from ..evaluation import metrics as M
+
+        out = M.episode_totals(traj)
+        if len(traj.goals):
+            out.update(M.goal_metrics(traj, success_radius or params.get("success_radius", 0.5), settle_window_s))
+        out.update(M.contact_metrics(traj))
+        return out
+
+    @classmethod
+    def bundle_metrics(cls, trajs: Sequence[Trajectory], params: Mapping[str, Any]) -> dict[str, float]:
+        """Metrics over all episodes of one policy: success_rate where the task reports success; with
+        goals, where the episodes share agent 0's goal and start within 1 pixel (a bundle of trials),
+        the path_spread of agent 0's paths up to the goal (pixel)."""
+        from ..evaluation import metrics as M
+
+        out: dict[str, float] = {}
+        if trajs and trajs[0].meta.get("has_success"):
+            out["success_rate"] = float(np.mean([np.all(t.success[-1] & ~t.lost[-1]) for t in trajs]))
+        if len(trajs) > 1 and len(trajs[0].goals) and _same_start_and_goal(trajs):
+            r = params.get("success_radius", 0.5)
+            out["path_spread"] = M.path_spread([M.path_until(t.agent_positions[:, 0], t.goals[0], r) for t in trajs])
+        return out
+
+    @classmethod
+    def rings(cls, params: Mapping[str, Any]) -> list[Ring]:
+        """Thin circles the top view and the path plots draw (e.g. a band), from stored ``params``."""
+        return []
+
+    @classmethod
+    def plots(
+        cls, trajectories: Mapping[str, Sequence[Trajectory]], params: Mapping[str, Any], out: Path, title: str
+    ) -> list[Path]:
+        """The task's PNG figures of each policy's episodes (policy -> trajectories) into ``out``;
+        ``title`` names the env (the harness adds everyone's returns). With goals: one agent's paths
+        per policy (``paths_<policy>.png``) and the distance to goal over time (``distance_to_goal.png``)."""
+        from ..evaluation import metrics as M
+        from ..evaluation import plots as P
+
+        first = next(iter(trajectories.values()))[0]
+        if not len(first.goals):
+            return []
+        curves = {
+            n: [(t.time_s, M.distance_to_goal(t.agent_positions[:, 0], t.goals[0])) for t in ts]
+            for n, ts in trajectories.items()
+        }
+        radius = params.get("success_radius", 0.5)
+        return [
+            *P.path_bundles(trajectories, out, title),
+            P.fig_over_time(curves, out / "distance_to_goal.png", "distance to goal (pixel)", hlines=[radius]),
+        ]
+
+    def overlay(self, episode: Mapping[str, np.ndarray]) -> dict[str, list]:
+        """What the top view draws over one world's surface and balls: ``goals`` (one (x, y) pixel per
+        agent, crosshair rings in its ball's colour) and ``rings`` (``rings(metadata(episode))``)."""
+        goals = list(episode["goals"]) if "goals" in episode else []
+        return {"goals": goals, "rings": self.rings(self.metadata(episode))}
+
     # -- helpers shared by tasks --
+    @staticmethod
+    def _plain(value) -> Any:
+        """``value`` as plain JSON-able Python (arrays as lists, numpy scalars as numbers)."""
+        if isinstance(value, (np.ndarray, list, tuple)):
+            return np.asarray(value).tolist()
+        return value.item() if isinstance(value, np.generic) else value
+
     def _check_options(self, options) -> Mapping[str, Any]:
         """``options`` as a mapping (ValueError otherwise); unknown keys are ignored with a warning (API
         checkers such as PettingZoo's pass made-up options)."""
@@ -163,3 +284,10 @@ class Task(ABC):
     def _check_margin(self, margin, name: str = "task_params.margin") -> float:
         """A margin from the edges (pixel) that leaves some of the surface."""
         return check_number(name, margin, 0, 0.5 * min(self.rows, self.cols) - 1e-6)
+
+
+def _same_start_and_goal(trajs, start_tol_px: float = 1.0) -> bool:
+    """All episodes share agent 0's goal and start within ``start_tol_px`` (a bundle of trials)."""
+    goals = np.array([t.goals[0] for t in trajs])
+    starts = np.array([t.agent_positions[0, 0] for t in trajs])
+    return bool(np.allclose(goals, goals[0]) and np.linalg.norm(starts - starts[0], axis=1).max() <= start_tol_px)

@@ -59,6 +59,15 @@ def triangle_area(positions: np.ndarray) -> np.ndarray:
 class FormationTask(Task):
     name = "formation"
     n_agents_required = 3
+    formation = True
+    metric_info = {
+        **Task.metric_info,
+        "time_to_formation": ("time to formation", "s"),
+        "side_error": ("side error", "pixel"),
+        "area_error": ("area error", "pixel^2"),
+        "side_mean": ("mean side", "pixel"),
+        "area_mean": ("mean area", "pixel^2"),
+    }
 
     def __init__(
         self,
@@ -107,6 +116,42 @@ class FormationTask(Task):
     def success(self, episode, positions, velocities):
         ok = self.side_errors(positions) < self.side_tolerance_px
         return ok & np.roll(ok, 1, axis=-1)
+
+    def metadata(self, episode=None):
+        return {
+            **super().metadata(episode),
+            "target_side": self._plain(self.target_side_px),
+            "formation_tolerance_px": self._plain(self.side_tolerance_px),
+        }
+
+    @classmethod
+    def trajectory_metrics(cls, traj, params, *, success_radius=None, settle_window_s=1.0):
+        """Totals and contacts, then (three balls) time_to_formation, side and area errors against the
+        stored ``target_side`` (pixel; area: the equilateral one unless ``target_area`` is stored)."""
+        from ..evaluation import metrics as M
+
+        out = super().trajectory_metrics(traj, params, success_radius=success_radius, settle_window_s=settle_window_s)
+        side = params.get("target_side")
+        if side and traj.n_agents == 3:
+            area = params.get("target_area", M.equilateral_area(side))
+            tol = params.get("formation_tolerance_px", 0.5)
+            out.update(M.formation_metrics(traj, side, area, tol, settle_window_s))
+        return out
+
+    @classmethod
+    def plots(cls, trajectories, params, out, title):
+        """Three balls: each policy's side lengths and area over time (``formation_<policy>.png``)."""
+        from ..evaluation import plots as P
+
+        first = next(iter(trajectories.values()))[0]
+        if not params.get("target_side") or first.n_agents != 3:
+            return []
+        return [
+            P.fig_formation(
+                ts, out / f"formation_{P.safe_name(name)}.png", params["target_side"], params.get("target_area", np.nan)
+            )
+            for name, ts in trajectories.items()
+        ]
 
     def metrics(self, episode, positions, velocities):
         return {

@@ -15,6 +15,15 @@ from .base import Task
 
 class LimitCycleTask(Task):
     name = "limit_cycle"
+    metric_info = {
+        **Task.metric_info,
+        "radius_mean": ("mean orbit radius", "pixel"),
+        "radius_std": ("std of the orbit radius", "pixel"),
+        "radius_min": ("min orbit radius", "pixel"),
+        "radius_max": ("max orbit radius", "pixel"),
+        "time_in_band": ("time in band", "fraction"),
+        "orbits": ("orbits completed", "turns"),
+    }
 
     def __init__(
         self,
@@ -73,3 +82,44 @@ class LimitCycleTask(Task):
 
     def metrics(self, episode, positions, velocities):
         return {"orbit_radius": self.radius(positions), "in_band": self.in_band(positions)}
+
+    def metadata(self, episode=None):
+        return {
+            **super().metadata(episode),
+            **{k: self._plain(getattr(self, k)) for k in ("centre", "r_inner", "r_outer", "gamma")},
+        }
+
+    @classmethod
+    def trajectory_metrics(cls, traj, params, *, success_radius=None, settle_window_s=1.0):
+        """Totals and contacts, then the orbit radius statistics, time in band and orbits about the
+        stored ``centre`` and band ``r_inner`` .. ``r_outer`` (pixel)."""
+        from ..evaluation import metrics as M
+
+        out = super().trajectory_metrics(traj, params, success_radius=success_radius, settle_window_s=settle_window_s)
+        if "r_inner" in params:
+            out.update(M.band_metrics(traj, params["centre"], params["r_inner"], params["r_outer"]))
+        return out
+
+    @classmethod
+    def rings(cls, params):
+        """The band's inner and outer circles about its centre."""
+        if "r_inner" not in params:
+            return []
+        return [(params["centre"], params["r_inner"]), (params["centre"], params["r_outer"])]
+
+    @classmethod
+    def plots(cls, trajectories, params, out, title):
+        """One agent: each policy's paths with the band; every policy's orbit radius over time
+        (``orbit_radius.png``)."""
+        from ..evaluation import metrics as M
+        from ..evaluation import plots as P
+
+        pngs = P.path_bundles(trajectories, out, title)
+        if "r_inner" in params:
+            curves = {
+                n: [(t.time_s, M.orbit_radius(t.agent_positions[:, 0], params["centre"])) for t in ts]
+                for n, ts in trajectories.items()
+            }
+            hlines = [params["r_inner"], params["r_outer"]]
+            pngs.append(P.fig_over_time(curves, out / "orbit_radius.png", "orbit radius (pixel)", hlines=hlines))
+        return pngs

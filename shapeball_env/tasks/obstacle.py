@@ -24,6 +24,9 @@ class ObstacleTask(PositionTask):
         self.clearance_px = check_number("task_params.clearance_px", clearance_px, 0)
         self.collision_penalty = check_number("task_params.collision_penalty", collision_penalty, 0)
 
+    def metadata(self, episode=None):
+        return {**super().metadata(episode), "clearance_px": self._plain(self.clearance_px)}
+
     def goal_reward(self, achieved, desired):
         achieved = np.asarray(achieved, dtype=np.float64)
         gaps = np.linalg.norm(achieved[..., None, :] - self.obstacles, axis=-1).min(axis=-1)

@@ -133,6 +133,9 @@ class PositionTask(Task):
             out["obstacle_clearance"] = gaps.min(axis=-1)
         return out
 
+    def metadata(self, episode=None):
+        return {**super().metadata(episode), "success_radius": self._plain(self.success_radius)}
+
 
 def goal_reward(achieved, desired, reward_type: str, success_radius: float) -> np.ndarray:
     """Vectorised goal reward over leading dimensions (also used by ``compute_reward`` for HER)."""

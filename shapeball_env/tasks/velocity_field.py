@@ -21,6 +21,15 @@ from .base import Task
 class VelocityFieldTask(Task):
     name = "velocity_field"
     lost_is_failure = False
+    metric_info = {
+        **Task.metric_info,
+        "rise_time": ("10-90 % rise time toward v", "s"),
+        "rise_time_ss": ("10-90 % rise time toward u_ss", "s"),
+        "steady_speed_ratio": ("steady speed / v", "ratio"),
+        "peak_speed": ("peak speed along the field", "pixel/s"),
+        "direction_error_deg": ("direction error", "deg"),
+        "mean_direction_error_deg": ("direction error of the mean trajectory", "deg"),
+    }
 
     option_keys = ("speed", "n_theta", "angle", "start")
 
@@ -89,6 +98,63 @@ class VelocityFieldTask(Task):
     def reward(self, episode, positions, velocities):
         err = np.linalg.norm(velocities - self.desired_velocity(episode, positions), axis=-1)
         return -err / np.asarray(episode["speed"])[:, None]
+
+    def metadata(self, episode=None):
+        out = super().metadata(episode)
+        for key, stored in (("speed", "field_speed"), ("direction", "field_direction")):
+            if episode and key in episode:
+                out[stored] = self._plain(np.asarray(episode[key]))
+        return out
+
+    @classmethod
+    def trajectory_metrics(cls, traj, params, *, success_radius=None, settle_window_s=1.0):
+        """Totals and contacts, then rise times, steady speed, peak speed and direction error along the
+        episode's field (stored ``field_speed`` pixel/s, ``field_direction``)."""
+        from ..evaluation import metrics as M
+
+        out = super().trajectory_metrics(traj, params, success_radius=success_radius, settle_window_s=settle_window_s)
+        if "field_speed" in params:
+            out.update(M.field_metrics(traj, params["field_speed"], params["field_direction"]))
+        return out
+
+    @classmethod
+    def bundle_metrics(cls, trajs, params):
+        """success_rate where reported and, where all episodes share the field's direction, the
+        direction error of their normalised mean trajectory (deg)."""
+        from ..evaluation import metrics as M
+
+        out = super().bundle_metrics(trajs, params)
+        if "field_direction" in params and len(trajs) > 1:
+            dirs = np.array([t.task["field_direction"] for t in trajs])
+            if np.allclose(dirs, dirs[0]):
+                out["mean_direction_error_deg"] = M.direction_error_deg(
+                    [t.agent_positions[:, 0] for t in trajs], dirs[0]
+                )
+        return out
+
+    @classmethod
+    def plots(cls, trajectories, params, out, title):
+        """One agent: each policy's paths; every policy's speed along the field / v over time
+        (``speed_along_field.png``)."""
+        from ..evaluation import metrics as M
+        from ..evaluation import plots as P
+
+        pngs = P.path_bundles(trajectories, out, title)
+        if "field_direction" in params:
+            curves = {
+                n: [
+                    (
+                        t.time_s,
+                        M.speed_along(t.agent_velocities[:, 0], t.task["field_direction"]) / t.task["field_speed"],
+                    )
+                    for t in ts
+                ]
+                for n, ts in trajectories.items()
+            }
+            pngs.append(
+                P.fig_over_time(curves, out / "speed_along_field.png", "speed along field / v", hlines=[0.1, 0.9])
+            )
+        return pngs
 
     def metrics(self, episode, positions, velocities):
         unit = np.asarray(episode["direction"])
