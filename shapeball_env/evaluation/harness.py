@@ -52,6 +52,11 @@ class EvaluationResult:
     def policies(self) -> list[str]:
         return list(self.trajectories)
 
+    def metric_info(self) -> dict[str, tuple[str, str]]:
+        """Metric name -> (label, unit), from the task of the recorded episodes (``Task.metric_info``)."""
+        first = next((ts[0] for ts in self.trajectories.values() if ts), None)
+        return dict(task_class_of(first.task).metric_info) if first is not None else {}
+
     def metric_names(self) -> list[str]:
         names: list[str] = []
         for r in self.rows:
@@ -146,6 +151,11 @@ class EvaluationResult:
             self.table_markdown(),
             "",
         ]
+        info = self.metric_info()
+        bundle_names = sorted({k for b in self.bundle.values() for k in b})
+        legend = [f"- `{k}`: {info[k][0]} ({info[k][1]})" for k in names + bundle_names if k in info]
+        if legend:
+            md += ["Columns:", "", *legend, ""]
         if not self.complete:
             md[2:2] = [f"**Interrupted**: {len(self.rows)} completed episode(s) kept.", ""]
         if plots and self.rows:

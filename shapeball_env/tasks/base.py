@@ -52,9 +52,9 @@ class Task(ABC):
     # metric name -> (label, unit) of the numbers ``trajectory_metrics`` and ``bundle_metrics`` return
     metric_info: ClassVar[dict[str, tuple[str, str]]] = {
         "return": ("episode return", "reward"),
-        "steps": ("steps", "steps"),
+        "steps": ("control steps", "count"),
         "duration_s": ("duration", "s"),
-        "balls_lost": ("balls lost", "balls"),
+        "balls_lost": ("balls lost", "count"),
         "effort_mean_mm": ("mean height command", "mm"),
         "effort_max_mm": ("max height command", "mm"),
         "success": ("success at the end", "0/1"),
