@@ -1,5 +1,5 @@
-"""Ball states from the camera: the tracker runs on every frame in the camera thread, ``read`` takes
-the newest result.
+"""Ball states from the camera (the default ``ball_source.BallSource``): the tracker runs on every
+frame in the camera thread, ``read`` takes the newest result.
 
 Positions in surface pixels, velocities in pixel/s, times in s (time.monotonic). The parallax
 correction needs the skin height under each ball: ``skin_mm()`` returns the surface heights (mm).
@@ -11,24 +11,28 @@ was calibrated at (``camera.lens_image_size``); other frames are a ``CameraError
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from ..display import BallSpec, BallState
+from .ball_source import Sightings, state_from
 from .camera import CameraReader
 from .hardware_config import HardwareConfig
 from .tracker import BallTracker, ColourRange, default_range
 
 
 class BallTracking:
+    """The tracking section's kind "opencv" (no options: the camera, calibration and colours sections
+    configure it)."""
+
     def __init__(
         self, hw: HardwareConfig, balls: Sequence[BallSpec], ball_radius_mm: float, skin_mm: Callable[[], np.ndarray]
     ):
         cam, cal = hw.camera, hw.calibration
         self.balls, self._skin_mm = tuple(balls), skin_mm
         self.max_frame_age_s, self.missing_timeout_s = cam.max_frame_age_s, hw.ball_missing_timeout_s
+        self.sightings = Sightings(self.balls, self.missing_timeout_s, "the camera")
         self.frame_wait_s = cam.read_timeout_s
         self.lens_size = None if cam.lens_image_size is None else tuple(cam.lens_image_size)
         ranges = [
@@ -57,8 +61,11 @@ class BallTracking:
 
     def restart(self) -> None:
         """A new episode: every ball counts as just seen, no truncation."""
-        self.truncated_reason: str | None = None
-        self.last_seen = np.full(len(self.balls), time.monotonic())
+        self.sightings.restart()
+
+    @property
+    def truncated_reason(self) -> str | None:
+        return self.sightings.truncated_reason
 
     def frame_index(self) -> int:
         """How many frames the camera has delivered so far."""
@@ -71,18 +78,21 @@ class BallTracking:
         if after_index is not None:
             self.camera.wait_frame(self.frame_wait_s, after_index)
         _, t, _, (pos, vel, visible) = self.camera.latest(self.max_frame_age_s)
-        now = time.monotonic()
-        self.last_seen[visible] = now
-        missing = np.flatnonzero(now - self.last_seen > self.missing_timeout_s)
-        if len(missing) and self.truncated_reason is None:
-            names = ", ".join(f"ball {i} ({self.balls[i].colour})" for i in missing)
-            self.truncated_reason = f"{names} not seen by the camera for more than {self.missing_timeout_s:.2f} s"
-        prev = previous.positions if previous is not None else np.full((len(self.balls), 2), np.nan)
-        pos = np.where(np.isfinite(pos), pos, prev)
-        return BallState(pos, np.where(visible[:, None], vel, 0.0), t - t0, visible)
+        self.sightings.seen(visible)
+        return state_from(t, t0, pos, vel, visible, previous)
 
     def unseen_s(self) -> np.ndarray:
-        return np.maximum(time.monotonic() - self.last_seen, 0.0)
+        return self.sightings.unseen_s()
+
+    @property
+    def measured_fps(self) -> float:
+        """The rate frames arrive at (Hz)."""
+        return self.camera.measured_fps
+
+    def latest_frame(self) -> tuple[np.ndarray | None, float, int]:
+        """(the newest camera frame, its arrival time s, its index), however old; CameraError if none."""
+        frame, t, index, _ = self.camera.latest(float("inf"))
+        return frame, t, index
 
     def close(self) -> None:
         self.camera.close()

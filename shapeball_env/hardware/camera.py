@@ -20,12 +20,14 @@ from typing import Any
 import cv2
 import numpy as np
 
+from .ball_source import TrackingError, TrackingStalled
 
-class CameraError(RuntimeError):
+
+class CameraError(TrackingError):
     pass
 
 
-class CameraStalled(CameraError):
+class CameraStalled(CameraError, TrackingStalled):
     pass
 
 

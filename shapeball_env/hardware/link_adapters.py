@@ -17,17 +17,15 @@ as ``os:system`` is refused.
 
 from __future__ import annotations
 
-import importlib
-import inspect
-import re
 from collections.abc import Mapping
 from typing import Any
 
 from ..config import DisplayConfig
 from .actuator_link import SerialActuatorLink
+from .plugin_class import DOTTED, bind_options, check_class, load_class
 
 BUILTIN = {"ascii": "shapeball_env.hardware.ascii_link:AsciiActuatorLink"}
-_DOTTED = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+INTERFACE = "shapeball_env.hardware.adapter.ActuatorLink"
 
 
 def check_link_config(link: Mapping[str, Any]) -> None:
@@ -42,7 +40,7 @@ def check_link_config(link: Mapping[str, Any]) -> None:
             f"link of kind 'v1' takes no options ({sorted(set(link) - {'kind'})}): "
             "protocol v1 is configured by the 'serial' section"
         )
-    if kind != "v1" and kind not in BUILTIN and not _DOTTED.match(kind):
+    if kind != "v1" and kind not in BUILTIN and not DOTTED.match(kind):
         raise ValueError(
             f"link.kind must be 'v1', {', '.join(repr(k) for k in BUILTIN)} or a dotted import path "
             f"'module.path:ClassName', got {kind!r}"
@@ -51,23 +49,7 @@ def check_link_config(link: Mapping[str, Any]) -> None:
 
 def resolve(kind: str):
     """The adapter class named by ``kind`` (a builtin name or 'module.path:ClassName')."""
-    path = BUILTIN.get(kind, kind)
-    module_name, _, name = path.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as e:
-        if getattr(e, "name", None) in ("cv2", "serial"):
-            raise
-        raise ValueError(
-            f"link.kind {kind!r}: cannot import {module_name} ({e}); put the adapter's folder on "
-            "PYTHONPATH or install its package"
-        ) from e
-    try:
-        found = getattr(module, name)
-    except AttributeError:
-        raise ValueError(f"link.kind {kind!r}: {module_name} has no {name}") from None
-    check_adapter(kind, found)
-    return found
+    return load_class("link", kind, BUILTIN.get(kind, kind), ADAPTER_METHODS, "adapter", INTERFACE)
 
 
 ADAPTER_METHODS = ("open", "send_heights", "heartbeat", "close")
@@ -76,19 +58,7 @@ ADAPTER_METHODS = ("open", "send_heights", "heartbeat", "close")
 
 def check_adapter(kind: str, found) -> None:
     """ValueError unless ``found`` is a class with the adapter's methods; nothing of it is called."""
-    if not issubclass(type(found), type):  # a class (not an object merely claiming to be one)
-        raise ValueError(
-            f"link.kind {kind!r} is {type(found).__name__} {found!r}, not an adapter class: a 'module:Class' "
-            "link kind runs code from that module, so it must name a class implementing "
-            "shapeball_env.hardware.adapter.ActuatorLink"
-        )
-    missing = [m for m in ADAPTER_METHODS if not callable(inspect.getattr_static(found, m, None))]
-    if missing:
-        raise ValueError(
-            f"link.kind {kind!r}: {found.__qualname__} lacks the adapter method(s) {', '.join(missing)}; a "
-            "'module:Class' link kind runs code from that module, so it must name a class implementing "
-            "shapeball_env.hardware.adapter.ActuatorLink"
-        )
+    check_class("link", kind, found, ADAPTER_METHODS, "adapter", INTERFACE)
 
 
 def make_link(link: Mapping[str, Any], serial, display: DisplayConfig):
@@ -98,10 +68,5 @@ def make_link(link: Mapping[str, Any], serial, display: DisplayConfig):
         return SerialActuatorLink(serial)
     cls = resolve(link["kind"])
     options = {k: v for k, v in link.items() if k != "kind"}
-    try:
-        inspect.signature(cls).bind(display, **options)
-    except TypeError as e:
-        raise ValueError(
-            f"link.kind {link['kind']!r}: bad options ({e}); {cls.__name__} takes {inspect.signature(cls)}"
-        ) from e
+    bind_options("link", link["kind"], cls, display, **options)
     return cls(display, **options)

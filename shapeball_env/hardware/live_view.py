@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import CameraError
+from .ball_source import TrackingError
 from .view_overlay import SurfaceToImage
 
 log = logging.getLogger(__name__)
@@ -106,8 +106,8 @@ class LiveView:
         vis = st.visible if st is not None else np.zeros(n, bool)
         goals = self._goals
         try:
-            frame_age = time.monotonic() - d.tracking.camera.latest(float("inf"))[1]
-        except CameraError:
+            frame_age = time.monotonic() - d.tracking.latest_frame()[1]
+        except TrackingError:
             frame_age = None
         balls = []
         for i, (b, p, u, s) in enumerate(zip(d.balls, pos, vel, vis)):
@@ -160,10 +160,10 @@ class LiveView:
                 self._send_state()
                 if self._wanted_until > time.monotonic():
                     try:
-                        frame, _, index, _ = self.display.tracking.camera.latest(float("inf"))
-                    except CameraError:
+                        frame, _, index = self.display.tracking.latest_frame()
+                    except TrackingError:
                         continue
-                    if index != sent:
+                    if frame is not None and index != sent:
                         self._conn.send(("frame", index, frame))
                         sent = index
             except (OSError, EOFError) as e:  # the view's process went away: the run goes on without it
