@@ -14,7 +14,10 @@ physics_hz, actuator model, ...) is refused: the device has its own dynamics and
 lab's own ``{"kind": "mypkg.mylink:MyLink", ...}``; its other keys are the adapter's options. A
 ``module:Class`` kind imports that module and runs its code when the display is opened: a hardware
 config is code, use only ones you trust (the class is checked to be an adapter before it is called).
-Units in field names.
+``tracking`` picks the ball tracker (``ball_sources``) the same way: ``{"kind": "opencv"}`` (the
+default: ``camera``, ``calibration`` and ``colours`` configure it), ``{"kind": "udp-json", "port":
+...}`` (a motion-capture system's datagrams) or a lab's own ``{"kind": "mypkg.mocap:MyTracker",
+...}``. Units in field names.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ..config import SIMULATOR_FIELDS, DisplayConfig, from_dict
+from .ball_sources import check_tracking_config
 from .link_adapters import check_link_config
 
 
@@ -127,9 +131,11 @@ class HardwareConfig:
     control period ending later than this past its deadline counts as a deadline miss.
     lockstep_frames: for the emulator's lock-step mode only (tests): its camera publishes this many
     frames per received command, and the host waits for them before reading the balls (0: a
-    free-running camera, the newest frame is read)."""
+    free-running camera, the newest frame is read). link / tracking: the device adapter and the
+    ball tracker (module docstring)."""
 
     link: dict = field(default_factory=lambda: {"kind": "v1"})
+    tracking: dict = field(default_factory=lambda: {"kind": "opencv"})
     serial: SerialConfig = field(default_factory=SerialConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
@@ -143,6 +149,7 @@ class HardwareConfig:
 
     def __post_init__(self):
         check_link_config(self.link)
+        check_tracking_config(self.tracking)
         if self.lockstep_frames < 0:
             raise ValueError(f"lockstep_frames must be >= 0, got {self.lockstep_frames}")
         for name, cls in (

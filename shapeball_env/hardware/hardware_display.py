@@ -1,11 +1,13 @@
-"""The physical shape display as a ``Display``: heights over the actuator link, balls from the camera.
+"""The physical shape display as a ``Display``: heights over the actuator link, balls from the tracker.
 
 Composition: ``actuator_session.ActuatorSession`` (the host's safety layer: clamp, slew limit
 against every command the device may hold, watchdog heartbeat, flat ramp) above the device adapter
 the config's ``link`` names (``link_adapters``: protocol v1, the ASCII example or a lab's own);
-``ball_tracking.BallTracking`` (camera + tracker); ``scheduler.ControlScheduler`` (control-period
-deadlines); ``reset_strategies`` (how the balls get to their starts: in reset mode "apf" the
-``reset_driver`` given, else the "apf" of ``plugins.RESET_DRIVERS``, looked up when the display is built).
+the ball tracker the config's ``tracking`` names (``ball_sources``: the camera and OpenCV colour
+blobs of ``ball_tracking``, a motion-capture feed, or a lab's own ``ball_source.BallSource``);
+``scheduler.ControlScheduler`` (control-period deadlines); ``reset_strategies`` (how the balls get
+to their starts: in reset mode "apf" the ``reset_driver`` given, else the "apf" of
+``plugins.RESET_DRIVERS``, looked up when the display is built).
 
 Each ``advance`` runs one control period in real time: the command is limited, sent and
 acknowledged, then the display sleeps to the period's deadline and reads the newest tracked ball
@@ -30,7 +32,8 @@ import numpy as np
 from ..display import BallSpec, BallState, Display
 from ..plugins import RESET_DRIVERS
 from .actuator_session import ActuatorSession, DeviceFault
-from .ball_tracking import BallTracking
+from .ball_source import BallSource
+from .ball_sources import make_ball_source
 from .hardware_config import HardwareConfig, load_hardware_config
 from .link_adapters import make_link
 from .reset_strategies import STRATEGIES, ResetDriver, ResetError, drive_to, wait_visible
@@ -66,11 +69,11 @@ class HardwareDisplay(Display):
         self.scheduler = ControlScheduler(self.config.control_period_s, self.hw.late_tolerance_s)
         # both set below; None only while a failing __init__ closes what it opened (close() checks)
         self.actuators: ActuatorSession = None  # type: ignore[assignment]
-        self.tracking: BallTracking = None  # type: ignore[assignment]
+        self.tracking: BallSource = None  # type: ignore[assignment]
         try:
             link = make_link(self.hw.link, self.hw.serial, self.config)
             self.actuators = ActuatorSession(link, self.config, self.hw.safety)
-            self.tracking = BallTracking(self.hw, self.balls, self.config.ball_diameter_mm / 2, self.heights_mm)
+            self.tracking = make_ball_source(self.hw, self.balls, self.config.ball_diameter_mm / 2, self.heights_mm)
         except BaseException:
             self.close()
             raise
@@ -171,8 +174,9 @@ class HardwareDisplay(Display):
     def extra_info(self) -> dict:
         """``Display.extra_info`` hook: ``{"hardware": diagnostics}`` in every step's info (deadline
         misses, link retries and bad frames, device faults and violations, slew-limited and clamped
-        entries, camera rate, how long each ball has been unseen, s), plus ``"truncated_reason"``
-        once a ball was lost from view for longer than ``ball_missing_timeout_s``."""
+        entries, the tracker's update rate Hz as camera_fps, how long each ball has been unseen, s),
+        plus ``"truncated_reason"`` once a ball was lost from view for longer than
+        ``ball_missing_timeout_s``."""
         act, sched = self.actuators, self.scheduler
         st, ls = act.status, act.link.stats
         hw = {
@@ -186,7 +190,7 @@ class HardwareDisplay(Display):
             "device_violations": st.violations if st else 0,
             "slew_limited_total": act.safety.slew_limited_total,
             "clamped_total": act.safety.clamped_total,
-            "camera_fps": self.tracking.camera.measured_fps,
+            "camera_fps": self.tracking.measured_fps,
             "unseen_s": self.tracking.unseen_s(),
         }
         out: dict = {"hardware": hw}

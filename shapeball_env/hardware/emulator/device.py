@@ -175,6 +175,7 @@ class DeviceEmulator:
                 "stream_url": self.stream_url,
                 "time_s": self.sim.time_s,
                 "ball_positions": self.sim.state().positions.tolist(),
+                "ball_velocities": self.sim.state().velocities.tolist(),
                 "heights_mm": self.sim.heights_mm().tolist(),
                 "command_mm": self._cmd.tolist(),
                 "max_height_mm_now": float(self.sim.heights_mm().max()),
