@@ -64,13 +64,25 @@ def check_ball_source(kind: str, found) -> None:
     check_class("tracking", kind, found, BALL_SOURCE_METHODS, "ball source", INTERFACE)
 
 
+def ball_source_factory(hw) -> Callable[[Sequence[BallSpec], float, Callable[[], np.ndarray]], BallSource]:
+    """``make(balls, ball_radius_mm, skin_mm)`` for ``hw.tracking`` (``hw``: the ``HardwareConfig``):
+    the class is imported and checked and its options bound now (ValueError naming the field), so a
+    bad tracker is refused before the device is opened; nothing of it is called until ``make``."""
+    tracking = hw.tracking
+    check_tracking_config(tracking)
+    kind = tracking["kind"]
+    cls = resolve(kind)
+    options = {k: v for k, v in tracking.items() if k != "kind"}
+    bind_options("tracking", kind, cls, hw, (), 0.0, None, **options)
+
+    def make(balls: Sequence[BallSpec], ball_radius_mm: float, skin_mm: Callable[[], np.ndarray]) -> BallSource:
+        return cls(hw, tuple(balls), ball_radius_mm, skin_mm, **options)
+
+    return make
+
+
 def make_ball_source(
     hw, balls: Sequence[BallSpec], ball_radius_mm: float, skin_mm: Callable[[], np.ndarray]
 ) -> BallSource:
     """The ``BallSource`` of ``hw.tracking`` (``hw``: the ``HardwareConfig``), started."""
-    tracking = hw.tracking
-    check_tracking_config(tracking)
-    cls = resolve(tracking["kind"])
-    options = {k: v for k, v in tracking.items() if k != "kind"}
-    bind_options("tracking", tracking["kind"], cls, hw, balls, ball_radius_mm, skin_mm, **options)
-    return cls(hw, tuple(balls), ball_radius_mm, skin_mm, **options)
+    return ball_source_factory(hw)(balls, ball_radius_mm, skin_mm)

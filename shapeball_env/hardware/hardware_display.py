@@ -33,7 +33,7 @@ from ..display import BallSpec, BallState, Display
 from ..plugins import RESET_DRIVERS
 from .actuator_session import ActuatorSession, DeviceFault
 from .ball_source import BallSource
-from .ball_sources import make_ball_source
+from .ball_sources import ball_source_factory
 from .hardware_config import HardwareConfig, load_hardware_config
 from .link_adapters import make_link
 from .reset_strategies import STRATEGIES, ResetDriver, ResetError, drive_to, wait_visible
@@ -70,10 +70,11 @@ class HardwareDisplay(Display):
         # both set below; None only while a failing __init__ closes what it opened (close() checks)
         self.actuators: ActuatorSession = None  # type: ignore[assignment]
         self.tracking: BallSource = None  # type: ignore[assignment]
+        make_tracking = ball_source_factory(self.hw)  # a bad tracker is refused before the device opens
         try:
             link = make_link(self.hw.link, self.hw.serial, self.config)
             self.actuators = ActuatorSession(link, self.config, self.hw.safety)
-            self.tracking = make_ball_source(self.hw, self.balls, self.config.ball_diameter_mm / 2, self.heights_mm)
+            self.tracking = make_tracking(self.balls, self.config.ball_diameter_mm / 2, self.heights_mm)
         except BaseException:
             self.close()
             raise

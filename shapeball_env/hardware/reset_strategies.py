@@ -4,7 +4,7 @@ Each strategy gets ``period(heights_mm) -> BallState`` (one control period: send
 state after the last period, the targets (pixel, one row per ball), the balls, the display config,
 the ``ResetConfig`` (tolerance pixel, speed pixel/s, timeout s) and the deadline (time.monotonic, s);
 it returns once the balls are placed or raises ``ResetError``. ``wait_visible`` starts every reset
-(flat until the camera sees every ball); then the mode's strategy: "apf" (``drive_to``) lets a
+(flat until the tracker sees every ball); then the mode's strategy: "apf" (``drive_to``) lets a
 ``ResetDriver`` shape the surface until each controlled ball is at its start (the display takes the
 driver from whoever builds it, else the one ``plugins.RESET_DRIVERS`` has as "apf", which baselines
 provides), "wait" (``STRATEGIES``) holds the surface flat while a person places them, "none" starts
@@ -44,7 +44,7 @@ def wait_visible(
             return state
         if time.monotonic() > deadline:
             lost = [f"ball {i} ({b.colour})" for i, b in enumerate(balls) if not state.visible[i]]
-            raise ResetError(f"reset: {', '.join(lost)} not seen by the camera within {cfg.timeout_s:.1f} s")
+            raise ResetError(f"reset: {', '.join(lost)} not seen by the ball tracker within {cfg.timeout_s:.1f} s")
 
 
 def _placed(state: BallState, targets: np.ndarray, idx: np.ndarray, cfg: ResetConfig) -> np.ndarray:

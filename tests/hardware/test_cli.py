@@ -134,6 +134,13 @@ def test_run_reports_a_missing_device(tmp_path, capsys):
     assert "cannot open serial port" in capsys.readouterr().err
 
 
+def test_run_refuses_a_tracker_that_is_not_one_before_opening_the_device(tmp_path, capsys):
+    cfg = tmp_path / "hw.json"
+    cfg.write_text(json.dumps({"serial": {"port": str(tmp_path / "no-such-tty")}, "tracking": {"kind": "os:system"}}))
+    assert main(["run", "--hardware", str(cfg), "--policy", "apf"]) == 1
+    _one_clear_line(capsys, "shapeball run:", "tracking.kind 'os:system'", "not a ball source class")
+
+
 def test_core_package_and_cli_work_without_the_hardware_extra():
     script = (
         "import sys; sys.modules['cv2'] = None; sys.modules['serial'] = None\n"
@@ -155,6 +162,7 @@ BAD_CONFIGS = {
     "unknown key": ('{"serail": {}}', "serail"),
     "wrong type": ('{"serial": {"retries": "two"}}', "serial.retries must be int, got 'two'"),
     "bad value": ('{"reset": {"mode": "fast"}}', "reset.mode"),
+    "bad tracker": ('{"tracking": {"kind": "aruco"}}', "tracking.kind must be 'opencv' or 'udp-json'"),
 }
 
 
