@@ -7,11 +7,29 @@ per-episode task parameters kept in arrays with a leading B, then the display se
 display, detects balls leaving the surface, scores the task (pure functions of the arrays), builds
 the observations through the ``ObservationSpec`` and the ``info`` arrays. Balls are ordered agents
 first, then the task's static obstacles. Positions in pixels, velocities in pixel/s, heights in mm.
+
+``BatchCore.transition(actions)`` is the one step of every env: it validates the (B, rows, cols)
+heights, steps the display and returns a ``Transition`` (observations, per-ball rewards,
+terminated, truncated, losses, info; leading B). The envs only reshape it for their API.
+
+The episode rule, the same in every env kind:
+
+- terminated: the task's end. Where a loss is a failure (position, obstacle, formation, limit
+  cycle) any ball off the surface ends the episode; where leaving is the natural end (velocity
+  field) every ball must have left. (The PettingZoo env ends each agent on its own ball's loss.)
+- truncated: the episode was cut, either by the time limit (``max_episode_steps`` control periods
+  counted by the core since the world's reset; the Gymnasium envs get theirs from the registered
+  ``TimeLimit``, which applies the same rule) or because the display gave up (a non-empty
+  ``"truncated_reason"`` in its ``extra_info``, e.g. a ball lost from the camera's view on hardware).
+- The two are independent, as Gymnasium allows: on a step where both hold, both are True
+  (``TimeLimit`` does the same). A learner that bootstraps on truncation should test
+  ``truncated and not terminated``, as Stable-Baselines3 does.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, cast
 
 import numpy as np
@@ -22,11 +40,32 @@ from ..display import Display, on_surface
 from ..observation import ObservationSpec
 from ..render import TopViewRenderer
 from ..tasks import Task
+from .episode import validate_batch, validate_heights
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One step of every world (each array with a leading B): ``observations`` (the spec's arrays,
+    or a Dict of them), ``rewards`` (B, n) of each ball, ``terminated`` and ``truncated`` (B,) (the
+    module's rule), ``lost`` (B, n) balls off the surface so far and ``lost_now`` (B, n) in this
+    step, ``clipped`` (B,) action entries clipped to the actuator range, and ``info`` (the core's
+    info arrays with ``action_clipped``)."""
+
+    observations: np.ndarray | dict[str, np.ndarray]
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    lost: np.ndarray
+    lost_now: np.ndarray
+    clipped: np.ndarray
+    info: dict[str, Any]
 
 
 class BatchCore:
     """B worlds of ``task`` on ``display``; ``ball_clearance_px`` (several balls): each step a ball is
-    closer than it to another controlled ball costs ``ball_collision_penalty`` (None: no such term)."""
+    closer than it to another controlled ball costs ``ball_collision_penalty`` (None: no such term);
+    ``max_episode_steps``: control periods after which a world's episode is truncated (None: no
+    limit here, as in the Gymnasium envs, which ``gym.make`` wraps in ``TimeLimit``)."""
 
     def __init__(
         self,
@@ -36,12 +75,15 @@ class BatchCore:
         off_surface_penalty: float,
         ball_clearance_px: float | None = None,
         ball_collision_penalty: float = 0.0,
+        max_episode_steps: int | None = None,
     ):
         n_expected = task.n_agents + len(task.obstacles)
         if len(display.balls) != n_expected:
             raise ValueError(f"display has {len(display.balls)} balls, task needs {n_expected}")
         if ball_clearance_px is not None and (ball_clearance_px < 0 or ball_collision_penalty < 0):
             raise ValueError("ball_clearance_px and ball_collision_penalty must be >= 0")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or int(max_episode_steps) < 1):
+            raise ValueError(f"max_episode_steps must be a positive int or None, got {max_episode_steps!r}")
         self.display, self.task, self.spec = display, task, spec
         self.cfg, self.num_worlds, self.n = display.config, display.num_worlds, task.n_agents
         self.penalty = off_surface_penalty
@@ -51,6 +93,8 @@ class BatchCore:
         self.lost = np.zeros((b, self.n), dtype=bool)
         self.commands = np.zeros((b, *self.cfg.shape))  # the last validated heights (mm) each world got
         self.started = np.zeros(b, dtype=bool)
+        self.steps = np.zeros(b, dtype=np.int64)  # control periods since each world's reset
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.state: BatchState | None = None
         self._step_cache: dict[str, Any] = {}  # what one step's rewards, observations and info share
         self.closed = False
@@ -80,14 +124,54 @@ class BatchCore:
         self.state = self.display.reset(worlds, positions, seeds)
         self._step_cache.clear()
         self.lost[worlds] = False
+        self.steps[worlds] = 0
         self.commands[worlds] = 0.0
         self.started[worlds] = True
 
+    # -- the transition ------------------------------------------------------------------------
+    def validate(self, actions: Any, batched: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(heights (B, rows, cols) clipped to [0, max_height_mm] mm, clipped entries (B,)) of
+        ``actions``: (B, rows, cols), or (rows, cols) for a core of one world with ``batched=False``
+        (the single-world envs' action). ValueError on a wrong shape, NaN or inf (naming the worlds
+        of a batch)."""
+        max_mm = float(self.cfg.max_height_mm)
+        if batched:
+            return validate_batch(actions, (self.num_worlds, *self.cfg.shape), max_mm)
+        if self.num_worlds != 1:
+            raise ValueError(f"an unbatched action needs a core of one world, this one has {self.num_worlds}")
+        heights, n_clipped = validate_heights(actions, self.cfg.shape, max_mm)
+        return heights[None], np.array([n_clipped], dtype=np.int64)
+
+    def transition(self, actions: Any, *, batched: bool = True, clipped: np.ndarray | None = None) -> Transition:
+        """Validate ``actions`` (``validate``), run one control period of every world and return the
+        ``Transition``. ``clipped`` (B,): entries the caller already clipped (the PettingZoo env's
+        proposals), counted in ``action_clipped``. RuntimeError before a successful reset."""
+        self.check_ready()
+        heights, n_clipped = self.validate(actions, batched)
+        if clipped is not None:
+            n_clipped = n_clipped + np.asarray(clipped, dtype=np.int64)
+        lost_now = self.step(heights)
+        obs = self.observations()
+        rewards = self.rewards(lost_now, obs)
+        info = self.info()
+        info["action_clipped"] = n_clipped
+        return Transition(
+            observations=obs,
+            rewards=rewards,
+            terminated=self.terminated(),
+            truncated=self.truncated(info),
+            lost=self.lost.copy(),
+            lost_now=lost_now,
+            clipped=n_clipped,
+            info=info,
+        )
+
     def step(self, heights_mm: np.ndarray) -> np.ndarray:
         """Run one control period of every world with validated (B, rows, cols) heights; returns the
-        balls lost in this step (B, n)."""
+        balls lost in this step (B, n). ``transition`` is the envs' step (validation, rewards, ...)."""
         self.commands = np.array(heights_mm, dtype=float)
         self.state = self.display.step(self.commands)
+        self.steps += 1
         self._step_cache.clear()
         on = on_surface(self.state.positions[:, : self.n], self.cfg.rows, self.cfg.cols)
         newly_lost = ~on & ~self.lost
@@ -203,6 +287,18 @@ class BatchCore:
     def terminated(self) -> np.ndarray:
         """(B,) the episode is over: any ball lost where a loss is a failure, else every ball."""
         return np.asarray(self.lost.any(axis=1) if self.task.lost_is_failure else self.lost.all(axis=1))
+
+    def truncated(self, info: Mapping[str, Any]) -> np.ndarray:
+        """(B,) the episode was cut: ``max_episode_steps`` reached, or the display gave up (a
+        non-empty ``"truncated_reason"`` in ``info``); independent of ``terminated``."""
+        if self.max_episode_steps is None:
+            cut = np.zeros(self.num_worlds, dtype=bool)
+        else:
+            cut = self.steps >= self.max_episode_steps
+        reasons = info.get("truncated_reason")
+        if reasons is not None:
+            cut = cut | np.array([bool(r) for r in np.asarray(reasons, dtype=object).reshape(-1)], dtype=bool)
+        return cut
 
     def info(self) -> dict[str, Any]:
         """The info arrays of every world (leading B): ball states, heights, time, losses, the task's

@@ -62,6 +62,7 @@ def build_core(
     dict_goals: bool = True,
     ball_clearance_px: float | None = None,
     ball_collision_penalty: float = 0.0,
+    max_episode_steps: int | None = None,
     analytic: dict[str, Any] | None = None,
     core_class: type[BatchCore] = BatchCore,
     **backend_options: Any,
@@ -70,10 +71,11 @@ def build_core(
 
     ``dict_goals``: goal tasks observe a Dict (one ball's goal env) rather than one vector;
     ``ball_clearance_px`` / ``ball_collision_penalty``: the multi-ball envs' collision penalty (None:
-    none); ``analytic``: ``AnalyticConfig`` fields over ``config.analytic``; ``backend_options`` go to
-    the backend's N-world builder (``max_pybullet_worlds``); ``core_class``: the ``BatchCore``
-    subclass to build. A core of one world it built itself builds a new one at reset after close
-    (``BatchCore.reopen_if_closed``)."""
+    none); ``max_episode_steps``: the core's time limit in control periods (None: none; the
+    Gymnasium envs get ``gym.make``'s ``TimeLimit`` instead); ``analytic``: ``AnalyticConfig``
+    fields over ``config.analytic``; ``backend_options`` go to the backend's N-world builder
+    (``max_pybullet_worlds``); ``core_class``: the ``BatchCore`` subclass to build. A core of one
+    world it built itself builds a new one at reset after close (``BatchCore.reopen_if_closed``)."""
     cfg = env_config(config)
     if analytic is not None:
         cfg = dataclasses.replace(cfg, analytic=dict(analytic))
@@ -88,7 +90,9 @@ def build_core(
         display = display if display is not None else new_world(cfg, balls)
         batch = as_batch(display)
     spec = ObservationSpec.for_task(task_, dcfg, cfg.observe_heights, dict_goals=dict_goals)
-    core = core_class(batch, task_, spec, cfg.off_surface_penalty, ball_clearance_px, ball_collision_penalty)
+    core = core_class(
+        batch, task_, spec, cfg.off_surface_penalty, ball_clearance_px, ball_collision_penalty, max_episode_steps
+    )
     if display is not None:
         core.rebuilds_with(display, functools.partial(new_world, cfg, balls) if owns else None)
     return Built(cfg, task_, balls, spec, core, display)

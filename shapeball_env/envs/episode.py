@@ -1,6 +1,6 @@
 """What every env checks and builds before the batch core runs: the balls of a task's display
 (agents first, then the task's static obstacles) and validated height commands (shape, finiteness,
-clipped to the actuator range)."""
+clipped to the actuator range), of one world or of a batch."""
 
 from __future__ import annotations
 
@@ -31,3 +31,21 @@ def validate_heights(
         raise ValueError(f"{what} contains {bad} at actuator(s) {np.argwhere(~np.isfinite(a))[:5].tolist()}")
     clipped = np.clip(a, 0.0, max_mm)
     return clipped, int(np.count_nonzero(clipped != a))
+
+
+def validate_batch(actions: Any, shape: tuple[int, ...], max_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """``validate_heights`` of a (B, rows, cols) batch: (heights clipped to [0, max_mm], clipped
+    entries per world (B,)); the ValueError names the worlds with NaN or inf."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"actions must have shape {shape} (num_envs x actuator heights in mm), got {a.shape}")
+    finite = np.isfinite(a)
+    if not finite.all():
+        bad = np.flatnonzero(~finite.all(axis=tuple(range(1, a.ndim))))
+        what = "NaN" if np.isnan(a).any() else "inf"
+        raise ValueError(
+            f"actions contain {what} in world(s) {bad[:10].tolist()} at actuator(s) "
+            f"{np.argwhere(~finite[bad[0]])[:5].tolist()} of world {bad[0]}"
+        )
+    clipped = np.clip(a, 0.0, max_mm)
+    return clipped, np.count_nonzero(clipped != a, axis=tuple(range(1, a.ndim))).astype(np.int64)

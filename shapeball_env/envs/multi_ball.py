@@ -14,9 +14,11 @@ with the PettingZoo env (``envs/parallel.py``).
   ``off_surface_penalty`` on the step it is lost where the task counts a loss as failure).
   Termination: where a loss is a failure (position, obstacle, formation, limit cycle) the episode
   ends as soon as any ball leaves the surface; where leaving is the natural end (velocity field) it
-  ends once every ball has left. ``info``: the world's info of ``BatchCore`` (all balls'
-  positions, velocities, goals, heights, ``balls_lost``, task metrics, ``ball_clearance`` (n,)
-  pixel) plus ``reward_per_ball`` (n,) and ``balls_lost_now`` (n,).
+  ends once every ball has left. Truncation: the registered ``TimeLimit`` (``gym.make``), or the
+  display giving up (hardware); both may be True on one step (``batch_core``'s rule).
+  ``info``: the world's info of ``BatchCore`` (all balls' positions, velocities, goals, heights,
+  ``balls_lost``, task metrics, ``ball_clearance`` (n,) pixel) plus ``reward_per_ball`` (n,) and
+  ``balls_lost_now`` (n,).
 
 ``render_mode``: ``"rgb_array"`` (``render()`` returns the top view) or ``"human"`` (a pygame window, the
 ``viewer`` extra, drawn at every reset and step in real time). ``close()`` frees the display (the
@@ -42,7 +44,6 @@ from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import BatchCore, world_info
 from .build import Built, build_core
 from .env_config import EnvConfig
-from .episode import validate_heights
 
 DEFAULT_N_BALLS = 2
 
@@ -54,9 +55,11 @@ def multi_ball_core(
     display: Display | None,
     ball_clearance_px: float = 1.0,
     ball_collision_penalty: float = 1.0,
+    max_episode_steps: int | None = None,
 ) -> Built:
     """``build_core`` for n controlled balls (default: ``default_n_balls``) sharing one surface: the
-    global vector observation and the collision penalty."""
+    global vector observation and the collision penalty (``max_episode_steps``: the core's time
+    limit, the PettingZoo env's ``max_cycles``)."""
     if ball_clearance_px < 0 or ball_collision_penalty < 0:
         raise ValueError("ball_clearance_px and ball_collision_penalty must be >= 0")
     n = default_n_balls(task, display) if n_balls is None else int(n_balls)
@@ -70,6 +73,7 @@ def multi_ball_core(
         dict_goals=False,
         ball_clearance_px=ball_clearance_px,
         ball_collision_penalty=ball_collision_penalty,
+        max_episode_steps=max_episode_steps,
         core_class=MultiBallCore,
     )
 
@@ -146,19 +150,20 @@ class MultiBallEnv(gym.Env):
         return self.core.global_vector(), info
 
     def step(self, action):
-        self.core.check_ready()
-        heights, n_clipped = validate_heights(action, self.action_space.shape, float(self.action_space.high.flat[0]))
-        newly_lost = self.core.step(heights[None])
-        rewards = self.core.rewards(newly_lost)[0]
-        info = world_info(self.core.info(), 0)
-        info["action_clipped"] = n_clipped
-        info["balls_lost_now"] = newly_lost[0]
+        t = self.core.transition(action, batched=False)
+        rewards = t.rewards[0]
+        info = world_info(t.info, 0)
+        info["balls_lost_now"] = t.lost_now[0]
         info["reward_per_ball"] = rewards
-        terminated = bool(self.core.terminated()[0])
-        truncated = bool(info.get("truncated_reason")) and not terminated  # the display gave up (hardware)
         if self._viewer is not None:
             self.render()
-        return self.core.global_vector(), float(rewards.mean()), terminated, truncated, info
+        return (
+            cast(np.ndarray, t.observations)[0],
+            float(rewards.mean()),
+            bool(t.terminated[0]),
+            bool(t.truncated[0]),
+            info,
+        )
 
     def state(self) -> np.ndarray:
         """The global state vector (the observation)."""

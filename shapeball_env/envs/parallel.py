@@ -22,7 +22,9 @@ step, where own_i is the task's reward for ball i minus ``ball_collision_penalty
 
 A ball leaving the surface terminates **its agent** (removed from ``agents``); the others go on.
 With ``lost_ball_ends_episode=True`` the first loss terminates every agent. All live agents are
-truncated after ``max_cycles`` steps. Once every agent is done, ``step({})`` returns five empty
+truncated after ``max_cycles`` steps (the core's time limit) or when the display gives up
+(hardware), on the same rule as every env (``batch_core``): an agent whose ball is lost on that
+step is both terminated and truncated. Once every agent is done, ``step({})`` returns five empty
 dicts and advances nothing (as PettingZoo's own parallel conversions do); any action is refused until
 ``reset()``. ``display`` plugs in any backend exactly as in ``MultiBallEnv``; ``render_mode`` and
 ``close()`` are as there (``"human"``: a pygame window; ``reset()`` after ``close()`` builds a new display).
@@ -34,8 +36,9 @@ metrics; one object shared by all agents). It is not called ``episode``: Stable-
 SuperSuit's ``pettingzoo_env_to_vec_env_v1`` needs agents that never drop out alone: use
 ``lost_ball_ends_episode=True`` there, or wrap with ``black_death_v3`` (lost agents then see zero
 observations and rewards until the episode ends). SuperSuit 3.11's ``black_death_v3`` tests
-``terminations & truncations`` (never both True here), so it ends the episode on the empty step
-after the env's last one: one extra transition with zero observations and rewards.
+``terminations & truncations`` of the live agents, so unless the last ones are lost on the step the
+time runs out it ends the episode on the empty step after the env's last one: one extra transition
+with zero observations and rewards.
 """
 
 from __future__ import annotations
@@ -80,7 +83,9 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.render_mode, self.max_cycles = render_mode, int(max_cycles)
         self.reward_mix, self.lost_ball_ends_episode = float(reward_mix), bool(lost_ball_ends_episode)
         self._viewer = make_viewer(render_mode, f"shapeball: {task}")
-        built = multi_ball_core(task, n_balls, config, display, ball_clearance_px, ball_collision_penalty)
+        built = multi_ball_core(
+            task, n_balls, config, display, ball_clearance_px, ball_collision_penalty, max_episode_steps=self.max_cycles
+        )
         self.config, self.task = built.config, built.task
         self.core = cast(MultiBallCore, built.core)
         self.observation_spec = self.core.spec
@@ -100,7 +105,6 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.state_space = self.observation_spec.space()
         self._max_mm = float(dcfg.max_height_mm)
         self._rng: np.random.Generator | None = None
-        self._cycles = 0
         self._episode_over = False  # every agent finished (an empty step() is answered, not refused)
 
     @property
@@ -138,7 +142,6 @@ class ShapeBallParallelEnv(ParallelEnv):
         self.core.reset([0], [self._rng], options)
         info = world_info(self.core.info(), 0)
         self.agents = list(self.possible_agents)
-        self._cycles = 0
         zero = np.zeros(self.core.n)
         if self._viewer is not None:
             self.render()
@@ -153,22 +156,18 @@ class ShapeBallParallelEnv(ParallelEnv):
             return {}, {}, {}, {}, {}
         proposals, clipped = self._validate(actions)
         heights = np.max(np.stack(proposals), axis=0)  # Eq. (23); each proposal already clipped
-        newly_lost = self.core.step(heights[None])
-        own, newly_lost = self.core.rewards(newly_lost)[0], newly_lost[0]
-        info = world_info(self.core.info(), 0)
-        info["action_clipped"] = int(sum(clipped.values()))
+        t = self.core.transition(heights[None], clipped=np.array([sum(clipped.values())]))
+        own, lost, lost_now = t.rewards[0], t.lost[0], t.lost_now[0]
+        info = world_info(t.info, 0)
         live = np.array([self._index[a] for a in self.agents])
         shared = float(own[live].mean())
         mixed = (1.0 - self.reward_mix) * own + self.reward_mix * shared
-        self._cycles += 1
-        lost = self.core.lost[0]
-        end_all = self.lost_ball_ends_episode and bool(newly_lost.any())
+        end_all = self.lost_ball_ends_episode and bool(lost_now.any())
         terminations = {a: bool(lost[self._index[a]] or end_all) for a in self.agents}
-        give_up = bool(info.get("truncated_reason"))  # the display gave up (hardware)
-        truncations = {a: (self._cycles >= self.max_cycles or give_up) and not terminations[a] for a in self.agents}
+        truncations = {a: bool(t.truncated[0]) for a in self.agents}  # max_cycles, or the display gave up
         rewards = {a: float(mixed[self._index[a]]) for a in self.agents}
         stepped = list(self.agents)
-        obs = self._observations(stepped)
+        obs = self._observations(stepped, t.observations)
         infos = self._infos(stepped, info, own, np.full(self.core.n, shared), clipped)
         self.agents = [a for a in stepped if not (terminations[a] or truncations[a])]
         self._episode_over = not self.agents
@@ -222,8 +221,10 @@ class ShapeBallParallelEnv(ParallelEnv):
         """(heights clipped to the range, clipped count) of one agent's proposal; ValueError naming it."""
         return validate_heights(action, self.action_spaces[agent].shape, self._max_mm, what=f"action of {agent}")
 
-    def _observations(self, agents: list[str]) -> dict[str, np.ndarray]:
-        vecs = self.core.agent_vectors()
+    def _observations(self, agents: list[str], batched=None) -> dict[str, np.ndarray]:
+        """Each agent's vector (``ObservationSpec.agent_vectors``) of ``batched`` (the core's
+        observations; None: the current ones)."""
+        vecs = self.core.agent_vectors() if batched is None else self.core.spec.agent_vectors(batched)[0]
         return {a: vecs[self._index[a]] for a in agents}
 
     def _infos(self, agents, info, own, shared, clipped) -> dict[str, dict]:

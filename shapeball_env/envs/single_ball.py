@@ -2,7 +2,9 @@
 
 Action: ``Box(0, max_height_mm, (rows, cols), float32)``, the actuator heights in mm. Wrong shape,
 NaN or inf raise ``ValueError``; values outside [0, max] are clipped and ``info["action_clipped"]``
-counts them. Wrap with ``gymnasium.wrappers.RescaleAction(env, -1.0, 1.0)`` for RL libraries.
+counts them. Terminated when the ball leaves the surface; truncated by ``gym.make``'s ``TimeLimit``
+or by the display giving up (hardware); both may be True on one step (``batch_core``'s rule).
+Wrap with ``gymnasium.wrappers.RescaleAction(env, -1.0, 1.0)`` for RL libraries.
 
 Observation: ``shapeball_env.observation.ObservationSpec`` (``env.observation_spec``): the vector
 of ball position x, y (pixel), velocity vx, vy (pixel/s), the desired velocity at the ball (pixel/s;
@@ -34,7 +36,6 @@ from ..viewer import RENDER_MODES, make_viewer
 from .batch_core import world_info
 from .build import build_core
 from .env_config import EnvConfig
-from .episode import validate_heights
 
 
 class ShapeBallEnv(gym.Env):
@@ -86,19 +87,18 @@ class ShapeBallEnv(gym.Env):
         return self._observation(self.core.observations()), info
 
     def step(self, action):
-        self.core.check_ready()
-        heights, n_clipped = validate_heights(action, self.action_space.shape, float(self.action_space.high.flat[0]))
-        newly_lost = self.core.step(heights[None])
-        batched_obs = self.core.observations()
-        reward = self.core.rewards(newly_lost, batched_obs)
-        info = world_info(self.core.info(), 0)
-        info["action_clipped"] = n_clipped
-        info["ball_lost_now"] = bool(newly_lost[0, 0])
-        terminated = bool(self.core.lost[0, 0])
-        truncated = bool(info.get("truncated_reason"))
+        t = self.core.transition(action, batched=False)
+        info = world_info(t.info, 0)
+        info["ball_lost_now"] = bool(t.lost_now[0, 0])
         if self._viewer is not None:
             self.render()
-        return self._observation(batched_obs), float(reward[0, 0]), terminated, truncated, info
+        return (
+            self._observation(t.observations),
+            float(t.rewards[0, 0]),
+            bool(t.terminated[0]),
+            bool(t.truncated[0]),
+            info,
+        )
 
     def render(self):
         """The top view (RGB uint8) for ``rgb_array``; shown in the window for ``human`` (returns None)."""

@@ -17,8 +17,10 @@ step's action (reward 0, not terminated, not truncated); ``"same_step"`` resets 
 its last observation and info in ``info["final_obs"]`` / ``info["final_info"]`` (masks
 ``"_final_obs"``, ``"_final_info"``). ``options={"reset_mask": mask}`` resets only some worlds (the
 first reset must reset every world: a mask leaving out a world never reset raises ``ValueError``).
-Truncation after ``max_episode_steps`` (the registered limit under ``make_vec``): None (no limit) or
-a positive int; anything else (0, -1, "3", True) raises at construction.
+Truncation after ``max_episode_steps`` (the registered limit under ``make_vec``; the core counts
+each world's steps): None (no limit) or a positive int; anything else (0, -1, "3", True) raises at
+construction. Termination and truncation follow the one rule of ``batch_core`` (both True where a
+ball is lost on the step the time runs out, as ``gym.make``'s ``TimeLimit`` reports it).
 
 ``backend`` (or ``config={"backend": ...}``; ``backends.BACKENDS``): ``"analytic"`` (the vector envs'
 default; an ``AnalyticBatch``, N worlds as arrays) or ``"pybullet"``
@@ -131,6 +133,7 @@ class BatchVectorEnv(VectorEnv):
             dict_goals=not multi,
             ball_clearance_px=ball_clearance_px if multi else None,
             ball_collision_penalty=ball_collision_penalty if multi else 0.0,
+            max_episode_steps=self.max_episode_steps,
             analytic=analytic,
             max_pybullet_worlds=max_pybullet_worlds,
         )
@@ -143,7 +146,6 @@ class BatchVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._per_ball = np.zeros((n, n_balls))  # the last step's reward of each ball
         self._all_worlds = np.ones(n, dtype=bool)  # every info key's mask (read-only, shared)
@@ -183,15 +185,11 @@ class BatchVectorEnv(VectorEnv):
         return self.core.observations(), self._info(np.zeros(self.num_envs, dtype=np.int64), none)
 
     def step(self, actions):
-        self.core.check_ready()
-        heights, n_clipped = self._validate(actions)
-        newly_lost = self.core.step(heights)
-        self._steps += 1
-        obs = self.core.observations()
-        reward = self._rewards(obs, newly_lost)
-        terminated = self.core.terminated()
-        truncated = (self._steps >= self.max_episode_steps) if self.max_episode_steps else np.zeros(self.num_envs, bool)
-        info = self._info(n_clipped, newly_lost)
+        t = self.core.transition(actions)
+        obs, n_clipped, newly_lost = t.observations, t.clipped.copy(), t.lost_now.copy()
+        reward = self._rewards(t.rewards)
+        terminated, truncated = t.terminated.copy(), t.truncated.copy()
+        info = self._info(n_clipped, newly_lost, t.info)
         again = np.flatnonzero(self._autoreset)  # next-step autoreset: these worlds restart now
         if len(again):
             self._reset_worlds(again)
@@ -223,38 +221,25 @@ class BatchVectorEnv(VectorEnv):
         self.core.close()
 
     # -- internals -------------------------------------------------------------------------------
-    def _validate(self, actions) -> tuple[np.ndarray, np.ndarray]:
-        shape = (self.num_envs, *self.dcfg.shape)
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != shape:
-            raise ValueError(f"actions must have shape {shape} (num_envs x actuator heights in mm), got {a.shape}")
-        finite = np.isfinite(a)
-        if not finite.all():
-            bad = np.flatnonzero(~finite.all(axis=(1, 2)))
-            what = "NaN" if np.isnan(a).any() else "inf"
-            raise ValueError(
-                f"actions contain {what} in world(s) {bad[:10].tolist()} at actuator(s) "
-                f"{np.argwhere(~finite[bad[0]])[:5].tolist()} of world {bad[0]}"
-            )
-        clipped = np.clip(a, 0.0, self.dcfg.max_height_mm)
-        return clipped, np.count_nonzero(clipped != a, axis=(1, 2))
-
     def _reset_worlds(self, worlds: np.ndarray) -> None:
         if not len(worlds):
             return
         self.core.reset(worlds, [self._rngs[w] for w in worlds], self._options)
-        self._steps[worlds] = 0
         self._per_ball[worlds] = 0.0
 
-    def _rewards(self, obs, newly_lost: np.ndarray) -> np.ndarray:
-        per_ball = self.core.rewards(newly_lost, obs)
+    def _rewards(self, per_ball: np.ndarray) -> np.ndarray:
+        """The env's (N,) reward of the (N, n) per-ball rewards: the ball's, or their mean (multi)."""
         if not self.multi:
             return per_ball[:, 0]
         self._per_ball = per_ball
         return per_ball.mean(axis=1)
 
-    def _info(self, n_clipped: np.ndarray, newly_lost: np.ndarray) -> dict[str, Any]:
-        info = self.core.info()
+    def _info(
+        self, n_clipped: np.ndarray, newly_lost: np.ndarray, info: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """The env's info: the core's (``info``, else the current one) with the clipped counts, the
+        losses of this step, the balls' rewards (multi) and every key's mask."""
+        info = self.core.info() if info is None else info
         info["action_clipped"] = np.asarray(n_clipped)
         if self.multi:
             info.update(balls_lost_now=newly_lost.copy(), reward_per_ball=self._per_ball.copy())
