@@ -133,3 +133,24 @@ def test_a_ball_lost_on_the_last_step_of_the_time_limit_reads_the_same_in_every_
     cut = _episodes(n_balls, config, limit=lost_at - 1)
     for kind, seq in cut.items():
         assert seq == [(False, False)] * (lost_at - 2) + [(False, True)], f"{kind}: {seq}"
+
+
+def test_the_transition_is_arrays_with_a_leading_b_and_validates_the_batch():
+    from shapeball_env.envs.build import build_core
+
+    core = build_core("position", 2, {"backend": "analytic", "preset": "fast"}, num_worlds=3, max_episode_steps=2).core
+    core.reset(range(3), [np.random.default_rng(s) for s in range(3)], None)
+    actions = np.full((3, 10, 10), 5.0)
+    actions[1, 0, :3] = 25.0  # mm, above the 20 mm range: clipped in world 1 only
+    t = core.transition(actions)
+    assert t.rewards.shape == (3, 2) and t.lost.shape == t.lost_now.shape == (3, 2)
+    assert t.clipped.tolist() == [0, 3, 0] and t.info["action_clipped"] is t.clipped
+    assert t.terminated.shape == t.truncated.shape == (3,) and not t.truncated.any()
+    assert core.transition(np.zeros((3, 10, 10))).truncated.all()  # the core's 2-step limit
+    actions[2, 4, 4] = np.nan
+    with pytest.raises(ValueError, match=r"NaN in world\(s\) \[2\] at actuator\(s\) \[\[4, 4\]\]"):
+        core.transition(actions)
+    with pytest.raises(ValueError, match="an unbatched action needs a core of one world"):
+        core.transition(np.zeros((10, 10)), batched=False)
+    with pytest.raises(ValueError, match=r"shape \(3, 10, 10\)"):
+        core.transition(np.zeros((10, 10)))
