@@ -24,6 +24,24 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV_KWARGS = "dict(config=dict(observe_heights=False, off_surface_penalty=1000.0, backend='analytic'))"
 
 
+@pytest.fixture(autouse=True)
+def gymnasium_time_limit_kept():
+    """Importing rl_zoo3 replaces Gymnasium's ``TimeLimit`` process-wide (its ``PatchedTimeLimit``
+    reports truncated only where the episode did not terminate); put Gymnasium's own back after each
+    test so the tests that follow see Gymnasium's rule."""
+    import gymnasium.envs.registration as registration
+    import gymnasium.wrappers as wrappers
+    import gymnasium.wrappers.common as common
+
+    yield
+    own = next(c for c in common.TimeLimit.__mro__ if c.__module__ == "gymnasium.wrappers.common")
+    for module in (registration, wrappers, common):
+        module.TimeLimit = own
+    env = gym.make("ShapeBall-v0", config={"backend": "analytic"})
+    assert type(env) is own, type(env)
+    env.close()
+
+
 @pytest.fixture(scope="module")
 def zoo_run(tmp_path_factory):
     """``python -m rl_zoo3.train`` on agents/hyperparams/ppo.yml: 512 steps of PPO (the analytic backend,
