@@ -37,8 +37,8 @@ def test_the_pre_commit_config_runs_both_ruff_hooks():
 
 
 def test_no_references_to_issue_numbers_or_to_files_outside_the_repository():
-    """Code, comments and docs say what the code does: no "issue 12" (a tracker the reader may not have),
-    no paths into the workspace around the repository."""
+    """Code, comments and docs say what the code does: no tracker numbers ("issue" and a number: a
+    tracker the reader may not have), no paths into the workspace around the repository."""
     patterns = {
         "an issue number": re.compile(r"\b[Ii]ssues? (?:#\s*)?\d+"),
         "a path outside the repository": re.compile(r"(?<![\w.-])(?:/?shared/|/work/)"),
