@@ -8,6 +8,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from model_payloads import Payload, plant
 
 import shapeball_env  # noqa: F401  (registers the ids)
 from shapeball_env.config import MAX_SKIN_VERTICES, SensingConfig, SimConfig
@@ -223,18 +224,6 @@ def test_aec_rejects_a_nan_action_at_the_agent_that_gives_it_and_recovers():
 
 
 # -- item 2: untrusted pickles do not run on their own ---------------------------------------------
-class _Payload:
-    """Unpickling this runs ``touch <marker>``: a stand-in for a hostile model file."""
-
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        import os
-
-        return (os.system, (f"touch {self.marker}",))
-
-
 def _tiny_ppo_zip(path):
     from stable_baselines3 import PPO
 
@@ -246,27 +235,6 @@ def _tiny_ppo_zip(path):
     return path.with_suffix(".zip")
 
 
-def _plant(zip_path, out_path, marker):
-    """A copy of an SB3 zip whose ``lr_schedule`` unpickles into the payload."""
-    import base64
-    import json
-    import pickle
-    import zipfile
-
-    with zipfile.ZipFile(zip_path) as src, zipfile.ZipFile(out_path, "w") as dst:
-        for item in src.namelist():
-            blob = src.read(item)
-            if item == "data":
-                data = json.loads(blob)
-                data["lr_schedule"] = {
-                    ":type:": "x",
-                    ":serialized:": base64.b64encode(pickle.dumps(_Payload(marker))).decode(),
-                }
-                blob = json.dumps(data).encode()
-            dst.writestr(item, blob)
-    return out_path
-
-
 def test_a_planted_vecnormalize_pickle_beside_a_model_is_not_loaded(tmp_path):
     import pickle
 
@@ -275,7 +243,7 @@ def test_a_planted_vecnormalize_pickle_beside_a_model_is_not_loaded(tmp_path):
     zip_path = _tiny_ppo_zip(tmp_path / "model")
     marker = tmp_path / "pwned"
     for name in ("vecnormalize.pkl", "model_vecnormalize.pkl"):
-        (tmp_path / name).write_bytes(pickle.dumps(_Payload(marker)))
+        (tmp_path / name).write_bytes(pickle.dumps(Payload(marker)))
     env = gym.make("ShapeBallVelocityField-v0")
     policy = load_policy(str(zip_path), env)
     env.close()
@@ -290,7 +258,7 @@ def test_the_allow_list_refuses_a_tampered_model_before_reading_it(tmp_path):
     allow = tmp_path / "SHA256SUMS"
     allow.write_text(f"{sha256_of(honest)}  model.zip\n")
     marker = tmp_path / "pwned"
-    tampered = _plant(honest, tmp_path / "tampered.zip", marker)
+    tampered = plant(honest, tmp_path / "tampered.zip", marker)
     env = gym.make("ShapeBallVelocityField-v0")
     try:
         assert load_policy(str(honest), env, allow_list=allow) is not None

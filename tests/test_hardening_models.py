@@ -13,6 +13,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+from model_payloads import plant
 
 import shapeball_env  # noqa: F401  (registers the ids)
 from shapeball_env.evaluation import load_policy
@@ -42,35 +43,6 @@ def prompt():
 
 
 # -- the bytes that are hashed are the bytes that are loaded -----------------------------------------
-class _Payload:
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (Path(self.marker).write_text, ("ran",))
-
-
-def _plant(zip_path, out_path, marker):
-    """A copy of an SB3 zip whose ``lr_schedule`` unpickles into the payload."""
-    import base64
-    import json
-    import pickle
-    import zipfile
-
-    with zipfile.ZipFile(zip_path) as src, zipfile.ZipFile(out_path, "w") as dst:
-        for item in src.namelist():
-            blob = src.read(item)
-            if item == "data":
-                data = json.loads(blob)
-                data["lr_schedule"] = {
-                    ":type:": "x",
-                    ":serialized:": base64.b64encode(pickle.dumps(_Payload(marker))).decode(),
-                }
-                blob = json.dumps(data).encode()
-            dst.writestr(item, blob)
-    return out_path
-
-
 def _swap_after_hashing(monkeypatch, target: Path, replacement: Path) -> list[str]:
     """Once ``target``'s content has been hashed, put ``replacement`` in its place (an attacker who
     wins the race between the check and the load). Returns the digests computed."""
@@ -114,7 +86,7 @@ def test_a_model_swapped_after_its_check_is_not_what_loads(tmp_path, honest_zip,
     model = tmp_path / "model.zip"
     shutil.copyfile(honest_zip, model)
     marker = tmp_path / "pwned"
-    tampered = _plant(honest_zip, tmp_path / "tampered.zip", marker)
+    tampered = plant(honest_zip, tmp_path / "tampered.zip", marker)
     allow = tmp_path / "SHA256SUMS"
     allow.write_text(f"{sha256_of(model)}  model.zip\n")
     seen = _swap_after_hashing(monkeypatch, model, tampered)
@@ -174,7 +146,7 @@ def test_a_run_folder_is_read_once_and_loaded_from_the_checked_bytes(tmp_path, h
     run = tmp_path / "run"
     shutil.copytree(honest_run, run)
     marker = tmp_path / "pwned"
-    tampered = _plant(run / "model.zip", tmp_path / "tampered.zip", marker)
+    tampered = plant(run / "model.zip", tmp_path / "tampered.zip", marker)
     allow = tmp_path / "SHA256SUMS"
     allow.write_text("".join(f"{sha256_of(run / f)}  {f}\n" for f in ("model.zip", "config.yml")))
     _swap_after_hashing(monkeypatch, run / "model.zip", tampered)
