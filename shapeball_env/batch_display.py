@@ -65,6 +65,13 @@ class BatchDisplay(ABC):
     def close(self) -> None:
         """Flatten and release every resource. Safe to call twice."""
 
+    def compiled_transition(
+        self, task, spec, off_surface_penalty: float, clearance_px: float | None, collision_penalty: float
+    ):
+        """The whole env step compiled for a ``BatchCore`` of ``task`` observed by ``spec``, where the
+        backend has one (the analytic batch on numba: ``analytic.fused``); None: the core's own path."""
+        return None
+
 
 def as_batch(display: Display) -> BatchDisplay:
     """``display`` as the ``BatchDisplay`` of one world that the envs' batch core drives: the batch

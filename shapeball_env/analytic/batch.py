@@ -93,12 +93,11 @@ class AnalyticBatch(BatchDisplay):
             from . import kernel_numba
 
             self._kernel = kernel_numba.roll
-            w = self.sampler
-            self._kernel_consts = (
+            self._physics = kernel_numba.Physics(
                 self.ball.r,
                 self.ball.g,
-                w._inv_pitch,
-                w._width,
+                self.sampler._inv_pitch,
+                self.sampler._width,
                 c.rows,
                 c.cols,
                 kernel_numba.MODES[c.skin_interpolation],
@@ -130,7 +129,9 @@ class AnalyticBatch(BatchDisplay):
         seeds = [None] * len(worlds) if seeds is None else list(np.atleast_1d(seeds))
         if len(seeds) != len(worlds):
             raise ValueError("need one seed per world")
-        rngs = [np.random.default_rng(None if s is None else int(s)) for s in seeds]
+        rngs = None  # each world's generator, built only where it draws (gains, camera): a batch of worlds resets at once
+        if self.camera is not None or self.randomization or self.config.gain_spread:
+            rngs = [np.random.default_rng(None if s is None else int(s)) for s in seeds]
         spreads = None
         if self.randomization:
             spreads = [self._randomize(w, s) for w, s in zip(worlds, seeds)]
@@ -146,7 +147,7 @@ class AnalyticBatch(BatchDisplay):
         self._w_skin[balls] = 0.0
         self.steps[worlds] = 0
         self._pad3[worlds] = self._pad3_old[worlds] = padded_heights(self.actuators.actual[worlds])
-        if self.camera is not None:
+        if self.camera is not None and rngs is not None:
             keys = np.array([rng.integers(2**63) for rng in rngs], dtype=np.uint64)
             pos, vel = self.true_state()
             self.camera.reset(worlds, keys, np.zeros(len(worlds)), pos, vel)
@@ -263,6 +264,30 @@ class AnalyticBatch(BatchDisplay):
         vz = gx * self._v[0] + gy * self._v[1]
         return np.sqrt((self._v * self._v).sum(axis=0) + vz * vz).reshape(-1, self._nd)
 
+    def compiled_transition(
+        self, task, spec, off_surface_penalty: float, clearance_px: float | None, collision_penalty: float
+    ):
+        """The env's whole step compiled (``fused.CompiledTransition``) for a core of ``task`` observed
+        by ``spec``, or None where it does not apply (numpy backend, ``fused=False``, camera sensing, the
+        skin push, no dynamic ball, a task ``task_kernels`` does not cover): the core then keeps its numpy path."""
+        staged = self.camera is not None or self.analytic.skin_velocity_push or not self._nd
+        if self.backend != "numba" or not self.analytic.fused or staged:
+            return None
+        from . import fused, task_kernels
+
+        params = task_kernels.task_params(task)
+        if params is None:
+            return None
+        return fused.CompiledTransition(
+            self, task, params, spec, off_surface_penalty, clearance_px, collision_penalty
+        )
+
+    def finish_period(self, positions: np.ndarray, velocities: np.ndarray, on: np.ndarray) -> None:
+        """After a compiled period: count it and take the balls' state (pixel, pixel/s; on the surface)."""
+        self.steps += 1
+        visible = np.ones((self.num_worlds, self.n_balls), dtype=bool)
+        self._state = BatchState(positions, velocities, self.time_s, visible, on)
+
     # -- internals -----------------------------------------------------------------------------
     def _randomize(self, w: int, seed) -> float:
         """Draw world w's physics from its seed (``Randomization.sample``); returns its gain spread."""
@@ -298,16 +323,14 @@ class AnalyticBatch(BatchDisplay):
             self._moving,
             self._dt,
             self._damp,
-            self._padded,
-            self._offsets,
-            self._nd,
-            self._static_p,
-            n_sub,
-            self._kernel_consts[0],
-            self._kernel_consts[1],
             self._k_roll,
             self._inv_w,
-            *self._kernel_consts[2:],
+            self._padded,
+            self._offsets,
+            self._static_p,
+            self._nd,
+            n_sub,
+            self._physics,
         )
 
     def _balls3(self, a: np.ndarray) -> np.ndarray:

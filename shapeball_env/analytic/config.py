@@ -9,6 +9,10 @@ physics_hz: integration rate of the semi-implicit Euler substeps (Hz), a whole m
 backend: "numpy" (the reference), "numba" (``kernel_numba``, the same equations compiled; needs the
     numba package) or "auto" (default: numba where it imports, else numpy). Both give batch-size
     independent numbers and agree to rounding.
+fused: with the numba backend, the vector env's whole step (validation, actuators, skin, physics,
+    losses, rewards, observations) in one compiled call over the worlds in parallel (``fused``;
+    default). False: the staged path, numpy around the compiled substeps (the same numbers; camera
+    sensing and the skin push always take it).
 skin_velocity_push: off by default, as the PyBullet display (a moving skin carries the ball
     vertically and leaves its horizontal velocity alone). On: a change of the skin's vertical
     velocity under the ball acts as a normal impulse (``dynamics.RollingBall.skin_push``).
@@ -31,6 +35,7 @@ class AnalyticConfig:
     physics_hz: float = 520.0
     skin_velocity_push: bool = False
     backend: str = "auto"
+    fused: bool = True
 
     def __post_init__(self):
         if not self.physics_hz > 0:

@@ -1,20 +1,40 @@
-"""The rolling substeps compiled with numba (optional: ``AnalyticConfig(backend="numba")``).
+"""The rolling substeps compiled with numba (``AnalyticConfig(backend="numba")``).
 
-The same equations, in the same order, as ``surface.SurfaceSampler.evaluate``,
-``dynamics.RollingBall.substep``, ``contacts.Edges.apply`` and ``contacts.BallContacts.apply``, as one
-scalar loop: world by world, substep by substep, ball by ball, then the world's contacts. Each world
-is computed alone, so batch size never changes its numbers; it agrees with the numpy path to
-rounding (tests: 1e-9 pixel). Units as there: m, m/s, s.
+The same equations, in the same order, as the numpy path, one small function per step of it:
+``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``roll_velocity`` and ``dissipate``
+(``dynamics.RollingBall.substep``), ``apply_edges`` (``contacts.Edges.apply``), ``ball_contacts``
+(``contacts.BallContacts.apply``); ``substep_world`` runs one substep of one world with them and
+``roll`` runs ``n_sub`` substeps of every world, worlds in parallel (``prange``). Each world is
+computed alone, in the same order whatever the batch size or the number of threads, so its numbers
+are bit for bit the same; it agrees with the numpy path to rounding (tests: 1e-9 pixel). The
+constants travel in one ``Physics`` tuple. Units as there: m, m/s, s.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-import numpy as np
-from numba import njit
+from numba import njit, prange
 
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
+
+
+class Physics(NamedTuple):
+    """The constants of the compiled substep (SI)."""
+
+    r: float  # ball radius, m
+    g: float  # gravity, m/s^2
+    inv_pitch: float  # 1 / actuator pitch, 1/m
+    width: int  # padded row length (cols + 4)
+    rows: int
+    cols: int
+    mode: int  # ``MODES`` of the skin interpolation
+    rim: bool
+    size_x: float  # surface extent, m
+    size_y: float
+    hollow: float  # dynamics.HOLLOW_FACTOR
+    min_det: float  # dynamics.MIN_CONTACT_DET
 
 
 @njit(cache=True, inline="always")
@@ -50,13 +70,14 @@ def _weights(t, mode, inv_w):
     )
 
 
-@njit(cache=True)
-def _surface(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w):
-    """(hx, hy, hxx, hxy, hyy) at (px, py) m, as SurfaceSampler.evaluate."""
+@njit(cache=True, inline="always")
+def surface_derivatives(padded, offset, px, py, c, inv_w):
+    """(hx, hy, hxx, hxy, hyy) at (px, py) m on the padded heights from ``offset``, as SurfaceSampler.evaluate."""
+    inv_pitch, width = c.inv_pitch, c.width
     sx, sy = px * inv_pitch - 0.5, py * inv_pitch - 0.5
-    ix, iy = min(max(math.floor(sx), -1.0), rows - 1.0), min(max(math.floor(sy), -1.0), cols - 1.0)
-    wx = _weights(sx - ix, mode, inv_w)
-    wy = _weights(sy - iy, mode, inv_w)
+    ix, iy = min(max(math.floor(sx), -1.0), c.rows - 1.0), min(max(math.floor(sy), -1.0), c.cols - 1.0)
+    wx = _weights(sx - ix, c.mode, inv_w)
+    wy = _weights(sy - iy, c.mode, inv_w)
     start = offset + (int(ix) + 1) * width + (int(iy) + 1)
     hx = hy = hxx = hxy = hyy = 0.0
     for i in range(4):
@@ -78,133 +99,106 @@ def _surface(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w):
     return hx * k1, hy * k1, hxx * k2, hxy * k2, hyy * k2
 
 
-@njit(cache=True)
-def roll(
-    p,
-    v,
-    moving,
-    dt,
-    damp,
-    padded,
-    offsets,
-    n_dyn,
-    static_p,
-    n_sub,
-    r,
-    g,
-    k_roll,
-    inv_w,
-    inv_pitch,
-    width,
-    rows,
-    cols,
-    mode,
-    rim,
-    size_x,
-    size_y,
-    hollow,
-    min_det,
-):
-    """``n_sub`` substeps of every world in place: p, v (2, M); moving, dt, damp (M,) updated when a ball leaves;
-    k_roll (M,) the rolling-resistance factor and inv_w (M,) 1 / the square pads' edge width (pixel) per ball."""
-    n_worlds = p.shape[1] // n_dyn
-    n_static = static_p.shape[1]
+@njit(cache=True, inline="always")
+def dissipate(vx, vy, damp, k_roll, g, vkv, s, dt):
+    """Damping, then rolling resistance (``dynamics`` module docstring): the velocity after the losses."""
+    vx, vy = vx * damp, vy * damp
+    if k_roll > 0.0:
+        speed = math.sqrt(vx * vx + vy * vy)
+        loss = k_roll * max(g + vkv, 0.0) / math.sqrt(s) * dt
+        scale = max(speed - loss, 0.0) / (speed if speed > 0.0 else 1.0)
+        vx, vy = vx * scale, vy * scale
+    return vx, vy
+
+
+@njit(cache=True, inline="always")
+def roll_velocity(vx, vy, hx, hy, hxx, hxy, hyy, dt, damp, k_roll, c):
+    """One substep's velocity on the offset surface (RollingBall.substep): gravity and the centripetal
+    term along grad H, then ``dissipate``."""
+    r = c.r
+    q = r / math.sqrt(1.0 + hx * hx + hy * hy)
+    gx = hx + q * (hxx * hx + hxy * hy)
+    gy = hy + q * (hxy * hx + hyy * hy)
+    det_k = hxx * hyy - hxy * hxy
+    inv_det = 1.0 / max(1.0 - r * (hxx + hyy) + r * r * det_k, c.min_det)
+    kxx, kxy, kyy = (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
+    vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
+    s = 1.0 + gx * gx + gy * gy
+    f = (c.hollow * c.g + vkv) / s * dt
+    return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, c.g, vkv, s, dt)
+
+
+@njit(cache=True, inline="always")
+def apply_edges(p, v, moving, dt, damp, m, x, y, vx, vy, c):
+    """Ball ``m`` moved to (x, y) at (vx, vy): stopped at the rim, or frozen once off the surface (Edges.apply)."""
+    r = c.r
+    if c.rim:
+        cx, cy = min(max(x, r), c.size_x - r), min(max(y, r), c.size_y - r)
+        if moving[m]:
+            if cx != x:
+                x, vx = cx, 0.0
+            if cy != y:
+                y, vy = cy, 0.0
+    elif moving[m] and (abs(x - 0.5 * c.size_x) > 0.5 * c.size_x or abs(y - 0.5 * c.size_y) > 0.5 * c.size_y):
+        moving[m], dt[m], damp[m] = False, 0.0, 1.0
+    p[0, m], p[1, m], v[0, m], v[1, m] = x, y, vx, vy
+
+
+@njit(cache=True, inline="always")
+def ball_contacts(p, v, moving, static_p, w, n_dyn, r):
+    """The inelastic contacts of world ``w``'s balls, in BallContacts.apply's order: dynamic pairs, then
+    each dynamic ball against the static ones."""
     d2min, dmin = (2.0 * r) ** 2, 2.0 * r
-    hx_half, hy_half = 0.5 * size_x, 0.5 * size_y
-    for w in range(n_worlds):
+    for i in range(n_dyn):
+        a = w * n_dyn + i
+        for j in range(i + 1, n_dyn):
+            b = w * n_dyn + j
+            dx, dy = p[0, a] - p[0, b], p[1, a] - p[1, b]
+            if dx * dx + dy * dy < d2min and moving[a] and moving[b]:
+                dist = math.sqrt(dx * dx + dy * dy)
+                nx, ny = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
+                ov = dmin - dist
+                p[0, a] += 0.5 * ov * nx
+                p[1, a] += 0.5 * ov * ny
+                p[0, b] -= 0.5 * ov * nx
+                p[1, b] -= 0.5 * ov * ny
+                vn = min((v[0, a] - v[0, b]) * nx + (v[1, a] - v[1, b]) * ny, 0.0)
+                v[0, a] -= 0.5 * vn * nx
+                v[1, a] -= 0.5 * vn * ny
+                v[0, b] += 0.5 * vn * nx
+                v[1, b] += 0.5 * vn * ny
+    for i in range(n_dyn):
+        a = w * n_dyn + i
+        for k in range(static_p.shape[1]):
+            dx, dy = p[0, a] - static_p[w, k, 0], p[1, a] - static_p[w, k, 1]
+            if dx * dx + dy * dy < d2min and moving[a]:
+                dist = math.sqrt(dx * dx + dy * dy)
+                nx, ny = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
+                ov = dmin - dist
+                p[0, a] += ov * nx
+                p[1, a] += ov * ny
+                vn = min(v[0, a] * nx + v[1, a] * ny, 0.0)
+                v[0, a] -= vn * nx
+                v[1, a] -= vn * ny
+
+
+@njit(cache=True, inline="always")
+def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, w, n_dyn, c):
+    """One substep of world ``w``: each dynamic ball rolls (surface, velocity, edges), then the contacts."""
+    for j in range(n_dyn):
+        m = w * n_dyn + j
+        hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
+        vx, vy = roll_velocity(v[0, m], v[1, m], hx, hy, hxx, hxy, hyy, dt[m], damp[m], k_roll[m], c)
+        apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * dt[m], p[1, m] + vy * dt[m], vx, vy, c)
+    ball_contacts(p, v, moving, static_p, w, n_dyn, c.r)
+
+
+@njit(cache=True, parallel=True)
+def roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn, n_sub, c):
+    """``n_sub`` substeps of every world in place: p, v (2, M) m, m/s (M = worlds x n_dyn, world-major);
+    moving, dt, damp (M,) updated when a ball leaves; k_roll (M,) the rolling-resistance factor and
+    inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m."""
+    for w in prange(p.shape[1] // n_dyn):
         for _ in range(n_sub):
-            for j in range(n_dyn):
-                m = w * n_dyn + j
-                hx, hy, hxx, hxy, hyy = _surface(
-                    padded, offsets[m], p[0, m], p[1, m], inv_pitch, width, rows, cols, mode, inv_w[m]
-                )
-                q = r / math.sqrt(1.0 + hx * hx + hy * hy)
-                gx = hx + q * (hxx * hx + hxy * hy)
-                gy = hy + q * (hxy * hx + hyy * hy)
-                det_k = hxx * hyy - hxy * hxy
-                inv_det = 1.0 / max(1.0 - r * (hxx + hyy) + r * r * det_k, min_det)
-                kxx, kxy, kyy = (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
-                vx, vy, dtm = v[0, m], v[1, m], dt[m]
-                vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
-                s = 1.0 + gx * gx + gy * gy
-                f = (hollow * g + vkv) / s * dtm
-                vx = (vx - f * gx) * damp[m]
-                vy = (vy - f * gy) * damp[m]
-                if k_roll[m] > 0.0:
-                    speed = math.sqrt(vx * vx + vy * vy)
-                    loss = k_roll[m] * max(g + vkv, 0.0) / math.sqrt(s) * dtm
-                    scale = max(speed - loss, 0.0) / (speed if speed > 0.0 else 1.0)
-                    vx, vy = vx * scale, vy * scale
-                x, y = p[0, m] + vx * dtm, p[1, m] + vy * dtm
-                if rim:
-                    cx, cy = min(max(x, r), size_x - r), min(max(y, r), size_y - r)
-                    if moving[m]:
-                        if cx != x:
-                            x, vx = cx, 0.0
-                        if cy != y:
-                            y, vy = cy, 0.0
-                elif moving[m] and (abs(x - hx_half) > hx_half or abs(y - hy_half) > hy_half):
-                    moving[m], dt[m], damp[m] = False, 0.0, 1.0
-                p[0, m], p[1, m], v[0, m], v[1, m] = x, y, vx, vy
-            for i in range(n_dyn):  # ball-ball contacts, in contacts.BallContacts' order
-                a = w * n_dyn + i
-                for j in range(i + 1, n_dyn):
-                    b = w * n_dyn + j
-                    dx, dy = p[0, a] - p[0, b], p[1, a] - p[1, b]
-                    if dx * dx + dy * dy < d2min and moving[a] and moving[b]:
-                        dist = math.sqrt(dx * dx + dy * dy)
-                        nx, ny = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
-                        ov = dmin - dist
-                        p[0, a] += 0.5 * ov * nx
-                        p[1, a] += 0.5 * ov * ny
-                        p[0, b] -= 0.5 * ov * nx
-                        p[1, b] -= 0.5 * ov * ny
-                        vn = min((v[0, a] - v[0, b]) * nx + (v[1, a] - v[1, b]) * ny, 0.0)
-                        v[0, a] -= 0.5 * vn * nx
-                        v[1, a] -= 0.5 * vn * ny
-                        v[0, b] += 0.5 * vn * nx
-                        v[1, b] += 0.5 * vn * ny
-            for i in range(n_dyn):
-                a = w * n_dyn + i
-                for k in range(n_static):
-                    dx, dy = p[0, a] - static_p[w, k, 0], p[1, a] - static_p[w, k, 1]
-                    if dx * dx + dy * dy < d2min and moving[a]:
-                        dist = math.sqrt(dx * dx + dy * dy)
-                        nx, ny = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
-                        ov = dmin - dist
-                        p[0, a] += ov * nx
-                        p[1, a] += ov * ny
-                        vn = min(v[0, a] * nx + v[1, a] * ny, 0.0)
-                        v[0, a] -= vn * nx
-                        v[1, a] -= vn * ny
+            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, w, n_dyn, c)
 
-
-def warm_up() -> None:
-    """Compile (or load from cache) once."""
-    p, v = np.full((2, 1), 0.3), np.zeros((2, 1))
-    roll(
-        p,
-        v,
-        np.ones(1, bool),
-        np.full(1, 1e-3),
-        np.ones(1),
-        np.zeros(196),
-        np.zeros(1, np.intp),
-        1,
-        np.zeros((1, 0, 2)),
-        1,
-        0.02,
-        9.81,
-        np.zeros(1),
-        np.full(1, 2.0),
-        1 / 0.06,
-        14,
-        10,
-        10,
-        0,
-        False,
-        0.6,
-        0.6,
-        0.6,
-        0.25,
-    )

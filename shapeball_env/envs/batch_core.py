@@ -101,6 +101,7 @@ class BatchCore:
         self.world: Display | None = None  # the one world's Display, where the core drives one
         self._rebuild: Callable[[], Display] | None = None  # builds that world again after close()
         self._renderer: TopViewRenderer | None = None
+        self._compiled = self._compile()
 
     # -- episodes ------------------------------------------------------------------------------
     def reset(
@@ -147,12 +148,16 @@ class BatchCore:
         ``Transition``. ``clipped`` (B,): entries the caller already clipped (the PettingZoo env's
         proposals), counted in ``action_clipped``. RuntimeError before a successful reset."""
         self.check_ready()
-        heights, n_clipped = self.validate(actions, batched)
+        fused = self._compiled_step(actions, batched)
+        if fused is None:
+            heights, n_clipped = self.validate(actions, batched)
+            lost_now = self.step(heights)
+            obs = self.observations()
+            rewards = self.rewards(lost_now, obs)
+        else:
+            n_clipped, lost_now, obs, rewards = fused.n_clipped, fused.newly_lost, fused.observations, fused.rewards
         if clipped is not None:
             n_clipped = n_clipped + np.asarray(clipped, dtype=np.int64)
-        lost_now = self.step(heights)
-        obs = self.observations()
-        rewards = self.rewards(lost_now, obs)
         info = self.info()
         info["action_clipped"] = n_clipped
         return Transition(
@@ -177,6 +182,40 @@ class BatchCore:
         newly_lost = ~on & ~self.lost
         self.lost |= ~on
         return newly_lost
+
+    def _compile(self):
+        """The display's compiled transition for this core (``BatchDisplay.compiled_transition``), or None."""
+        return self.display.compiled_transition(
+            self.task, self.spec, self.penalty, self.clearance_px, self.collision_penalty
+        )
+
+    def _compiled_step(self, actions: Any, batched: bool):
+        """``transition``'s validation, step, observations and rewards in the display's one compiled
+        call, or None where there is none or ``actions`` has the wrong shape (``validate`` says why)."""
+        if self._compiled is None:
+            return None
+        a = np.asarray(actions)
+        if not batched:
+            if self.num_worlds != 1:
+                return None
+            a = a[None]
+        if a.shape != (self.num_worlds, *self.cfg.shape):
+            return None
+        if a.dtype not in (np.float32, np.float64) or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a, dtype=np.float64)
+        fused = self._compiled(a, self.episode, self.lost)
+        if fused is None:  # a NaN or inf: nothing moved; validate raises the error naming the worlds
+            self.validate(actions, batched)
+            raise AssertionError("the compiled step refused actions that validate accepts")
+        self.commands = fused.heights
+        self.state = self.display.state()
+        self.steps += 1
+        self._step_cache = {"desired": fused.desired if self._compiled.has_desired else None}
+        if self.task.reports_success:
+            self._step_cache["success"] = fused.success
+        if self.clearance_px is not None:
+            self._step_cache["clearance"] = fused.clearance
+        return fused
 
     def rebuilds_with(self, world: Display, rebuild: Callable[[], Display] | None) -> None:
         """The core drives ``world`` (its one world's ``Display``) and, after ``close()``,
@@ -219,6 +258,7 @@ class BatchCore:
         if (display.config, tuple(display.balls), display.num_worlds) != old:
             raise ValueError("a reopened env needs a display with the same config, balls and number of worlds")
         self.display, self.closed, self.state = display, False, None
+        self._compiled = self._compile()
         self.started[:] = False
         self._step_cache.clear()
 
@@ -313,7 +353,7 @@ class BatchCore:
             "time_s": np.asarray(s.timestamps, dtype=float).copy(),
             "balls_lost": self.lost.copy(),
         }
-        success = self.task.success(self.episode, pos, vel)
+        success = self._once("success", lambda: self.task.success(self.episode, pos, vel))
         if success is not None:
             info["success_per_ball"] = success
             info["is_success"] = np.all(success & ~self.lost, axis=1)

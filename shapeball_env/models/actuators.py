@@ -55,15 +55,22 @@ class Actuators:
         self.delay[w] = d
         self._limited = bool(np.any(self.rate_step > 0))
 
-    def reset(self, worlds: np.ndarray | list[int], rngs: list[np.random.Generator], gain_spreads=None) -> None:
+    def reset(
+        self, worlds: np.ndarray | list[int], rngs: list[np.random.Generator] | None, gain_spreads=None
+    ) -> None:
         """Flatten ``worlds`` and draw their gains, one generator per world (consumed first);
-        ``gain_spreads`` per world (default: the config's)."""
+        ``gain_spreads`` per world (default: the config's); ``rngs`` None: no spread, every gain 1."""
         c = self.config
         self.command[worlds] = 0.0
         self.actual[worlds] = 0.0
         self._history[:, worlds] = 0.0
         self._count[worlds] = 0
         spreads = [c.gain_spread] * len(worlds) if gain_spreads is None else gain_spreads
+        if rngs is None:
+            if any(spreads):
+                raise ValueError("a gain spread needs one generator per world")
+            self.gains[worlds] = 1.0
+            return
         for w, rng, spread in zip(worlds, rngs, spreads):
             self.gains[w] = np.clip(1.0 + spread * rng.standard_normal(c.shape), 0.0, None) if spread else 1.0
 

@@ -6,6 +6,7 @@ envs and the hardware. Positions in pixels, velocities in pixel/s, time in secon
 
 from __future__ import annotations
 
+import math
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
@@ -248,13 +249,19 @@ class Task(ABC):
     def _sample_points(
         self, rng: np.random.Generator, n: int, margin: float, avoid: np.ndarray, min_gap: float
     ) -> np.ndarray:
-        """n points uniform in the surface less ``margin``, each >= min_gap from ``avoid`` and each other."""
-        pts: list[np.ndarray] = []
+        """n points uniform in the surface less ``margin``, each >= min_gap from ``avoid`` and each other.
+
+        Scalar arithmetic on the generator's doubles, the numbers ``rng.uniform(low, high)`` and
+        ``np.linalg.norm`` give (low + (high - low) u; sqrt(dx^2 + dy^2)), at a fraction of their cost."""
+        low, span_x, span_y = float(margin), (self.rows - margin) - margin, (self.cols - margin) - margin
+        others = [(float(x), float(y)) for x, y in np.asarray(avoid, dtype=float).reshape(-1, 2)]
+        pts: list[tuple[float, float]] = []
         for _ in range(MAX_DRAWS):
-            q = rng.uniform([margin, margin], [self.rows - margin, self.cols - margin])
-            others = np.concatenate([avoid.reshape(-1, 2), np.array(pts).reshape(-1, 2)])
-            if len(others) == 0 or np.min(np.linalg.norm(others - q, axis=1)) >= min_gap:
-                pts.append(q)
+            u = rng.random(2)
+            qx, qy = low + span_x * float(u[0]), low + span_y * float(u[1])
+            if all(math.sqrt((x - qx) * (x - qx) + (y - qy) * (y - qy)) >= min_gap for x, y in others):
+                pts.append((qx, qy))
+                others.append((qx, qy))
                 if len(pts) == n:
                     return np.array(pts)
         raise ValueError(

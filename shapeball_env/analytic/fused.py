@@ -1,0 +1,244 @@
+"""The env's whole step for every analytic world in one compiled call (numba, worlds in parallel).
+
+``transition`` runs per world, in this order: the commanded heights validated (finite; clipped to
+[0, max_height_mm] mm, the clipped entries counted; a non-finite entry anywhere stops it before any
+world moves), the actuators (``models.actuators``: the latched and delayed target, then at each skin
+update the lag and rate limit), the padded skin (``surface.padded_heights``), the physics substeps
+(``kernel_numba.substep_world``), the balls' state in pixels, the balls lost (centre off
+[0, rows] x [0, cols]), and from ``task_kernels`` the field's desired velocities, the observation
+vector, the task's rewards and success and the core's penalties. Each world is computed alone, so its
+numbers do not depend on the batch size or the number of threads.
+
+``CompiledTransition`` binds the kernel to an ``AnalyticBatch`` and the episode arrays of a
+``BatchCore`` (``BatchCore.transition`` uses it where the batch offers one: the numba backend without
+camera sensing or the skin push, on a task ``task_kernels`` covers); everything else keeps the numpy
+path, which it equals to rounding. Units: pixel, pixel/s, mm outside; SI in the physics.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from ..observation import ObservationSpec
+from ..tasks import Task
+from . import task_kernels as tk
+from .kernel_numba import substep_world
+from .surface import PAD
+
+
+class FusedStep(NamedTuple):
+    """What one compiled step returns (leading B): the validated ``heights`` (mm), ``n_clipped``
+    entries, ``newly_lost`` balls, the ``observations`` (vector, or the goal Dict), per-ball
+    ``rewards``, ``success``, ``desired`` velocities (pixel/s) and ``clearance`` (pixel)."""
+
+    heights: np.ndarray
+    n_clipped: np.ndarray
+    newly_lost: np.ndarray
+    observations: np.ndarray | dict[str, np.ndarray]
+    rewards: np.ndarray
+    success: np.ndarray
+    desired: np.ndarray
+    clearance: np.ndarray
+
+
+@njit(cache=True, inline="always")
+def validate_world(actions, heights, w, max_h):
+    """World ``w``'s actions clipped into ``heights``; (clipped entries, any non-finite entry)."""
+    count, bad = 0, False
+    for i in range(actions.shape[1]):
+        for j in range(actions.shape[2]):
+            a = np.float64(actions[w, i, j])
+            if not math.isfinite(a):
+                bad = True
+            h = min(max(a, 0.0), max_h)
+            count += h != a
+            heights[w, i, j] = h
+    return count, bad
+
+
+@njit(cache=True, inline="always")
+def latch_target(w, command, gains, history, count, delay, target, max_h):
+    """``Actuators.begin_period`` for world ``w``: clip(gain command) latched, the delayed one in force."""
+    q = history.shape[0]
+    rows, cols = command.shape[1], command.shape[2]
+    if q == 1:
+        for i in range(rows):
+            for j in range(cols):
+                target[w, i, j] = min(max(gains[w, i, j] * command[w, i, j], 0.0), max_h)
+        return
+    slot = count[w] % q
+    for i in range(rows):
+        for j in range(cols):
+            history[slot, w, i, j] = min(max(gains[w, i, j] * command[w, i, j], 0.0), max_h)
+    old = (count[w] - delay[w]) % q
+    for i in range(rows):
+        for j in range(cols):
+            target[w, i, j] = history[old, w, i, j]
+    count[w] += 1
+
+
+@njit(cache=True, inline="always")
+def lag_update(w, actual, target, lag, rate_step):
+    """``Actuators.update`` for world ``w``: one skin update of the lag, at most ``rate_step`` mm."""
+    k, limit = lag[w, 0, 0], rate_step[w, 0, 0]
+    for i in range(actual.shape[1]):
+        for j in range(actual.shape[2]):
+            step = k * (target[w, i, j] - actual[w, i, j])
+            if limit > 0.0:
+                step = min(max(step, -limit), limit)
+            actual[w, i, j] += step
+
+
+@njit(cache=True, inline="always")
+def pad_world(w, actual, padded, width):
+    """``surface.padded_heights`` of world ``w`` (m) into the flat ``padded`` array, edges repeated."""
+    rows, cols = actual.shape[1], actual.shape[2]
+    base = w * (rows + 2 * PAD) * width
+    for i in range(rows + 2 * PAD):
+        a = min(max(i - PAD, 0), rows - 1)
+        for j in range(width):
+            padded[base + i * width + j] = actual[w, a, min(max(j - PAD, 0), cols - 1)] * 1e-3
+
+
+@njit(cache=True, inline="always")
+def read_world(w, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on):
+    """World ``w``'s balls in pixel and pixel/s (dynamic ones, then the static ones) and which are on."""
+    for j in range(n_dyn):
+        m = w * n_dyn + j
+        positions[w, j, 0], positions[w, j, 1] = p[0, m] / pitch_m, p[1, m] / pitch_m
+        velocities[w, j, 0], velocities[w, j, 1] = v[0, m] / pitch_m, v[1, m] / pitch_m
+        on[w, j] = moving[m]
+    for k in range(static_p.shape[1]):
+        positions[w, n_dyn + k, 0], positions[w, n_dyn + k, 1] = static_p[w, k, 0] / pitch_m, static_p[w, k, 1] / pitch_m
+        velocities[w, n_dyn + k, 0] = velocities[w, n_dyn + k, 1] = 0.0
+        on[w, n_dyn + k] = True
+
+
+@njit(cache=True, inline="always")
+def count_lost(w, positions, rows, cols, lost, newly_lost):
+    """Balls whose centre is off [0, rows] x [0, cols] pixel: ``lost`` so far, ``newly_lost`` now."""
+    for i in range(lost.shape[1]):
+        x, y = positions[w, i, 0], positions[w, i, 1]
+        off = not (x >= 0 and x <= rows and y >= 0 and y <= cols)
+        newly_lost[w, i] = off and not lost[w, i]
+        lost[w, i] = lost[w, i] or off
+
+
+@njit(cache=True, inline="always")
+def step_world(w, heights, actuators, balls, c, steps, t, task, core, obs):
+    """One control period of world ``w`` from its validated ``heights`` (``transition``'s tuples)."""
+    gains, history, count, delay, lag, rate_step, actual, target, max_h = actuators
+    p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn, pitch_m = balls
+    n_updates, n_up = steps
+    goal_dict, goals, speed, direction, obstacles = task
+    positions, velocities, on, lost, newly, desired, reward, success, clearance, penalty, clear_px, coll = core
+    vec, achieved, desired32, block, observe_heights, low, high = obs
+    latch_target(w, heights, gains, history, count, delay, target, max_h)
+    for _ in range(n_updates):
+        lag_update(w, actual, target, lag, rate_step)
+        pad_world(w, actual, padded, c.width)
+        for _ in range(n_up):
+            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, w, n_dyn, c)
+    read_world(w, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on)
+    count_lost(w, positions, c.rows, c.cols, lost, newly)
+    n = lost.shape[1]
+    pos, vel = positions[w, :n], velocities[w, :n]
+    tk.desired_velocity(t, pos, speed[w], direction[w], desired[w])
+    tk.observe(vec[w], pos, vel, block, goals[w], desired[w], obstacles, actual[w], observe_heights, low, high)
+    if goal_dict:
+        achieved[w, 0], achieved[w, 1] = vec[w, 0], vec[w, 1]
+        desired32[w, 0], desired32[w, 1] = np.float32(goals[w, 0, 0]), np.float32(goals[w, 0, 1])
+    tk.task_scores(
+        t, goal_dict, pos, vel, goals[w], speed[w], achieved[w], desired32[w], obstacles, desired[w], reward[w],
+        success[w],
+    )  # fmt: skip
+    tk.penalties(t, newly[w], lost[w], pos, penalty, clear_px, coll, reward[w], clearance[w])
+
+
+@njit(cache=True, parallel=True)
+def transition(actions, heights, n_clipped, bad, max_h, actuators, balls, c, steps, t, task, core, obs):
+    """One control period of every world; False (and nothing moved) where an action is not finite.
+
+    ``actuators`` (gains, history, count, delay, lag, rate_step, actual, target, max_h), ``balls``
+    (p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn, pitch_m), ``c``
+    (``kernel_numba.Physics``), ``steps`` (skin updates, substeps per update), ``t`` (``TaskParams``),
+    ``task`` (goal_dict, goals, speed, direction, obstacles), ``core`` (outputs and penalties) and ``obs``
+    (vector, achieved and desired goals, block kind, observe_heights, low, high) as tuples."""
+    n_worlds = actions.shape[0]
+    for w in prange(n_worlds):
+        n_clipped[w], bad[w] = validate_world(actions, heights, w, max_h)
+    if bad.any():
+        return False
+    for w in prange(n_worlds):
+        step_world(w, heights, actuators, balls, c, steps, t, task, core, obs)
+    return True
+
+
+class CompiledTransition:
+    """``transition`` bound to ``batch`` (an ``AnalyticBatch``) for a core of ``task`` observed by ``spec``,
+    with the core's ``off_surface_penalty`` and, where given, ``clearance_px`` / ``collision_penalty``."""
+
+    def __init__(
+        self,
+        batch,
+        task: Task,
+        params: tk.TaskParams,
+        spec: ObservationSpec,
+        off_surface_penalty: float,
+        clearance_px: float | None,
+        collision_penalty: float,
+    ):
+        self.batch, self.task, self.params, self.spec = batch, task, params, spec
+        self.penalties = (float(off_surface_penalty), -1.0 if clearance_px is None else float(clearance_px))
+        self.collision_penalty = float(collision_penalty)
+        low, high = spec.vector_space().low, spec.vector_space().high
+        self._obs_consts = (tk.block_kind(spec), bool(spec.observe_heights), low, high)
+        self._obstacles = np.ascontiguousarray(task.obstacles, dtype=float).reshape(-1, 2)
+        self.has_desired = params.code in (tk.VELOCITY_FIELD, tk.LIMIT_CYCLE)  # the task has a field
+        b = batch.num_worlds
+        self._no_goals, self._no_speed, self._no_direction = np.zeros((b, task.n_agents, 2)), np.zeros(b), np.zeros((b, 2))
+
+    def __call__(self, actions: np.ndarray, episode: dict[str, np.ndarray], lost: np.ndarray) -> FusedStep | None:
+        """One control period of every world from ``actions`` (B, rows, cols) float32 or float64, C-ordered;
+        ``lost`` (B, n) updated in place. None (nothing moved) where an action is NaN or inf."""
+        batch, spec = self.batch, self.spec
+        b, n, nt = batch.num_worlds, self.task.n_agents, batch.n_balls
+        act = batch.actuators
+        heights = np.empty(act.command.shape)
+        n_clipped, bad = np.empty(b, np.int64), np.empty(b, np.bool_)
+        positions, velocities, on = np.empty((b, nt, 2)), np.empty((b, nt, 2)), np.empty((b, nt), np.bool_)
+        newly, success = np.empty((b, n), np.bool_), np.empty((b, n), np.bool_)
+        desired, reward, clearance = np.zeros((b, n, 2)), np.empty((b, n)), np.full((b, n), np.inf)
+        vec = np.empty((b, spec.size), np.float32)
+        achieved, desired32 = np.empty((b, 2), np.float32), np.empty((b, 2), np.float32)
+        ok = transition(
+            actions,
+            heights,
+            n_clipped,
+            bad,
+            float(batch.config.max_height_mm),
+            (act.gains, act._history, act._count, act.delay, act.lag, act.rate_step, act.actual, act._target,
+             float(batch.config.max_height_mm)),
+            (batch._p, batch._v, batch._moving, batch._dt, batch._damp, batch._k_roll, batch._inv_w, batch._padded,
+             batch._offsets, batch._static_p, batch._nd, batch._pitch_m),
+            batch._physics,
+            (batch.config.skin_updates_per_step, batch._steps_per_update),
+            self.params,
+            (spec.goal_dict, episode.get("goals", self._no_goals), episode.get("speed", self._no_speed),
+             episode.get("direction", self._no_direction), self._obstacles),
+            (positions, velocities, on, lost, newly, desired, reward, success, clearance, *self.penalties,
+             self.collision_penalty),
+            (vec, achieved, desired32, *self._obs_consts),
+        )  # fmt: skip
+        if not ok:
+            return None
+        act.command = heights
+        batch.finish_period(positions, velocities, on)
+        obs: np.ndarray | dict[str, np.ndarray] = vec
+        if spec.goal_dict:
+            obs = {"observation": vec, "achieved_goal": achieved, "desired_goal": desired32}
+        return FusedStep(heights, n_clipped, newly, obs, reward, success, desired, clearance)

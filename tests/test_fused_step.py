@@ -1,0 +1,97 @@
+"""The compiled whole-batch step (``analytic.fused``): it equals the numpy path, and each world's numbers
+do not depend on the batch size or the number of threads."""
+
+import numpy as np
+import pytest
+
+from shapeball_env.envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
+
+numba = pytest.importorskip("numba")
+
+CASES = [
+    (ShapeBallVectorEnv, {"task": "position"}),
+    (ShapeBallVectorEnv, {"task": "position", "config": {"task_params": {"reward_type": "sparse"}}}),
+    (ShapeBallVectorEnv, {"task": "obstacle"}),
+    (ShapeBallVectorEnv, {"task": "velocity_field"}),
+    (ShapeBallVectorEnv, {"task": "limit_cycle"}),
+    (MultiBallVectorEnv, {"task": "position", "n_balls": 3}),
+    (MultiBallVectorEnv, {"task": "formation", "n_balls": 3}),
+]
+
+
+def _run(cls, kwargs, backend, n_worlds=5, steps=70, seed=3, worlds=None):
+    """Observations, rewards, flags and info of ``steps`` random steps (heights beyond the range too,
+    so some are clipped and balls fall off: losses and autoresets)."""
+    env = cls(n_worlds, **kwargs, analytic={"backend": backend}, max_episode_steps=40)
+    assert (env.core._compiled is not None) == (backend == "numba")
+    seeds = [seed + i for i in (range(n_worlds) if worlds is None else worlds)]
+    env.reset(seed=seeds)
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(steps):
+        actions = rng.uniform(-3.0, 25.0, (10, 10, 10))[np.asarray(worlds or range(n_worlds))]
+        obs, reward, term, trunc, info = env.step(actions.astype(np.float32))
+        vec = obs["observation"] if isinstance(obs, dict) else obs
+        out.append((vec.copy(), reward.copy(), term.copy(), trunc.copy(), info))
+    env.close()
+    return out
+
+
+@pytest.mark.parametrize("cls, kwargs", CASES, ids=[f"{c.__name__}-{k['task']}-{len(k)}" for c, k in CASES])
+def test_compiled_step_equals_the_numpy_path(cls, kwargs):
+    numpy_run, compiled = _run(cls, kwargs, "numpy"), _run(cls, kwargs, "numba")
+    lost = 0
+    for (v0, r0, te0, tr0, i0), (v1, r1, te1, tr1, i1) in zip(numpy_run, compiled):
+        np.testing.assert_allclose(v1, v0, rtol=0, atol=1e-5)  # float32 observations
+        np.testing.assert_allclose(r1, r0, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(te1, te0)
+        np.testing.assert_array_equal(tr1, tr0)
+        assert sorted(i1) == sorted(i0)
+        for key in i0:
+            if i0[key].dtype.kind == "f":
+                np.testing.assert_allclose(i1[key], i0[key], rtol=0, atol=1e-9, err_msg=key)
+            else:
+                np.testing.assert_array_equal(i1[key], i0[key], err_msg=key)
+        lost += int(np.sum(i0["balls_lost"]))
+        clipped = i0["action_clipped"]
+    assert lost > 0 and clipped.sum() > 0  # the run exercised losses and clipping
+
+
+def test_each_world_is_bit_identical_for_any_batch_size_and_thread_count():
+    cls, kwargs = MultiBallVectorEnv, {"task": "position", "n_balls": 3}
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        alone = _run(cls, kwargs, "numba", n_worlds=7, steps=40)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        together = _run(cls, kwargs, "numba", n_worlds=7, steps=40)
+        parts = [_run(cls, kwargs, "numba", len(w), steps=40, worlds=w) for w in ([0, 1, 2], [3, 4, 5, 6])]
+    finally:
+        numba.set_num_threads(threads)
+    for k, (a, b) in enumerate(zip(alone, together)):
+        for x, y in zip(a[:4], b[:4]):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(a[4]["ball_positions"], b[4]["ball_positions"])
+        split = np.concatenate([parts[0][k][0], parts[1][k][0]])
+        np.testing.assert_array_equal(split, a[0])
+
+
+def test_a_nan_action_raises_naming_the_world_and_moves_nothing():
+    env = ShapeBallVectorEnv(3, "position")
+    env.reset(seed=0)
+    env.step(np.full((3, 10, 10), 5.0, np.float32))
+    before = env.core.display.true_state()[0].copy(), env.core.display.heights_mm()
+    bad = np.full((3, 10, 10), 5.0)
+    bad[2, 4, 4] = np.nan
+    with pytest.raises(ValueError, match=r"NaN in world\(s\) \[2\]"):
+        env.step(bad)
+    np.testing.assert_array_equal(env.core.display.true_state()[0], before[0])
+    np.testing.assert_array_equal(env.core.display.heights_mm(), before[1])
+    env.step(np.full((3, 10, 10), 5.0))  # and it goes on
+
+
+def test_camera_sensing_keeps_the_staged_path():
+    env = ShapeBallVectorEnv(2, "position", config={"sensing": {"noise_px": 0.01}})
+    assert env.core._compiled is None
+    env.reset(seed=0)
+    env.step(np.zeros((2, 10, 10)))
