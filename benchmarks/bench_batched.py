@@ -6,15 +6,20 @@
    over 10 s at the default and precise presets (max / mean path distance, time to goal within
    0.5 pixel), and the v = 4 pixel/s uniform-field step (max speed difference, pixel/s); PyBullet's
    rolling-resistance deceleration against the model's (3/5) g b / r at 2080 / 4160 / 8320 Hz.
-3. Env-steps/s for N = 1, 64, 1024, 4096 worlds, numpy and numba backends, with and without the
-   batched APF choosing the actions: one ball = ``ShapeBallVectorEnv`` on ``ShapeBall-v0``, three
-   balls = ``MultiBallVectorEnv`` on ``ShapeBallMulti-v0`` (validation, physics, observations,
-   rewards, info, autoreset; ``BatchedAPFPolicy`` / ``BatchedCentralAPFPolicy``). Next to the PyBullet
-   envs (``ShapeBall-v0``, ``ShapeBallMulti-v0``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
-4. SB3 PPO training steps/s: ``PPO("MlpPolicy")`` on the analytic vector env through
-   ``agents.vec_adapter.SB3VecAdapter`` against a PyBullet ``DummyVecEnv``.
+3. Env-steps/s for N = 1, 64, 1024, 4096 worlds, with and without the batched APF choosing the
+   actions: one ball = ``ShapeBallVectorEnv`` on ``ShapeBall-v0``, three balls = ``MultiBallVectorEnv``
+   on ``ShapeBallMulti-v0`` (validation, physics, observations, rewards, info, autoreset;
+   ``BatchedAPFPolicy`` / ``BatchedCentralAPFPolicy``), by path: ``numpy`` (the reference backend),
+   ``staged`` (numpy env logic around the compiled substeps, one thread: the backend before the fused
+   step) and ``fused`` (the whole step in one compiled call, ``analytic.fused``) on 1 and on every
+   thread. Each row's ratio to ``staged`` is measured in the same run, the paths interleaved, so the
+   ratios hold on a shared machine where the absolute figures do not. Next to the PyBullet envs
+   (``ShapeBall-v0``, ``ShapeBallMulti-v0``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
+4. SB3 PPO training steps/s on 1024 analytic worlds (``agents.vec_adapter.SB3VecAdapter``) next to
+   the same PPO on a zero-cost ``VecEnv`` of the same spaces (the learner's own ceiling): the share
+   of training time the env costs is 1 - (analytic / zero-cost); and against a PyBullet ``DummyVecEnv``.
 
-    python benchmarks/bench_batched.py [--seconds 1.0]
+    python benchmarks/bench_batched.py [--seconds 1.0] [--only throughput ppo]
 
 Writes benchmarks/results/batched.json and batched.md.
 """
@@ -29,6 +34,7 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 import shapeball_env  # noqa: F401
@@ -43,6 +49,7 @@ from shapeball_env.envs.episode import ball_specs
 from shapeball_env.envs.single_ball import ShapeBallEnv, ShapeBallGoalEnv
 from shapeball_env.envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
 from shapeball_env.sim.sim_display import SimDisplay
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 RESULTS = Path(__file__).parent / "results"
 PAPER = {"start": (2.0, 8.0), "goal": (8.0, 2.0)}
@@ -149,28 +156,61 @@ def rate(step, seconds: float) -> float:
     return k / (time.perf_counter() - t0)
 
 
-def one_ball(n: int, backend: str, apf: bool, seconds: float) -> float:
-    env = ShapeBallVectorEnv(n, "position", analytic={"backend": backend}, max_episode_steps=260)
+PATHS = {  # name: (analytic settings, numba threads; None: all)
+    "numpy": ({"backend": "numpy"}, 1),
+    "staged": ({"backend": "numba", "fused": False}, 1),
+    "fused, 1 thread": ({"backend": "numba"}, 1),
+    "fused": ({"backend": "numba"}, None),
+}
+
+
+def vector_env(balls: int, n: int, analytic: dict):
+    if balls == 1:
+        return ShapeBallVectorEnv(n, "position", analytic=analytic, max_episode_steps=260)
+    return MultiBallVectorEnv(n, "position", balls, analytic=analytic, max_episode_steps=260)
+
+
+def env_rate(balls: int, n: int, path: str, apf: bool, seconds: float) -> float:
+    """Env-steps/s of ``path`` (``PATHS``) with the batched APF or fixed random heights as actions."""
+    analytic, threads = PATHS[path]
+    numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
+    env = vector_env(balls, n, analytic)
     obs = [env.reset(seed=0)[0]]
-    policy = BatchedAPFPolicy.from_vector_env(env)
+    policy = (BatchedAPFPolicy if balls == 1 else BatchedCentralAPFPolicy).from_vector_env(env)
     fixed = np.random.default_rng(0).uniform(0, 2, (n, 10, 10)).astype(np.float32)
 
     def step():
         obs[0] = env.step(policy.predict(obs[0])[0] if apf else fixed)[0]
 
-    return n * rate(step, seconds)
+    out = n * rate(step, seconds)
+    env.close()
+    return out
 
 
-def three_balls(n: int, backend: str, apf: bool, seconds: float) -> float:
-    env = MultiBallVectorEnv(n, "position", 3, analytic={"backend": backend}, max_episode_steps=260)
-    obs = [env.reset(seed=0)[0]]
-    policy = BatchedCentralAPFPolicy.from_vector_env(env)
-    fixed = np.random.default_rng(0).uniform(0, 2, (n, 10, 10)).astype(np.float32)
-
-    def step():
-        obs[0] = env.step(policy.predict(obs[0])[0] if apf else fixed)[0]
-
-    return n * rate(step, seconds)
+def throughput(seconds: float, bullet: dict, rounds: int = 2) -> list[dict]:
+    """Every (balls, N, APF) row's paths measured in turn, ``rounds`` times (the best counts)."""
+    rows = []
+    for balls, ref in ((1, "ShapeBall-v0"), (3, "ShapeBallMulti-v0")):
+        for n in (1, 64, 1024, 4096):
+            for apf in (False, True):
+                best = dict.fromkeys(PATHS, 0.0)
+                for _ in range(rounds):
+                    for path in PATHS:
+                        best[path] = max(best[path], env_rate(balls, n, path, apf, seconds))
+                for path, sps in best.items():
+                    rows.append(
+                        {
+                            "balls": balls,
+                            "N": n,
+                            "path": path,
+                            "apf": apf,
+                            "env_steps_s": sps,
+                            "x_staged": sps / best["staged"],
+                            "x_pybullet": sps / bullet[f"{ref}{' + APF' if apf else ''}"],
+                        }
+                    )
+                    print(rows[-1], flush=True)
+    return rows
 
 
 def pybullet_env(env_id: str, apf: bool, seconds: float) -> float:
@@ -189,6 +229,43 @@ def pybullet_env(env_id: str, apf: bool, seconds: float) -> float:
     return out
 
 
+class ZeroCostVecEnv(VecEnv):
+    """An SB3 ``VecEnv`` with the spaces of ``like`` that costs nothing: zero observations and rewards,
+    every world's episode ending each ``episode_steps`` steps (the learner's own ceiling)."""
+
+    def __init__(self, like: VecEnv, episode_steps: int = 260):
+        super().__init__(like.num_envs, like.observation_space, like.action_space)
+        shape = (self.num_envs, *(self.observation_space.shape or ()))
+        self._obs, self._t, self._episode = np.zeros(shape, self.observation_space.dtype), 0, episode_steps
+
+    def reset(self):
+        return self._obs.copy()
+
+    def step_async(self, actions) -> None:
+        pass
+
+    def step_wait(self):
+        self._t += 1
+        done = np.full(self.num_envs, self._t % self._episode == 0)
+        infos = [{"terminal_observation": self._obs[0]} if d else {} for d in done]
+        return self._obs.copy(), np.zeros(self.num_envs, np.float32), done, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name, indices=None):
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name, *args, indices=None, **kwargs):
+        return [getattr(self, method_name)(*args, **kwargs)] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False] * len(self._get_indices(indices))
+
+
 def ppo(seconds: float) -> dict:
     import torch
     from stable_baselines3 import PPO
@@ -198,16 +275,24 @@ def ppo(seconds: float) -> dict:
     from agents.vec_adapter import SB3VecAdapter
 
     torch.set_num_threads(os.cpu_count() or 1)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     out = {}
     n = 1024
-    vec = VecMonitor(SB3VecAdapter(ShapeBallVectorEnv(n, "position", max_episode_steps=260)))
-    model = PPO("MlpPolicy", vec, n_steps=8, batch_size=n * 8, n_epochs=1, device="cpu")
-    model.learn(n * 8)
-    t, steps = time.perf_counter(), 0
-    while time.perf_counter() - t < 3 * seconds:
-        model.learn(n * 8, reset_num_timesteps=False)
-        steps += n * 8
-    out["analytic_1024"] = steps / (time.perf_counter() - t)
+
+    def learn_rate(vec) -> float:
+        model = PPO("MlpPolicy", vec, n_steps=8, batch_size=n * 8, n_epochs=1, device="cpu")
+        model.learn(n * 8)
+        t, steps = time.perf_counter(), 0
+        while time.perf_counter() - t < 3 * seconds:
+            model.learn(n * 8, reset_num_timesteps=False)
+            steps += n * 8
+        return steps / (time.perf_counter() - t)
+
+    analytic = SB3VecAdapter(ShapeBallVectorEnv(n, "position", max_episode_steps=260))
+    for _ in range(2):  # interleaved: the best of two each
+        out["analytic_1024"] = max(out.get("analytic_1024", 0.0), learn_rate(VecMonitor(analytic)))
+        out["zero_cost_1024"] = max(out.get("zero_cost_1024", 0.0), learn_rate(VecMonitor(ZeroCostVecEnv(analytic))))
+    out["env_share"] = 1.0 - out["analytic_1024"] / out["zero_cost_1024"]
 
     def flat(env):
         return gym.wrappers.RescaleAction(gym.wrappers.FlattenObservation(env), -1.0, 1.0)
@@ -219,51 +304,45 @@ def ppo(seconds: float) -> dict:
     model.learn(512, reset_num_timesteps=False)
     out["pybullet_dummy_4"] = 512 / (time.perf_counter() - t)
     out["settings"] = (
-        "analytic: 1024 worlds, n_steps 8, batch 8192, 1 epoch; "
+        "analytic and zero-cost: 1024 worlds, n_steps 8, batch 8192, 1 epoch; "
         "PyBullet: DummyVecEnv of 4, n_steps 64, batch 256, 1 epoch"
     )
     return out
 
 
+SECTIONS = ("rate", "agreement", "throughput", "ppo")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=1.0, help="timing window per measurement (s)")
+    ap.add_argument(
+        "--only", nargs="+", choices=SECTIONS, default=SECTIONS, help="sections to run (the others are kept from the json)"
+    )
     args = ap.parse_args(argv)
     sec = args.seconds
-    results: dict = {
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        "shared with other agents' jobs",
-        "load_average_start": os.getloadavg(),
-    }
-    results["physics_rate_path_error_px"] = physics_rate()
-    results["agreement"] = agreement()
-    results["pybullet_rolling_resistance_over_model"] = pybullet_rolling_resistance()
-    bullet = {
-        f"{env_id}{' + APF' if apf else ''}": pybullet_env(env_id, apf, sec)
-        for env_id in ("ShapeBall-v0", "ShapeBallMulti-v0")
-        for apf in (False, True)
-    }
-    results["pybullet_env_steps_s"] = bullet
-    rows = []
-    for balls, fn, ref in ((1, one_ball, "ShapeBall-v0"), (3, three_balls, "ShapeBallMulti-v0")):
-        for n in (1, 64, 1024, 4096):
-            for backend in ("numpy", "numba"):
-                for apf in (False, True):
-                    sps = fn(n, backend, apf, sec)
-                    base = bullet[f"{ref}{' + APF' if apf else ''}"]
-                    rows.append(
-                        {
-                            "balls": balls,
-                            "N": n,
-                            "backend": backend,
-                            "apf": apf,
-                            "env_steps_s": sps,
-                            "x_pybullet": sps / base,
-                        }
-                    )
-                    print(rows[-1], flush=True)
-    results["throughput"] = rows
-    results["ppo_steps_s"] = ppo(sec)
+    old = RESULTS / "batched.json"
+    results: dict = json.loads(old.read_text()) if old.exists() and set(args.only) != set(SECTIONS) else {}
+    results.update(
+        machine=f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, shared with other jobs",
+        load_average_start=os.getloadavg(),
+        numba_threads=numba.config.NUMBA_NUM_THREADS,
+    )
+    if "rate" in args.only:
+        results["physics_rate_path_error_px"] = physics_rate()
+    if "agreement" in args.only:
+        results["agreement"] = agreement()
+        results["pybullet_rolling_resistance_over_model"] = pybullet_rolling_resistance()
+    if "throughput" in args.only:
+        bullet = {
+            f"{env_id}{' + APF' if apf else ''}": pybullet_env(env_id, apf, sec)
+            for env_id in ("ShapeBall-v0", "ShapeBallMulti-v0")
+            for apf in (False, True)
+        }
+        results["pybullet_env_steps_s"] = bullet
+        results["throughput"] = throughput(sec, bullet)
+    if "ppo" in args.only:
+        results["ppo_steps_s"] = ppo(sec)
     results["load_average_end"] = os.getloadavg()
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "batched.json").write_text(json.dumps(results, indent=2))
@@ -315,25 +394,28 @@ def markdown(r: dict) -> str:
         + ", ".join(f"{k} {v:.0f}" for k, v in r["pybullet_env_steps_s"].items())
         + ".",
         "",
-        "| balls | N | backend | APF in the loop | env-steps/s | x PyBullet |",
-        "|---|---|---|---|---|---|",
+        "| balls | N | path | APF in the loop | env-steps/s | x staged (same run) | x PyBullet |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in r["throughput"]:
         x = row["x_pybullet"]
         ratio = f"{x:.0f}" if x >= 10 else f"{x:.2f}"
         lines.append(
-            f"| {row['balls']} | {row['N']} | {row['backend']} | {'yes' if row['apf'] else 'no'} | "
-            f"{row['env_steps_s']:,.0f} | "
-            f"{ratio} |"
+            f"| {row['balls']} | {row['N']} | {row['path']} | {'yes' if row['apf'] else 'no'} | "
+            f"{row['env_steps_s']:,.0f} | {row['x_staged']:.2f} | {ratio} |"
         )
     p = r["ppo_steps_s"]
     lines += [
         "",
-        "One ball: ShapeBallVectorEnv on ShapeBall-v0; three balls: MultiBallVectorEnv on ShapeBallMulti-v0.",
+        "One ball: ShapeBallVectorEnv on ShapeBall-v0; three balls: MultiBallVectorEnv on ShapeBallMulti-v0. "
+        f"Paths: numpy (the reference backend), staged (numpy env logic around the compiled substeps, one "
+        f"thread), fused (the whole step in one compiled call) on one and on {r['numba_threads']} threads.",
         "",
         "## SB3 PPO training steps/s",
         "",
         f"- analytic vector env: {p['analytic_1024']:,.0f}",
+        f"- zero-cost VecEnv of the same spaces (the learner alone): {p['zero_cost_1024']:,.0f}; "
+        f"the env's share of training time: {100 * p['env_share']:.0f} %",
         f"- PyBullet DummyVecEnv: {p['pybullet_dummy_4']:,.0f}",
         f"- {p['settings']}",
         "",

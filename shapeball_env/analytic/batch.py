@@ -92,7 +92,8 @@ class AnalyticBatch(BatchDisplay):
         if self.backend == "numba":
             from . import kernel_numba
 
-            self._kernel = kernel_numba.roll
+            parallel = num_worlds >= kernel_numba.PARALLEL_MIN_WORLDS
+            self._kernel = kernel_numba.roll if parallel else kernel_numba.roll_serial
             self._physics = kernel_numba.Physics(
                 self.ball.r,
                 self.ball.g,

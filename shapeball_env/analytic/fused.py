@@ -26,7 +26,7 @@ from numba import njit, prange
 from ..observation import ObservationSpec
 from ..tasks import Task
 from . import task_kernels as tk
-from .kernel_numba import substep_world
+from .kernel_numba import PARALLEL_MIN_WORLDS, substep_world
 from .surface import PAD
 
 
@@ -46,18 +46,27 @@ class FusedStep(NamedTuple):
 
 
 @njit(cache=True, inline="always")
+def all_finite(actions):
+    """Whether every action is a finite number (checked before any world moves)."""
+    for w in range(actions.shape[0]):
+        for i in range(actions.shape[1]):
+            for j in range(actions.shape[2]):
+                if not math.isfinite(actions[w, i, j]):
+                    return False
+    return True
+
+
+@njit(cache=True, inline="always")
 def validate_world(actions, heights, w, max_h):
-    """World ``w``'s actions clipped into ``heights``; (clipped entries, any non-finite entry)."""
-    count, bad = 0, False
+    """World ``w``'s actions clipped to [0, max_h] into ``heights``; the number of clipped entries."""
+    count = 0
     for i in range(actions.shape[1]):
         for j in range(actions.shape[2]):
             a = np.float64(actions[w, i, j])
-            if not math.isfinite(a):
-                bad = True
             h = min(max(a, 0.0), max_h)
             count += h != a
             heights[w, i, j] = h
-    return count, bad
+    return count
 
 
 @njit(cache=True, inline="always")
@@ -85,12 +94,15 @@ def latch_target(w, command, gains, history, count, delay, target, max_h):
 def lag_update(w, actual, target, lag, rate_step):
     """``Actuators.update`` for world ``w``: one skin update of the lag, at most ``rate_step`` mm."""
     k, limit = lag[w, 0, 0], rate_step[w, 0, 0]
-    for i in range(actual.shape[1]):
-        for j in range(actual.shape[2]):
-            step = k * (target[w, i, j] - actual[w, i, j])
-            if limit > 0.0:
-                step = min(max(step, -limit), limit)
-            actual[w, i, j] += step
+    h, goal = actual[w], target[w]
+    if limit > 0.0:
+        for i in range(h.shape[0]):
+            for j in range(h.shape[1]):
+                h[i, j] += min(max(k * (goal[i, j] - h[i, j]), -limit), limit)
+    else:
+        for i in range(h.shape[0]):
+            for j in range(h.shape[1]):
+                h[i, j] += k * (goal[i, j] - h[i, j])
 
 
 @njit(cache=True, inline="always")
@@ -99,9 +111,12 @@ def pad_world(w, actual, padded, width):
     rows, cols = actual.shape[1], actual.shape[2]
     base = w * (rows + 2 * PAD) * width
     for i in range(rows + 2 * PAD):
-        a = min(max(i - PAD, 0), rows - 1)
-        for j in range(width):
-            padded[base + i * width + j] = actual[w, a, min(max(j - PAD, 0), cols - 1)] * 1e-3
+        src, row = actual[w, min(max(i - PAD, 0), rows - 1)], base + i * width
+        for j in range(cols):
+            padded[row + PAD + j] = src[j] * 1e-3
+        for j in range(PAD):
+            padded[row + j] = padded[row + PAD]
+            padded[row + PAD + cols + j] = padded[row + PAD + cols - 1]
 
 
 @njit(cache=True, inline="always")
@@ -159,8 +174,7 @@ def step_world(w, heights, actuators, balls, c, steps, t, task, core, obs):
     tk.penalties(t, newly[w], lost[w], pos, penalty, clear_px, coll, reward[w], clearance[w])
 
 
-@njit(cache=True, parallel=True)
-def transition(actions, heights, n_clipped, bad, max_h, actuators, balls, c, steps, t, task, core, obs):
+def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs):
     """One control period of every world; False (and nothing moved) where an action is not finite.
 
     ``actuators`` (gains, history, count, delay, lag, rate_step, actual, target, max_h), ``balls``
@@ -168,14 +182,16 @@ def transition(actions, heights, n_clipped, bad, max_h, actuators, balls, c, ste
     (``kernel_numba.Physics``), ``steps`` (skin updates, substeps per update), ``t`` (``TaskParams``),
     ``task`` (goal_dict, goals, speed, direction, obstacles), ``core`` (outputs and penalties) and ``obs``
     (vector, achieved and desired goals, block kind, observe_heights, low, high) as tuples."""
-    n_worlds = actions.shape[0]
-    for w in prange(n_worlds):
-        n_clipped[w], bad[w] = validate_world(actions, heights, w, max_h)
-    if bad.any():
+    if not all_finite(actions):  # on this thread: one parallel region per call
         return False
-    for w in prange(n_worlds):
+    for w in prange(actions.shape[0]):
+        n_clipped[w] = validate_world(actions, heights, w, max_h)
         step_world(w, heights, actuators, balls, c, steps, t, task, core, obs)
     return True
+
+
+transition = njit(cache=True, parallel=True)(_transition)
+transition_serial = njit(cache=True)(_transition)  # the same steps on this thread (prange as range): small batches
 
 
 class CompiledTransition:
@@ -209,17 +225,16 @@ class CompiledTransition:
         b, n, nt = batch.num_worlds, self.task.n_agents, batch.n_balls
         act = batch.actuators
         heights = np.empty(act.command.shape)
-        n_clipped, bad = np.empty(b, np.int64), np.empty(b, np.bool_)
+        n_clipped = np.empty(b, np.int64)
         positions, velocities, on = np.empty((b, nt, 2)), np.empty((b, nt, 2)), np.empty((b, nt), np.bool_)
         newly, success = np.empty((b, n), np.bool_), np.empty((b, n), np.bool_)
         desired, reward, clearance = np.zeros((b, n, 2)), np.empty((b, n)), np.full((b, n), np.inf)
         vec = np.empty((b, spec.size), np.float32)
         achieved, desired32 = np.empty((b, 2), np.float32), np.empty((b, 2), np.float32)
-        ok = transition(
+        ok = (transition if b >= PARALLEL_MIN_WORLDS else transition_serial)(
             actions,
             heights,
             n_clipped,
-            bad,
             float(batch.config.max_height_mm),
             (act.gains, act._history, act._count, act.delay, act.lag, act.rate_step, act.actual, act._target,
              float(batch.config.max_height_mm)),

@@ -4,7 +4,8 @@ The same equations, in the same order, as the numpy path, one small function per
 ``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``roll_velocity`` and ``dissipate``
 (``dynamics.RollingBall.substep``), ``apply_edges`` (``contacts.Edges.apply``), ``ball_contacts``
 (``contacts.BallContacts.apply``); ``substep_world`` runs one substep of one world with them and
-``roll`` runs ``n_sub`` substeps of every world, worlds in parallel (``prange``). Each world is
+``roll`` runs ``n_sub`` substeps of every world, worlds in parallel (``prange``; ``roll_serial`` the
+same on the calling thread, for batches under ``PARALLEL_MIN_WORLDS``). Each world is
 computed alone, in the same order whatever the batch size or the number of threads, so its numbers
 are bit for bit the same; it agrees with the numpy path to rounding (tests: 1e-9 pixel). The
 constants travel in one ``Physics`` tuple. Units as there: m, m/s, s.
@@ -18,6 +19,7 @@ from typing import NamedTuple
 from numba import njit, prange
 
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
+PARALLEL_MIN_WORLDS = 64  # smaller batches run on the calling thread: a parallel launch costs more than it saves
 
 
 class Physics(NamedTuple):
@@ -193,8 +195,7 @@ def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static
     ball_contacts(p, v, moving, static_p, w, n_dyn, c.r)
 
 
-@njit(cache=True, parallel=True)
-def roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn, n_sub, c):
+def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn, n_sub, c):
     """``n_sub`` substeps of every world in place: p, v (2, M) m, m/s (M = worlds x n_dyn, world-major);
     moving, dt, damp (M,) updated when a ball leaves; k_roll (M,) the rolling-resistance factor and
     inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m."""
@@ -202,3 +203,6 @@ def roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn
         for _ in range(n_sub):
             substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, w, n_dyn, c)
 
+
+roll = njit(cache=True, parallel=True)(_roll)
+roll_serial = njit(cache=True)(_roll)  # the same substeps on this thread (prange as range): small batches
