@@ -36,6 +36,7 @@ from pathlib import Path
 import gymnasium as gym
 import numba
 import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import shapeball_env  # noqa: F401
 from baselines.apf import APFPolicy
@@ -49,7 +50,6 @@ from shapeball_env.envs.episode import ball_specs
 from shapeball_env.envs.single_ball import ShapeBallEnv, ShapeBallGoalEnv
 from shapeball_env.envs.vector import MultiBallVectorEnv, ShapeBallVectorEnv
 from shapeball_env.sim.sim_display import SimDisplay
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 RESULTS = Path(__file__).parent / "results"
 PAPER = {"start": (2.0, 8.0), "goal": (8.0, 2.0)}
@@ -170,8 +170,10 @@ def vector_env(balls: int, n: int, analytic: dict):
     return MultiBallVectorEnv(n, "position", balls, analytic=analytic, max_episode_steps=260)
 
 
-def env_rate(balls: int, n: int, path: str, apf: bool, seconds: float) -> float:
-    """Env-steps/s of ``path`` (``PATHS``) with the batched APF or fixed random heights as actions."""
+def env_rate(balls: int, n: int, path: str, apf: bool, seconds: float) -> tuple[float, float]:
+    """Env-steps per second of wall time and per second of this process's CPU time (all its threads:
+    the work done, which other jobs' load changes far less) of ``path`` (``PATHS``), with the batched
+    APF or fixed random heights as actions."""
     analytic, threads = PATHS[path]
     numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
     env = vector_env(balls, n, analytic)
@@ -182,22 +184,28 @@ def env_rate(balls: int, n: int, path: str, apf: bool, seconds: float) -> float:
     def step():
         obs[0] = env.step(policy.predict(obs[0])[0] if apf else fixed)[0]
 
-    out = n * rate(step, seconds)
+    step()
+    k, t0, c0 = 0, time.perf_counter(), time.process_time()
+    while time.perf_counter() - t0 < seconds:
+        step()
+        k += 1
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
-    return out
+    return n * k / wall, n * k / max(cpu, 1e-6)
 
 
-def throughput(seconds: float, bullet: dict, rounds: int = 2) -> list[dict]:
+def throughput(seconds: float, bullet: dict, sizes=(1, 64, 1024, 4096), rounds: int = 2) -> list[dict]:
     """Every (balls, N, APF) row's paths measured in turn, ``rounds`` times (the best counts)."""
     rows = []
     for balls, ref in ((1, "ShapeBall-v0"), (3, "ShapeBallMulti-v0")):
-        for n in (1, 64, 1024, 4096):
+        for n in sizes:
             for apf in (False, True):
-                best = dict.fromkeys(PATHS, 0.0)
+                best = {path: (0.0, 0.0) for path in PATHS}
                 for _ in range(rounds):
                     for path in PATHS:
-                        best[path] = max(best[path], env_rate(balls, n, path, apf, seconds))
-                for path, sps in best.items():
+                        got = env_rate(balls, n, path, apf, seconds)
+                        best[path] = (max(best[path][0], got[0]), max(best[path][1], got[1]))
+                for path, (sps, cpu) in best.items():
                     rows.append(
                         {
                             "balls": balls,
@@ -205,7 +213,9 @@ def throughput(seconds: float, bullet: dict, rounds: int = 2) -> list[dict]:
                             "path": path,
                             "apf": apf,
                             "env_steps_s": sps,
-                            "x_staged": sps / best["staged"],
+                            "x_staged": sps / best["staged"][0],
+                            "env_steps_cpu_s": cpu,
+                            "cpu_x_staged": cpu / best["staged"][1],
                             "x_pybullet": sps / bullet[f"{ref}{' + APF' if apf else ''}"],
                         }
                     )
@@ -317,8 +327,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=1.0, help="timing window per measurement (s)")
     ap.add_argument(
-        "--only", nargs="+", choices=SECTIONS, default=SECTIONS, help="sections to run (the others are kept from the json)"
+        "--only",
+        nargs="+",
+        choices=SECTIONS,
+        default=SECTIONS,
+        help="sections to run (others: kept from the json)",
     )
+    ap.add_argument("--sizes", nargs="+", type=int, default=[1, 64, 1024, 4096], help="numbers of worlds")
     args = ap.parse_args(argv)
     sec = args.seconds
     old = RESULTS / "batched.json"
@@ -340,7 +355,7 @@ def main(argv=None):
             for apf in (False, True)
         }
         results["pybullet_env_steps_s"] = bullet
-        results["throughput"] = throughput(sec, bullet)
+        results["throughput"] = throughput(sec, bullet, args.sizes)
     if "ppo" in args.only:
         results["ppo_steps_s"] = ppo(sec)
     results["load_average_end"] = os.getloadavg()
@@ -394,22 +409,26 @@ def markdown(r: dict) -> str:
         + ", ".join(f"{k} {v:.0f}" for k, v in r["pybullet_env_steps_s"].items())
         + ".",
         "",
-        "| balls | N | path | APF in the loop | env-steps/s | x staged (same run) | x PyBullet |",
-        "|---|---|---|---|---|---|---|",
+        "| balls | N | path | APF in the loop | env-steps/s | x staged (same run) | env-steps per CPU-s "
+        "| x staged (CPU) | x PyBullet |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in r["throughput"]:
         x = row["x_pybullet"]
         ratio = f"{x:.0f}" if x >= 10 else f"{x:.2f}"
         lines.append(
             f"| {row['balls']} | {row['N']} | {row['path']} | {'yes' if row['apf'] else 'no'} | "
-            f"{row['env_steps_s']:,.0f} | {row['x_staged']:.2f} | {ratio} |"
+            f"{row['env_steps_s']:,.0f} | {row['x_staged']:.2f} | {row['env_steps_cpu_s']:,.0f} | "
+            f"{row['cpu_x_staged']:.2f} | {ratio} |"
         )
     p = r["ppo_steps_s"]
     lines += [
         "",
         "One ball: ShapeBallVectorEnv on ShapeBall-v0; three balls: MultiBallVectorEnv on ShapeBallMulti-v0. "
         f"Paths: numpy (the reference backend), staged (numpy env logic around the compiled substeps, one "
-        f"thread), fused (the whole step in one compiled call) on one and on {r['numba_threads']} threads.",
+        f"thread), fused (the whole step in one compiled call) on one and on {r['numba_threads']} threads. "
+        "Per CPU-second: the steps per second of the process's CPU time, all threads summed (the work, "
+        "steadier than wall time on a loaded machine; threads waiting at a barrier count too).",
         "",
         "## SB3 PPO training steps/s",
         "",

@@ -130,7 +130,7 @@ class AnalyticBatch(BatchDisplay):
         seeds = [None] * len(worlds) if seeds is None else list(np.atleast_1d(seeds))
         if len(seeds) != len(worlds):
             raise ValueError("need one seed per world")
-        rngs = None  # each world's generator, built only where it draws (gains, camera): a batch of worlds resets at once
+        rngs = None  # each world's generator, built only where it draws (gains, camera)
         if self.camera is not None or self.randomization or self.config.gain_spread:
             rngs = [np.random.default_rng(None if s is None else int(s)) for s in seeds]
         spreads = None
@@ -279,9 +279,7 @@ class AnalyticBatch(BatchDisplay):
         params = task_kernels.task_params(task)
         if params is None:
             return None
-        return fused.CompiledTransition(
-            self, task, params, spec, off_surface_penalty, clearance_px, collision_penalty
-        )
+        return fused.CompiledTransition(self, task, params, spec, off_surface_penalty, clearance_px, collision_penalty)
 
     def finish_period(self, positions: np.ndarray, velocities: np.ndarray, on: np.ndarray) -> None:
         """After a compiled period: count it and take the balls' state (pixel, pixel/s; on the surface)."""

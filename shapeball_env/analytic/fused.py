@@ -128,7 +128,8 @@ def read_world(w, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities,
         velocities[w, j, 0], velocities[w, j, 1] = v[0, m] / pitch_m, v[1, m] / pitch_m
         on[w, j] = moving[m]
     for k in range(static_p.shape[1]):
-        positions[w, n_dyn + k, 0], positions[w, n_dyn + k, 1] = static_p[w, k, 0] / pitch_m, static_p[w, k, 1] / pitch_m
+        positions[w, n_dyn + k, 0] = static_p[w, k, 0] / pitch_m
+        positions[w, n_dyn + k, 1] = static_p[w, k, 1] / pitch_m
         velocities[w, n_dyn + k, 0] = velocities[w, n_dyn + k, 1] = 0.0
         on[w, n_dyn + k] = True
 
@@ -216,7 +217,8 @@ class CompiledTransition:
         self._obstacles = np.ascontiguousarray(task.obstacles, dtype=float).reshape(-1, 2)
         self.has_desired = params.code in (tk.VELOCITY_FIELD, tk.LIMIT_CYCLE)  # the task has a field
         b = batch.num_worlds
-        self._no_goals, self._no_speed, self._no_direction = np.zeros((b, task.n_agents, 2)), np.zeros(b), np.zeros((b, 2))
+        self._no_goals = np.zeros((b, task.n_agents, 2))  # zeros where the task has no such episode array
+        self._no_speed, self._no_direction = np.zeros(b), np.zeros((b, 2))
 
     def __call__(self, actions: np.ndarray, episode: dict[str, np.ndarray], lost: np.ndarray) -> FusedStep | None:
         """One control period of every world from ``actions`` (B, rows, cols) float32 or float64, C-ordered;

@@ -13,7 +13,7 @@ methods may differ), which then keeps the numpy path. Positions in pixels, veloc
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -47,7 +47,7 @@ class TaskParams(NamedTuple):
 def task_params(task: Task) -> TaskParams | None:
     """``task``'s ``TaskParams``, or None where the compiled scores do not cover its class."""
     kind = type(task)
-    values = dict.fromkeys(TaskParams._fields, 0.0)
+    values: dict[str, Any] = dict.fromkeys(TaskParams._fields, 0.0)
     values.update(lost_is_failure=bool(task.lost_is_failure), sparse=False)
     if kind in (PositionTask, ObstacleTask):
         t: PositionTask = task  # type: ignore[assignment]
@@ -120,16 +120,16 @@ def task_scores(t, goal_dict, pos, vel, goals, speed, achieved32, desired32, obs
                 ax, ay = achieved32[0], achieved32[1]
                 if t.code == POSITION:
                     d32 = _goal_distance32(ax, ay, desired32[0], desired32[1])
-                    r = -np.float64(d32 >= np.float32(t.success_radius)) if t.sparse else -np.float64(d32)
+                    r = -(1.0 if d32 >= np.float32(t.success_radius) else 0.0) if t.sparse else -float(d32)
                 else:
                     dx, dy = np.float64(ax) - np.float64(desired32[0]), np.float64(ay) - np.float64(desired32[1])
                     d = math.sqrt(dx * dx + dy * dy)
-                    r = -np.float64(d >= t.success_radius) if t.sparse else -d
+                    r = -(1.0 if d >= t.success_radius else 0.0) if t.sparse else -d
             else:
                 ax, ay = pos[i, 0], pos[i, 1]
                 dx, dy = ax - goals[i, 0], ay - goals[i, 1]
                 d = math.sqrt(dx * dx + dy * dy)
-                r = -np.float64(d >= t.success_radius) if t.sparse else -d
+                r = -(1.0 if d >= t.success_radius else 0.0) if t.sparse else -d
             if t.code == OBSTACLE:
                 gap = np.inf
                 for k in range(obstacles.shape[0]):

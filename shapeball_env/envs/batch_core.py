@@ -301,12 +301,29 @@ class BatchCore:
         d[np.eye(n, dtype=bool)[None] | off[:, None, :] | off[:, :, None]] = np.inf
         return d.min(axis=2)
 
-    def observations(self) -> np.ndarray | dict[str, np.ndarray]:
-        """Every world's observation (``ObservationSpec.build``)."""
+    def observations(self, worlds: np.ndarray | None = None, into=None) -> np.ndarray | dict[str, np.ndarray]:
+        """Every world's observation (``ObservationSpec.build``); with ``worlds``, only theirs written
+        into the rows of ``into`` (a batch of observations, e.g. after resetting those worlds)."""
+        w = slice(None) if worlds is None else worlds
         desired = self.desired() if self.spec.task_block == "desired" else None
         heights = self.heights_mm() if self.spec.observe_heights else None
         goals = self.episode.get("goals")
-        return self.spec.build(self.positions, self.velocities, self.task.obstacles, goals, desired, heights)
+        obs = self.spec.build(
+            self.positions[w],
+            self.velocities[w],
+            self.task.obstacles,
+            None if goals is None else goals[w],
+            None if desired is None else desired[w],
+            None if heights is None else heights[w],
+        )
+        if worlds is None:
+            return obs
+        if isinstance(into, dict):
+            for key, value in cast(dict, obs).items():
+                into[key][worlds] = value
+        else:
+            into[worlds] = obs
+        return into
 
     def rewards(self, newly_lost: np.ndarray, observations=None) -> np.ndarray:
         """(B, n) reward of each ball: the task's, minus the loss penalty where a loss is a failure,

@@ -195,7 +195,7 @@ class BatchVectorEnv(VectorEnv):
             self._reset_worlds(again)
             reward[again], terminated[again], truncated[again] = 0.0, False, False
             newly_lost[again], n_clipped[again] = False, 0
-            obs, info = self.core.observations(), self._info(n_clipped, newly_lost)
+            obs, info = self.core.observations(again, into=obs), self._info(n_clipped, newly_lost)
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.empty(self.num_envs, dtype=object)
@@ -203,7 +203,7 @@ class BatchVectorEnv(VectorEnv):
                 final_obs[w] = self._world_obs(obs, w)
             final_info = info
             self._reset_worlds(np.flatnonzero(done))
-            obs = self.core.observations()
+            obs = self.core.observations(np.flatnonzero(done), into=obs)
             info = self._info(np.where(done, 0, n_clipped), newly_lost & ~done[:, None])
             info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
         elif self.autoreset_mode == AutoresetMode.NEXT_STEP:

@@ -55,9 +55,7 @@ class Actuators:
         self.delay[w] = d
         self._limited = bool(np.any(self.rate_step > 0))
 
-    def reset(
-        self, worlds: np.ndarray | list[int], rngs: list[np.random.Generator] | None, gain_spreads=None
-    ) -> None:
+    def reset(self, worlds: np.ndarray | list[int], rngs: list[np.random.Generator] | None, gain_spreads=None) -> None:
         """Flatten ``worlds`` and draw their gains, one generator per world (consumed first);
         ``gain_spreads`` per world (default: the config's); ``rngs`` None: no spread, every gain 1."""
         c = self.config
