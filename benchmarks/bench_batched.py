@@ -289,20 +289,23 @@ def ppo(seconds: float) -> dict:
     out = {}
     n = 1024
 
-    def learn_rate(vec) -> float:
+    def learn_rate(vec) -> tuple[float, float]:
+        """Training steps per second of wall time and of this process's CPU time (all threads)."""
         model = PPO("MlpPolicy", vec, n_steps=8, batch_size=n * 8, n_epochs=1, device="cpu")
         model.learn(n * 8)
-        t, steps = time.perf_counter(), 0
+        t, c, steps = time.perf_counter(), time.process_time(), 0
         while time.perf_counter() - t < 3 * seconds:
             model.learn(n * 8, reset_num_timesteps=False)
             steps += n * 8
-        return steps / (time.perf_counter() - t)
+        return steps / (time.perf_counter() - t), steps / max(time.process_time() - c, 1e-6)
 
     analytic = SB3VecAdapter(ShapeBallVectorEnv(n, "position", max_episode_steps=260))
     for _ in range(2):  # interleaved: the best of two each
-        out["analytic_1024"] = max(out.get("analytic_1024", 0.0), learn_rate(VecMonitor(analytic)))
-        out["zero_cost_1024"] = max(out.get("zero_cost_1024", 0.0), learn_rate(VecMonitor(ZeroCostVecEnv(analytic))))
-    out["env_share"] = 1.0 - out["analytic_1024"] / out["zero_cost_1024"]
+        for key, vec in (("analytic_1024", analytic), ("zero_cost_1024", ZeroCostVecEnv(analytic))):
+            wall, cpu = learn_rate(VecMonitor(vec))
+            out[key] = max(out.get(key, 0.0), wall)
+            out[key + "_cpu"] = max(out.get(key + "_cpu", 0.0), cpu)
+    out["env_share"] = 1.0 - out["analytic_1024_cpu"] / out["zero_cost_1024_cpu"]  # of the CPU time
 
     def flat(env):
         return gym.wrappers.RescaleAction(gym.wrappers.FlattenObservation(env), -1.0, 1.0)
@@ -432,9 +435,10 @@ def markdown(r: dict) -> str:
         "",
         "## SB3 PPO training steps/s",
         "",
-        f"- analytic vector env: {p['analytic_1024']:,.0f}",
-        f"- zero-cost VecEnv of the same spaces (the learner alone): {p['zero_cost_1024']:,.0f}; "
-        f"the env's share of training time: {100 * p['env_share']:.0f} %",
+        f"- analytic vector env: {p['analytic_1024']:,.0f} ({p['analytic_1024_cpu']:,.0f} per CPU-second)",
+        f"- zero-cost VecEnv of the same spaces (the learner alone): {p['zero_cost_1024']:,.0f} "
+        f"({p['zero_cost_1024_cpu']:,.0f} per CPU-second); the env's share of the training's CPU time: "
+        f"{100 * p['env_share']:.0f} %",
         f"- PyBullet DummyVecEnv: {p['pybullet_dummy_4']:,.0f}",
         f"- {p['settings']}",
         "",

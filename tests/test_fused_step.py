@@ -32,6 +32,8 @@ def _run(cls, kwargs, backend, n_worlds=5, steps=70, seed=3, worlds=None):
         actions = rng.uniform(-3.0, 25.0, (10, 10, 10))[np.asarray(worlds or range(n_worlds))]
         obs, reward, term, trunc, info = env.step(actions.astype(np.float32))
         vec = obs["observation"] if isinstance(obs, dict) else obs
+        full = env.core.observations()  # every world rebuilt by ObservationSpec.build
+        np.testing.assert_array_equal(vec, full["observation"] if isinstance(full, dict) else full)
         out.append((vec.copy(), reward.copy(), term.copy(), trunc.copy(), info))
     env.close()
     return out
@@ -95,3 +97,23 @@ def test_camera_sensing_keeps_the_staged_path():
     assert env.core._compiled is None
     env.reset(seed=0)
     env.step(np.zeros((2, 10, 10)))
+
+
+def test_sampled_points_are_the_draws_of_rng_uniform_and_norm():
+    """The scalar rejection sampling consumes the generator as ``rng.uniform`` per point did and keeps
+    the same points (``np.linalg.norm`` gaps): each world's episodes stay as they were drawn."""
+    from shapeball_env.tasks import make_task
+
+    task = make_task("obstacle", n_agents=2)
+    avoid, gap, margin = task.obstacles, 1.5, 1.0
+    for seed in range(50):
+        rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = task._sample_points(rng, 2, margin, avoid, gap)
+        pts: list = []
+        while len(pts) < 2:
+            q = ref.uniform([margin, margin], [task.rows - margin, task.cols - margin])
+            others = np.concatenate([avoid.reshape(-1, 2), np.array(pts).reshape(-1, 2)])
+            if np.min(np.linalg.norm(others - q, axis=1)) >= gap:
+                pts.append(q)
+        np.testing.assert_array_equal(got, np.array(pts))
+        assert rng.integers(2**31) == ref.integers(2**31)  # the generators are in the same state
