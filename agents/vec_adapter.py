@@ -78,11 +78,12 @@ class SB3VecAdapter(VecEnv):
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         done = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        infos: list[dict[str, Any]]
         if self._goal:  # what compute_reward reads when HER relabels a stored transition
             lost = np.where(done, info["final_info"]["ball_lost_now"], False) if done.any() else done
-            for w in range(self.num_envs):
-                infos[w]["ball_lost_now"] = bool(lost[w])
+            infos = [{"ball_lost_now": b} for b in lost.tolist()]
+        else:
+            infos = [{} for _ in range(self.num_envs)]
         if done.any():
             final_obs, final_info = info["final_obs"], info["final_info"]
             success = final_info.get("is_success")
