@@ -5,9 +5,14 @@ URLs (GET ``status``; POST JSON to ``fault`` {"kind", "count", "duration_s", "in
 {"positions"}). ``--write-config PATH`` saves a host hardware config for it with the emulator's true
 camera calibration (``shapeball calibrate`` recovers it from the markers). ``--lockstep``: the
 host's commands drive the simulation (one control period per command; the written config makes the
-host wait for each command's frames), for tests that must not depend on the machine's load. A bad argument
+host wait for each command's frames), for tests that must not depend on the machine's load.
+``--physics FILE.json``: the display's physical model, which the host is not told: the ``display`` /
+``sensing`` sections an env config takes (actuator delay, lag, top speed, gain spread, dissipation,
+skin kernel; camera latency and position noise; ``emulator/physics.py``), simulated on PyBullet;
+neither the stdout line, the status endpoint nor the written config mentions it. A bad argument
 (a count below 1, ``--obstacles`` or ``--noise`` below 0, a period or slew limit not above 0, NaN or inf,
-an unknown preset, a ``--start`` off the rows x cols surface) or an unwritable ``--write-config`` is one
+an unknown preset, a ``--start`` off the rows x cols surface, a ``--physics`` file that is unreadable or
+not a valid model) or an unwritable ``--write-config`` is one
 line on stderr and exit status 2, before the emulator starts.
 """
 
@@ -58,6 +63,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         action="store_true",
         help="the host's commands drive the simulation, one control period each (for tests)",
     )
+    p.add_argument(
+        "--physics",
+        type=str,
+        default=None,
+        metavar="FILE.json",
+        help='the display\'s physical model, hidden from the host: {"display": {...}, "sensing": {...}}',
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the device's actuator gains and camera noise")
     p.add_argument("--seconds", type=NONNEGATIVE, default=None, help="stop after this long, s")
     p.add_argument("--write-config", type=str, default=None, help="save a host hardware config (JSON) here")
     p.set_defaults(func=run)
@@ -104,12 +117,21 @@ def _check_writable(path: str | None) -> None:
 @needs_hardware_extra
 def run(args) -> int:
     from .emulator.device import DeviceEmulator, EmulatorConfig, host_config
+    from .emulator.physics import load_physics
     from .hardware_config import load_hardware_config, save_hardware_config
 
     try:
         width, height = _size(args.size)
         start = _start(args.start, args.balls + args.obstacles, EmulatorConfig.rows, EmulatorConfig.cols)
         _check_writable(args.write_config)
+        physics = load_physics(args.physics)
+        physics.sim_config(
+            args.preset,
+            EmulatorConfig.control_period_s / args.frames_per_control,
+            rows=EmulatorConfig.rows,
+            cols=EmulatorConfig.cols,
+            max_height_mm=EmulatorConfig.max_height_mm,
+        )
     except ValueError as e:
         print(f"shapeball emulate: {e}", file=sys.stderr)
         return 2
@@ -128,6 +150,8 @@ def run(args) -> int:
             width=width,
             height=height,
             lockstep=args.lockstep,
+            physics=physics,
+            seed=args.seed,
         )
     )
     stop = threading.Event()

@@ -41,7 +41,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ...config import SimConfig, display_config
+from ...config import SimConfig
 from ...display import BallSpec
 from ...envs.episode import ball_specs
 from ...sim.sim_display import SimDisplay
@@ -60,9 +60,13 @@ from ..protocol import FrameDecoder, Heartbeat, Hello, ProtocolError, SetHeights
 from .camera_model import CameraModel
 from .control import FAULT_KINDS, check_fault, check_positions, fault_request, place_request
 from .mjpeg import MjpegServer
+from .physics import HiddenPhysics, load_physics
 
 __all__ = ["FAULT_KINDS", "DeviceEmulator", "EmulatorConfig", "host_config"]
 IDLE_FRAME_S = 0.1
+# a lock-step host's waits (s): a reply comes after the period's physics and frames, however slow the
+# machine; a retried SetHeights would advance the simulation twice
+LOCKSTEP_WAITS = {"serial": {"reply_timeout_s": 5.0}, "camera": {"max_frame_age_s": 5.0, "read_timeout_s": 5.0}}
 
 
 @dataclass
@@ -71,7 +75,9 @@ class EmulatorConfig:
     fidelity; frames_per_control: camera frames (and physics ticks) per control period; camera:
     size, height above the skin (mm), keystone tilt, lens k1 (or the full OpenCV ``dist_coeffs``,
     which override it), pixel noise std, JPEG quality. lockstep: commands drive the simulation
-    (module docstring)."""
+    (module docstring). physics: the physical model the host is not told (``emulator.physics``: a
+    file, a dict of ``display`` / ``sensing`` sections, or None for the simulator's default); the
+    actuator gains it spreads are drawn once from ``seed`` and kept (one device, one set of gains)."""
 
     rows: int = 10
     cols: int = 10
@@ -96,24 +102,27 @@ class EmulatorConfig:
     balls: list = field(default_factory=list)
     port_link: str | None = None  # a symlink to the pty, re-pointed on "replug" (None: the pty path)
     lockstep: bool = False
+    physics: HiddenPhysics | dict | str | None = None  # the hidden physical model (``physics.load_physics``)
 
 
 class DeviceEmulator:
     def __init__(self, config: EmulatorConfig | None = None):
         self.cfg = c = config or EmulatorConfig()
+        physics = c.physics if isinstance(c.physics, HiddenPhysics) else load_physics(c.physics)
         # the simulator inside steps once per camera tick, at the preset's physics rate
-        self.sim_config: SimConfig = display_config(
+        self.sim_config: SimConfig = physics.sim_config(
             c.preset,
+            c.control_period_s / c.frames_per_control,
             rows=c.rows,
             cols=c.cols,
             max_height_mm=c.max_height_mm,
-            control_period_s=c.control_period_s / c.frames_per_control,
         )
         specs = [BallSpec(**b) for b in c.balls] if c.balls else ball_specs(c.n_balls, c.n_obstacles)
-        self.sim = SimDisplay(self.sim_config, specs)
+        self.sim = SimDisplay(self.sim_config, specs, physics.sensing)
         self.specs = specs
-        if c.start_px is not None:
-            self.sim.reset(np.asarray(c.start_px, float))
+        self.sim.reset(self.sim.state().positions if c.start_px is None else np.asarray(c.start_px, float), c.seed)
+        self._gains = self.sim.actuators.gains.copy()  # the device's own: kept over every placement
+        self._truth = self._true_state()
         self.camera = CameraModel(
             c.rows,
             c.cols,
@@ -170,12 +179,13 @@ class DeviceEmulator:
 
     def status(self) -> dict:
         with self._lock:
+            positions, velocities = self._truth
             return {
                 "port": self.port,
                 "stream_url": self.stream_url,
                 "time_s": self.sim.time_s,
-                "ball_positions": self.sim.state().positions.tolist(),
-                "ball_velocities": self.sim.state().velocities.tolist(),
+                "ball_positions": positions.tolist(),
+                "ball_velocities": velocities.tolist(),
                 "heights_mm": self.sim.heights_mm().tolist(),
                 "command_mm": self._cmd.tolist(),
                 "max_height_mm_now": float(self.sim.heights_mm().max()),
@@ -221,6 +231,8 @@ class DeviceEmulator:
         positions_px = check_positions(positions_px, self.cfg.rows, self.cfg.cols, len(self.specs))
         with self._lock:
             self.sim.reset(positions_px)
+            self.sim.actuators.gains[:] = self._gains
+            self._truth = self._true_state()
             self._cmd[:] = 0.0
             if self.cfg.lockstep:
                 self._publish(self.sim.state())
@@ -393,7 +405,14 @@ class DeviceEmulator:
         self._watchdog()
         self.sim.command(self._cmd)
         self.ticks += 1
-        return self.sim.advance()
+        state = self.sim.advance()
+        self._truth = self._true_state()
+        return state
+
+    def _true_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The balls' true positions (pixel) and velocities (pixel/s), not the camera model's."""
+        truth, state = self.sim.extra_info(), self.sim.state()
+        return truth.get("true_ball_positions", state.positions), truth.get("true_ball_velocities", state.velocities)
 
     def _scene(self, state):
         """What the camera sees of ``state`` (lock held): positions, skin height under each ball, visible;
@@ -432,7 +451,8 @@ class DeviceEmulator:
 
 def host_config(emulator: DeviceEmulator, **overrides) -> dict:
     """A hardware config dict for a host talking to ``emulator``, with its true camera calibration
-    (``shapeball calibrate`` recovers the same from the markers; see tests/hardware)."""
+    (``shapeball calibrate`` recovers the same from the markers; see tests/hardware); in lock-step
+    with waits long enough for a loaded machine (``LOCKSTEP_WAITS``)."""
     c, cam = emulator.cfg, emulator.camera
     cfg: dict[str, Any] = {
         "serial": {"port": emulator.port},
@@ -458,6 +478,9 @@ def host_config(emulator: DeviceEmulator, **overrides) -> dict:
         },
         "lockstep_frames": c.frames_per_control if c.lockstep else 0,
     }
+    if c.lockstep:
+        for key, waits in LOCKSTEP_WAITS.items():
+            cfg[key].update(waits)
     for key, value in overrides.items():
         cfg[key] = (
             {**cfg.get(key, {}), **value} if isinstance(value, dict) and isinstance(cfg.get(key), dict) else value
