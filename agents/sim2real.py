@@ -11,8 +11,9 @@ loop continues where it stopped):
 3. ``train/``: PPO on the batched analytic backend (``agents/hyperparams/ppo_batched.yml``) under the
    fitted physics with domain randomisation centred on the fit, +- ``sigmas`` x sysid's sigma wide
    (``randomization_ranges``; 0: the fitted point only); the host's own sensing (velocities from the
-   paper's filter at its camera's rate, as its tracker computes them) added. ``env_config.json`` is
-   the config it trained under.
+   paper's filter at its camera's rate, as its tracker computes them) added; from scratch, or
+   warm-started from a policy trained in simulation before (``init``). ``env_config.json`` is the
+   config it trained under.
 4. ``scores/``: the trained policy and the APF on the display, and in simulation (PyBullet, the fitted
    physics): the paper's position trials (start (2, 8) jittered, goal (8, 2)) of ``eval_s`` s, scored by
    the evaluation harness (``<where>_<policy>/results.*``) and the paper's criteria (Fig. 5a:
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 import urllib.request
 from collections.abc import Callable, Mapping
@@ -205,20 +207,29 @@ def train_config(physics: Mapping | None, sensing: Mapping, ranges: Mapping | No
     if ranges:
         display["randomization"] = dict(ranges)
     out = {k: v for k, v in physics.items() if k not in ("display", "sensing")}
-    return {**out, "display": display, "sensing": {**physics.get("sensing", {}), **sensing}}
+    return _finite({**out, "display": display, "sensing": {**physics.get("sensing", {}), **sensing}})
 
 
-def train_policy(config: Mapping, run_dir: Path, cfg: LoopConfig, log: Callable[[str], None] = print) -> Path:
-    """Stage 3: PPO (repulsor action) on the analytic backend under env ``config``; resumes a run
-    folder that holds checkpoints; returns ``run_dir`` once ``model.zip`` is there."""
+def train_policy(
+    config: Mapping,
+    run_dir: Path,
+    cfg: LoopConfig,
+    log: Callable[[str], None] = print,
+    init: str | Path | None = None,
+) -> Path:
+    """Stage 3: PPO (repulsor action, ``ppo_batched.yml``) on the analytic backend under env
+    ``config`` for ``cfg.train_timesteps`` steps, from scratch or, warm-started, from the SB3 zip
+    ``init`` (a policy trained in simulation before: the run starts at its checkpoint and goes on
+    under ``config``); resumes a run folder that holds checkpoints; returns ``run_dir`` once
+    ``model.zip`` is there."""
     from . import hyperparams as hpmod
-    from .train import RunSpec, latest_checkpoint, resume, train
+    from .train import RunSpec, latest_checkpoint, resume, save_config, train, zip_timesteps
 
     if (run_dir / "model.zip").exists():
         return run_dir
     if latest_checkpoint(run_dir) is not None:
         log(f"train: resuming {run_dir}")
-        resume(run_dir, cfg.train_timesteps)
+        resume(run_dir)
         return run_dir
     yml = str(Path(hpmod.__file__).parent / "ppo_batched.yml")
     hp = hpmod.load("ppo", ENV_ID, yml)
@@ -226,11 +237,12 @@ def train_policy(config: Mapping, run_dir: Path, cfg: LoopConfig, log: Callable[
     env_kwargs["config"] = {**(env_kwargs.get("config") or {}), **config}
     n_envs = min(cfg.n_envs, cfg.train_timesteps)
     n_steps = max(1, min(int(hp.get("n_steps", 64)), cfg.train_timesteps // n_envs))
+    done = 0 if init is None else zip_timesteps(Path(init))
     spec = RunSpec(
         algo="ppo",
         env_id=ENV_ID,
         seed=cfg.seed,
-        n_timesteps=cfg.train_timesteps,
+        n_timesteps=done + cfg.train_timesteps,
         overrides={
             "env_kwargs": env_kwargs,
             "n_steps": n_steps,
@@ -243,8 +255,15 @@ def train_policy(config: Mapping, run_dir: Path, cfg: LoopConfig, log: Callable[
         n_eval_episodes=32,
         checkpoint_freq=max(cfg.train_timesteps // 5, n_envs),
     )
-    log(f"train: {cfg.train_timesteps} steps into {run_dir}")
-    train(spec, run_dir)
+    if init is None:
+        log(f"train: {cfg.train_timesteps} steps into {run_dir}")
+        train(spec, run_dir)
+        return run_dir
+    log(f"train: {cfg.train_timesteps} steps from {init} ({done} steps) into {run_dir}")
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    save_config(spec.resolve(), run_dir)
+    shutil.copyfile(init, run_dir / "checkpoints" / f"model_{done}_steps.zip")
+    resume(run_dir)
     return run_dir
 
 
@@ -301,14 +320,17 @@ def run_loop(
     cfg: LoopConfig = LoopConfig(),
     place_url: str | None = None,
     log: Callable[[str], None] = print,
+    init: str | Path | None = None,
 ) -> dict:
-    """Every stage on ``hardware`` into the run folder ``out``; returns (and writes) ``summary.json``."""
+    """Every stage on ``hardware`` into the run folder ``out`` (``init``: an SB3 zip to warm-start the
+    training from); returns (and writes) ``summary.json``."""
     from shapeball_env.hardware.hardware_config import load_hardware_config
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     hw = load_hardware_config(hardware)
-    write_text_atomically(out / "loop.json", json.dumps({"loop": asdict(cfg), "place_url": bool(place_url)}, indent=1))
+    meta = {"loop": asdict(cfg), "place_url": bool(place_url), "init": None if init is None else str(init)}
+    write_text_atomically(out / "loop.json", json.dumps(meta, indent=1))
     times: dict[str, float] = {}
     t = time.monotonic()
     env = display_env(hw, place_url)
@@ -333,7 +355,7 @@ def run_loop(
     config = train_config(fitted["config"], host_sensing(hw), ranges)
     (out / "train").mkdir(exist_ok=True)
     write_text_atomically(out / "train" / "env_config.json", json.dumps(config, indent=1) + "\n")
-    run_dir = train_policy(config, out / "train", cfg, log)
+    run_dir = train_policy(config, out / "train", cfg, log, init)
     times["train_s"] = time.monotonic() - t
     t = time.monotonic()
     task_config = {k: v for k, v in config.items() if k in TASK_KEYS}

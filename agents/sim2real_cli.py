@@ -1,7 +1,8 @@
 """``shapeball sim2real --hardware CONFIG --out DIR``: the sim-to-real loop on a display, in one run folder.
 
 Records the APF on the display, fits the physics with sysid, trains PPO on the analytic backend with
-domain randomisation centred on the fit and +- ``--sigmas`` x its uncertainty wide, then scores the
+domain randomisation centred on the fit and +- ``--sigmas`` x its uncertainty wide (from scratch, or
+from ``--init``, a policy trained in simulation before), then scores the
 trained policy and the APF on the display and in simulation over the paper's position trials
 (``agents.sim2real``). DIR holds every artefact::
 
@@ -12,8 +13,8 @@ An interrupted loop continues with ``--resume`` (every stage whose files are the
 training continues from its last checkpoint); without it a DIR that holds files is refused. On the
 emulator (``shapeball emulate --lockstep --write-config hw.json``), ``--place-url`` (its printed
 ``place_url``) puts the ball at each episode's start. Exit status: 0 done, 1 a device, camera or
-reset failure, 2 a bad argument (a missing hardware config, a non-empty DIR without ``--resume``, a
-budget below 1), 130 interrupted; each failure one line on stderr.
+reset failure, 2 a bad argument (a missing hardware config or ``--init`` model, a non-empty DIR
+without ``--resume``, a budget below 1), 130 interrupted; each failure one line on stderr.
 """
 
 from __future__ import annotations
@@ -40,7 +41,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--record-episodes", type=POSITIVE_INT, default=8, help="APF episodes recorded for the fit")
     p.add_argument("--record-s", type=POSITIVE, default=6.0, help="length of each recorded episode, s")
     p.add_argument("--fit-evals", type=POSITIVE_INT, default=100, help="sysid objective evaluations per stage")
-    p.add_argument("--timesteps", type=POSITIVE_INT, default=1_500_000, help="PPO env steps")
+    p.add_argument("--timesteps", type=POSITIVE_INT, default=1_500_000, help="PPO env steps (after --init's)")
+    p.add_argument(
+        "--init", default=None, metavar="MODEL.zip", help="warm-start PPO from this SB3 zip (e.g. a simulation run's)"
+    )
     p.add_argument("--n-envs", type=POSITIVE_INT, default=256, help="analytic worlds PPO trains in")
     p.add_argument("--sigmas", type=NONNEGATIVE, default=2.0, help="randomisation width, x sysid's sigma (0: none)")
     p.add_argument("--trials", type=POSITIVE_INT, default=10, help="paper position trials per policy and place")
@@ -68,6 +72,8 @@ def run(args) -> int:
         return fail(f"--out {out} is a file; give a folder")
     if out.is_dir() and any(out.iterdir()) and not args.resume:
         return fail(f"--out {out} holds files; pass --resume to continue that loop, or choose an empty folder")
+    if args.init is not None and not Path(args.init).is_file():
+        return fail(f"--init {args.init}: no such file (an SB3 model zip, e.g. a shapeball train run's model.zip)")
     try:
         cfg = LoopConfig(
             record_episodes=args.record_episodes,
@@ -83,7 +89,9 @@ def run(args) -> int:
     except ValueError as e:
         return fail(e)
     try:
-        summary = run_loop(hw, out, cfg, args.place_url, log=lambda m: print(f"sim2real: {m}", flush=True))
+        summary = run_loop(
+            hw, out, cfg, args.place_url, log=lambda m: print(f"sim2real: {m}", flush=True), init=args.init
+        )
     except KeyboardInterrupt:
         return fail(f"interrupted; continue with --resume --out {out}", 130)
     except (RuntimeError, OSError) as e:  # device, camera, reset failures carry their reason

@@ -5,11 +5,11 @@ camera latency, the paper's fast actuator with almost no rolling losses, a sprea
 with a slower lag. The emulator (lock-step, so the machine's load does not matter) simulates it on
 PyBullet and tells the host nothing of it. Per model: record the APF, fit with sysid, then score on
 the emulator, over the paper's position trials (Fig. 5a), (a) the APF, (b) PPO trained on the default
-physics, (c) PPO trained on the fitted physics, (d) PPO trained with randomisation +- 2 sigma around
-the fit; (b)-(d) are also scored in simulation (PyBullet) on the physics they were trained for.
+physics (the kept ShapeBall model of benchmarks/results/rl, 3M steps), (c) (b) trained on under the
+fitted physics, (d) (b) trained on with randomisation +- 2 sigma around the fit; (b)-(d) are also
+scored in simulation (PyBullet) on the physics they were trained for (the fitted point for (d)).
 
-    python benchmarks/sim_to_real.py train-default          # (b), shared by every model
-    python benchmarks/sim_to_real.py model NAME             # one hidden model's loop (waits for (b) to score it)
+    python benchmarks/sim_to_real.py model NAME             # one hidden model's loop
     python benchmarks/sim_to_real.py report                 # benchmarks/results/sim_to_real.{md,json}
 
 Every stage keeps its files under runs/sim_to_real/ (git-ignored) and is skipped when they are there,
@@ -27,6 +27,7 @@ from pathlib import Path
 
 WORK = Path("runs/sim_to_real")
 RESULTS = Path(__file__).resolve().parent / "results"
+DEFAULT_MODEL = RESULTS / "rl" / "models" / "ShapeBall-v0" / "ppo_repulsor.zip"  # (b): default physics, 3M steps
 MODELS = {
     "latency": {"sensing": {"latency_s": 0.115, "noise_px": 0.01}},
     "low_losses": {
@@ -42,7 +43,7 @@ BUDGET = dict(
     record_episodes=8,
     record_s=6.0,
     fit_evals=60,
-    train_timesteps=1_000_000,
+    train_timesteps=500_000,  # on top of (b)'s 3M
     n_envs=256,
     eval_trials=10,
     eval_s=10.0,
@@ -66,22 +67,6 @@ def _cfg(**kw):
     from agents.sim2real import LoopConfig
 
     return LoopConfig(**{**BUDGET, **kw})
-
-
-def train_default() -> None:
-    """(b): PPO on the default physics with the host's own sensing (the emulator's camera rate)."""
-    from agents.sim2real import host_sensing, train_config, train_policy
-    from shapeball_env.hardware.emulator.device import DeviceEmulator, EmulatorConfig, host_config
-
-    emu = DeviceEmulator(EmulatorConfig(lockstep=True))
-    try:
-        hw = host_config(emu)
-    finally:
-        emu.close()
-    log = _log("default_train")
-    t = time.monotonic()
-    train_policy(train_config(None, host_sensing(hw)), WORK / "default_train", _cfg(), log)
-    log(f"done in {time.monotonic() - t:.0f} s")
 
 
 def run_model(name: str) -> None:
@@ -120,12 +105,9 @@ def run_model(name: str) -> None:
         runs = {}
         for key, config in configs.items():
             t = time.monotonic()
-            runs[key] = S.train_policy(config, out / f"train_{key}", cfg, log)
+            runs[key] = S.train_policy(config, out / f"train_{key}", cfg, log, init=DEFAULT_MODEL)
             walls[f"train_{key}_s"] = time.monotonic() - t
-        default = WORK / "default_train"
-        while not (default / "model.zip").exists():
-            log("waiting for the default-physics policy (train-default)")
-            time.sleep(30)
+        default = DEFAULT_MODEL
         policies = {
             "apf": "apf",
             "default": str(default),
@@ -197,9 +179,9 @@ def report() -> None:
     lines = [
         "# Sim-to-real on the emulator: record, identify, train, deploy",
         "",
-        "`python benchmarks/sim_to_real.py train-default; ... model NAME (each of "
+        "`python benchmarks/sim_to_real.py model NAME` (each of "
         + ", ".join(MODELS)
-        + "); ... report`. The emulator runs in lock-step (the host's commands are its clock) on PyBullet "
+        + "), then `... report`. The emulator runs in lock-step (the host's commands are its clock) on PyBullet "
         "(fast preset) under a physical model the host is not told. Scores: the paper's position trials "
         f"(Fig. 5a: start (2, 8) +- 0.1 pixel, goal (8, 2); {BUDGET['eval_trials']} trials of "
         f"{BUDGET['eval_s']:g} s, the same for every policy): success (within 0.5 pixel at the end) and the "
@@ -207,8 +189,9 @@ def report() -> None:
         "",
         f"Budgets: APF recording {BUDGET['record_episodes']} episodes x {BUDGET['record_s']:g} s; sysid with "
         f"{BUDGET['fit_evals']} objective evaluations per delay / camera shift; PPO (repulsor action, "
-        f"agents/hyperparams/ppo_batched.yml) {BUDGET['train_timesteps']:,} env steps on the analytic backend, "
-        f"{BUDGET['n_envs']} worlds, seed 0 (one seed per policy); randomisation +- {SIGMAS:g} sigma of sysid's "
+        f"agents/hyperparams/ppo_batched.yml): (b) the kept default-physics model (3M env steps), (c) and (d) "
+        f"{BUDGET['train_timesteps']:,} more env steps from it on the analytic backend, {BUDGET['n_envs']} worlds, "
+        "seed 0 (one seed per policy); randomisation +- {SIGMAS:g} sigma of sysid's "
         "reported uncertainty. The machine was shared (2 cores, several jobs); lock-step makes the scores "
         "independent of that.",
         "",
@@ -262,14 +245,12 @@ def report() -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["train-default", "model", "report"])
+    ap.add_argument("what", choices=["model", "report"])
     ap.add_argument("name", nargs="?", choices=sorted(MODELS))
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    if args.what == "train-default":
-        train_default()
-    elif args.what == "model":
+    if args.what == "model":
         if args.name is None:
             ap.error(f"model needs a NAME, one of {sorted(MODELS)}")
         run_model(args.name)
