@@ -6,6 +6,8 @@
 - ``hyperparams``: rl-zoo3-format YAML per algorithm and env id, and their parser.
 - ``train``: training with periodic evaluation, checkpoints, saved config and resume.
 - ``loader``: a trained run as a policy with SB3's ``predict`` on the *unwrapped* env's spaces.
+- ``sim2real``: the loop from simulation to a display (record, sysid, train around the fit, score).
 
-``shapeball_env`` never imports this package; only ``shapeball train`` (``agents.cli``) does.
+``shapeball_env`` never imports this package; only its commands ``shapeball train`` (``agents.cli``)
+and ``shapeball sim2real`` (``agents.sim2real_cli``) do.
 """

@@ -9,7 +9,7 @@ physics (the kept ShapeBall model of benchmarks/results/rl, 3M steps), (c) (b) t
 fitted physics, (d) (b) trained on with randomisation +- 2 sigma around the fit; (b)-(d) are also
 scored in simulation (PyBullet) on the physics they were trained for (the fitted point for (d)).
 
-    python benchmarks/sim_to_real.py model NAME             # one hidden model's loop
+    python benchmarks/sim_to_real.py model NAME [--steps N] # one hidden model's loop, (c) and (d) N steps on
     python benchmarks/sim_to_real.py report                 # benchmarks/results/sim_to_real.{md,json}
 
 Every stage keeps its files under runs/sim_to_real/ (git-ignored) and is skipped when they are there,
@@ -69,17 +69,26 @@ def _cfg(**kw):
     return LoopConfig(**{**BUDGET, **kw})
 
 
-def run_model(name: str) -> None:
-    """One hidden model: record, fit, train (c) and (d), score (a)-(d) on the emulator and in simulation."""
+def run_model(name: str, steps: int) -> None:
+    """One hidden model: record, fit, train (c) and (d) ``steps`` env steps on from (b), score (a)-(d)
+    on the emulator and in simulation."""
     import gymnasium as gym
 
     from agents import sim2real as S
     from shapeball_env.hardware.emulator.device import DeviceEmulator, EmulatorConfig, host_config
 
-    log, out, cfg = _log(name), WORK / name, _cfg()
+    log, out, cfg = _log(name), WORK / name, _cfg(train_timesteps=steps)
+    tuned = out / f"ft{steps}"
     emu = DeviceEmulator(EmulatorConfig(lockstep=True, physics=MODELS[name], seed=7, watchdog_s=2.0))
     place_url = emu.server.url + "/place"
-    walls: dict[str, float] = {}
+    walls_file = out / "wall_s.json"
+    walls: dict[str, float] = json.loads(walls_file.read_text()) if walls_file.exists() else {}
+
+    def timed(key: str, t0: float) -> None:  # kept from the run that did the work
+        if time.monotonic() - t0 > 1.0:
+            walls[key] = time.monotonic() - t0
+            walls_file.write_text(json.dumps(walls, indent=1))
+
     try:
         hw = host_config(emu)
         t = time.monotonic()
@@ -88,13 +97,13 @@ def run_model(name: str) -> None:
             S.record(env, out / "record", cfg, log)
         finally:
             env.close()
-        walls["record_s"] = time.monotonic() - t
+        timed("record", t)
         t = time.monotonic()
         fit_dir = out / "fit"
         fitted = (
             S.load_fit(fit_dir) if (fit_dir / "fit.json").exists() else S.fit_recordings(out / "record", fit_dir, cfg)
         )
-        walls["fit_s"] = time.monotonic() - t
+        timed("fit", t)
         log("fit: " + json.dumps(S._finite(fitted["values"])))
         sensing = S.host_sensing(hw)
         ranges = S.randomization_ranges(fitted["values"], fitted["sigma"], SIGMAS)
@@ -105,28 +114,22 @@ def run_model(name: str) -> None:
         runs = {}
         for key, config in configs.items():
             t = time.monotonic()
-            runs[key] = S.train_policy(config, out / f"train_{key}", cfg, log, init=DEFAULT_MODEL)
-            walls[f"train_{key}_s"] = time.monotonic() - t
-        default = DEFAULT_MODEL
-        policies = {
-            "apf": "apf",
-            "default": str(default),
-            "fitted": str(runs["fitted"]),
-            "randomised": str(runs["randomised"]),
-        }
+            runs[key] = S.train_policy(config, tuned / f"train_{key}", cfg, log, init=DEFAULT_MODEL)
+            timed(f"train_{key}_{steps}", t)
+        policies = {"apf": "apf", "default": str(DEFAULT_MODEL), **{k: str(v) for k, v in runs.items()}}
+        where = {"apf": out, "default": out, "fitted": tuned, "randomised": tuned}
         scores: dict = {"emulator": {}, "sim": {}}
         task = {k: v for k, v in configs["fitted"].items() if k in S.TASK_KEYS}
         t = time.monotonic()
         env = S.display_env(hw, place_url, task)
         try:
             for key, spec in policies.items():
-                folder = out / "scores" / f"emulator_{key}"
+                folder = where[key] / "scores" / f"emulator_{key}"
                 scores["emulator"][key] = S.scored(folder, lambda s=spec, f=folder, k=key: S.score(s, env, cfg, f, k))
                 log(f"emulator {key}: success {scores['emulator'][key]['success_rate']}")
         finally:
             env.close()
-        walls["score_emulator_s"] = time.monotonic() - t
-        t = time.monotonic()
+        timed(f"score_emulator_{steps}", t)
         sim_physics = {
             "default": S.train_config(None, sensing),
             "fitted": configs["fitted"],
@@ -134,25 +137,18 @@ def run_model(name: str) -> None:
             "apf": configs["fitted"],
         }
         for key, spec in policies.items():
-            folder = out / "scores" / f"sim_{key}"
+            folder = where[key] / "scores" / f"sim_{key}"
             sim = gym.make(S.ENV_ID, config=sim_physics[key])
             try:
                 scores["sim"][key] = S.scored(folder, lambda s=spec, f=folder, k=key, e=sim: S.score(s, e, cfg, f, k))
             finally:
                 sim.close()
             log(f"sim {key}: success {scores['sim'][key]['success_rate']}")
-        walls["score_sim_s"] = time.monotonic() - t
     finally:
         emu.close()
-    summary = {
-        "hidden": MODELS[name],
-        "fit": fitted,
-        "randomization": ranges,
-        "scores": scores,
-        "wall_s": walls,
-    }
-    (out / "summary.json").write_text(json.dumps(S._finite(summary), indent=1) + "\n")
-    log("done")
+    summary = {"hidden": MODELS[name], "fit": fitted, "randomization": ranges, "scores": scores, "steps": steps}
+    (tuned / "summary.json").write_text(json.dumps(S._finite(summary), indent=1) + "\n")
+    log(f"done ({steps} fine-tuning steps)")
 
 
 # -- the report -------------------------------------------------------------------------------------
@@ -172,88 +168,122 @@ def _f(x) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.2f}"
 
 
-def report() -> None:
-    models = {
-        n: json.loads((WORK / n / "summary.json").read_text()) for n in MODELS if (WORK / n / "summary.json").exists()
+def _budgets(name: str) -> dict[int, dict]:
+    """fine-tuning steps -> that run's summary, for the budgets run on model ``name``."""
+    found = {}
+    for path in (WORK / name).glob("ft*/summary.json"):
+        found[int(path.parent.name[2:])] = json.loads(path.read_text())
+    return dict(sorted(found.items()))
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "not met"
+
+
+def _target(em: dict, sim: dict) -> dict:
+    d_em, d_sim, apf = em["randomised"]["success_rate"], sim["randomised"]["success_rate"], em["apf"]["success_rate"]
+    return {
+        "d_emulator": d_em,
+        "d_simulated": d_sim,
+        "apf_emulator": apf,
+        "d_within_10pct_of_sim": bool(abs(d_em - d_sim) <= 0.1 * max(d_sim, 1e-9)),
+        "d_at_least_apf": bool(d_em >= apf),
+        "gain_c_minus_b": em["fitted"]["success_rate"] - em["default"]["success_rate"],
+        "gain_d_minus_c": em["randomised"]["success_rate"] - em["fitted"]["success_rate"],
     }
+
+
+def report() -> None:
+    models = {n: _budgets(n) for n in MODELS if _budgets(n)}
     lines = [
         "# Sim-to-real on the emulator: record, identify, train, deploy",
         "",
-        "`python benchmarks/sim_to_real.py model NAME` (each of "
+        "`python benchmarks/sim_to_real.py model NAME --steps N` (each of "
         + ", ".join(MODELS)
         + "), then `... report`. The emulator runs in lock-step (the host's commands are its clock) on PyBullet "
         "(fast preset) under a physical model the host is not told. Scores: the paper's position trials "
         f"(Fig. 5a: start (2, 8) +- 0.1 pixel, goal (8, 2); {BUDGET['eval_trials']} trials of "
         f"{BUDGET['eval_s']:g} s, the same for every policy): success (within 0.5 pixel at the end) and the "
-        "paper's criterion position_held (reached 0.5 pixel and stayed within 1 pixel), fractions of trials.",
+        "paper's criterion position_held (reached 0.5 pixel and stayed within 1 pixel), fractions of trials. "
+        "Simulated: the same trials on PyBullet (default preset) under the physics the policy was trained "
+        "for ((b): the default; (c), (d): the fitted point; the APF: the fitted point).",
         "",
         f"Budgets: APF recording {BUDGET['record_episodes']} episodes x {BUDGET['record_s']:g} s; sysid with "
         f"{BUDGET['fit_evals']} objective evaluations per delay / camera shift; PPO (repulsor action, "
-        f"agents/hyperparams/ppo_batched.yml): (b) the kept default-physics model (3M env steps), (c) and (d) "
-        f"{BUDGET['train_timesteps']:,} more env steps from it on the analytic backend, {BUDGET['n_envs']} worlds, "
-        "seed 0 (one seed per policy); randomisation +- {SIGMAS:g} sigma of sysid's "
-        "reported uncertainty. The machine was shared (2 cores, several jobs); lock-step makes the scores "
-        "independent of that.",
+        "agents/hyperparams/ppo_batched.yml, analytic backend, 256 worlds, seed 0, one seed per policy): (b) "
+        "the kept default-physics model of benchmarks/results/rl (the best of its 3M-step run, at 2.1M steps), "
+        "(c) and (d) trained on from it for the fine-tuning steps given; randomisation +- "
+        f"{SIGMAS:g} sigma of sysid's reported uncertainty. The machine was shared (2 cores, several jobs); "
+        "lock-step makes the scores independent of that.",
         "",
+        "| hidden model | fine-tuning steps | (a) APF | (b) | (c) | (d) | (d) simulated | (d) within 10 % of simulated "
+        "| (d) >= APF |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     out: dict = {"budget": BUDGET, "sigmas": SIGMAS, "models": {}}
-    for name, s in models.items():
-        em, sim = s["scores"]["emulator"], s["scores"]["sim"]
-        fit = s["fit"]
-        lines += [f"## {name}", "", f"Hidden physics: `{json.dumps(s['hidden'])}`.", ""]
-        lines += [
+    details: list[str] = []
+    for name, budgets in models.items():
+        first = next(iter(budgets.values()))
+        fit = first["fit"]
+        details += [f"## {name}", "", f"Hidden physics: `{json.dumps(first['hidden'])}`.", ""]
+        details += [
             "Fit: "
             + ", ".join(f"{k} {_f(v)} +- {_f(fit['sigma'].get(k))}" for k, v in fit["values"].items())
-            + f". Randomised: `{json.dumps(s['randomization'])}`.",
+            + f". Randomised: `{json.dumps(first['randomization'])}`.",
             "",
-            "| policy | emulator success | emulator held | simulated success | simulated held |",
-            "|---|---|---|---|---|",
+            "| policy | fine-tuning steps | emulator success | emulator held | simulated success | simulated held |",
+            "|---|---|---|---|---|---|",
         ]
-        for key, label in LABELS.items():
-            lines.append(
-                f"| {label} | {_f(em[key]['success_rate'])} | {_f(_held(em[key]))} | "
-                f"{_f(sim[key]['success_rate'])} | {_f(_held(sim[key]))} |"
+        out["models"][name] = {"hidden": first["hidden"], "fit": fit, "randomization": first["randomization"]}
+        for key in ("apf", "default"):
+            em, sim = first["scores"]["emulator"][key], first["scores"]["sim"][key]
+            details.append(
+                f"| {LABELS[key]} | - | {_f(em['success_rate'])} | {_f(_held(em))} | "
+                f"{_f(sim['success_rate'])} | {_f(_held(sim))} |"
             )
-        gaps = {
-            "(c) - (b)": em["fitted"]["success_rate"] - em["default"]["success_rate"],
-            "(d) - (c)": em["randomised"]["success_rate"] - em["fitted"]["success_rate"],
-        }
-        d_em, d_sim, apf = (
-            em["randomised"]["success_rate"],
-            sim["randomised"]["success_rate"],
-            em["apf"]["success_rate"],
-        )
-        within = d_sim > 0 and abs(d_em - d_sim) <= 0.1 * d_sim
-        target = {"d_within_10pct_of_sim": bool(within), "d_at_least_apf": bool(d_em >= apf)}
-        lines += [
-            "",
-            "Emulator success gained by each step: identification (c) - (b) "
-            f"{gaps['(c) - (b)']:+.2f}; randomisation (d) - (c) {gaps['(d) - (c)']:+.2f}. "
-            f"Target: (d) within 10 % of its simulated score: {'met' if within else 'not met'} "
-            f"({_f(d_em)} vs {_f(d_sim)}); (d) at least the APF: {'met' if target['d_at_least_apf'] else 'not met'} "
-            f"({_f(d_em)} vs {_f(apf)}). Wall: {json.dumps({k: round(v) for k, v in s['wall_s'].items()})} s.",
-            "",
-        ]
-        out["models"][name] = {**s, "gaps": gaps, "target": target}
+        for steps, s in budgets.items():
+            em, sim = s["scores"]["emulator"], s["scores"]["sim"]
+            for key in ("fitted", "randomised"):
+                details.append(
+                    f"| {LABELS[key]} | {steps:,} | {_f(em[key]['success_rate'])} | {_f(_held(em[key]))} | "
+                    f"{_f(sim[key]['success_rate'])} | {_f(_held(sim[key]))} |"
+                )
+            t = _target(em, sim)
+            lines.append(
+                f"| {name} | {steps:,} | {_f(t['apf_emulator'])} | {_f(em['default']['success_rate'])} | "
+                f"{_f(em['fitted']['success_rate'])} | {_f(t['d_emulator'])} | {_f(t['d_simulated'])} | "
+                f"{_met(t['d_within_10pct_of_sim'])} | {_met(t['d_at_least_apf'])} |"
+            )
+            out["models"][name][f"ft{steps}"] = {"scores": s["scores"], "target": t}
+        details += [""]
+        for steps in budgets:
+            t = out["models"][name][f"ft{steps}"]["target"]
+            details.append(
+                f"- {steps:,} steps: emulator success gained by identification (c) - (b) {t['gain_c_minus_b']:+.2f}, "
+                f"by randomisation (d) - (c) {t['gain_d_minus_c']:+.2f}."
+            )
+        details.append("")
     missing = [n for n in MODELS if n not in models]
+    lines += ["", "(a)-(d): emulator success; per model below, the paper's criterion and the fit.", ""]
     if missing:
         lines += [f"Not run yet: {', '.join(missing)}.", ""]
-    (RESULTS / "sim_to_real.md").write_text("\n".join(lines))
+    (RESULTS / "sim_to_real.md").write_text("\n".join(lines + details))
     (RESULTS / "sim_to_real.json").write_text(json.dumps(out, indent=1) + "\n")
-    print("\n".join(lines))
+    print("\n".join(lines + details))
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["model", "report"])
     ap.add_argument("name", nargs="?", choices=sorted(MODELS))
+    ap.add_argument("--steps", type=int, default=500_000, help="fine-tuning env steps of (c) and (d) from (b)")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     if args.what == "model":
         if args.name is None:
             ap.error(f"model needs a NAME, one of {sorted(MODELS)}")
-        run_model(args.name)
+        run_model(args.name, args.steps)
     else:
         report()
 

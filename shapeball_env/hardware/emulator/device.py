@@ -13,6 +13,11 @@ scene), so a stream reader does not time out. The watchdog still runs on the wal
 flattens the command; the skin follows at the next command). The host waits for the period's frames
 (hardware config ``lockstep_frames``, set by ``host_config``).
 
+Physics: the fidelity preset's simulator under a hidden physical model (``physics``: actuator delay,
+lag, top speed, gain spread, losses, skin kernel, camera latency and position noise;
+``emulator.physics``), which nothing the host is given carries; ``status()`` (GET /status) is the
+experimenter's view: the balls' true state beside the device's counters.
+
 The device enforces its own limits like firmware would: every received height outside
 [0, max_height_mm] or changing by more than max_slew_mm from the previous command is a violation
 (counted, latched as a fault, and clamped before use). HELLO starts a session: the device flattens,
