@@ -2,9 +2,8 @@
 
 Records the APF on the display, fits the physics with sysid, trains PPO on the analytic backend with
 domain randomisation centred on the fit and +- ``--sigmas`` x its uncertainty wide (from scratch, or
-from ``--init``, a policy trained in simulation before), then scores the
-trained policy and the APF on the display and in simulation over the paper's position trials
-(``agents.sim2real``). DIR holds every artefact::
+from ``--init``, a policy trained in simulation before), then scores the trained policy and the APF
+on the display and in simulation over the paper's position trials (``agents.sim2real``). DIR holds every artefact::
 
     record/episode_*.npz   fit/config.json, fit/fit.json   train/ (the run, env_config.json)
     scores/{display,sim}_{apf,trained}/ (harness results, score.json)   summary.json   loop.json
