@@ -39,10 +39,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from shapeball_env import ENV_IDS, HARDWARE_ENV_IDS
 from shapeball_env.atomic_file import write_text_atomically
 from shapeball_env.config import RANDOMIZABLE
 
-ENV_ID, HARDWARE_ENV_ID = "ShapeBall-v0", "ShapeBallHardware-v0"
+# the single-ball position task's ids, whatever their version
+ENV_ID = next(i for i, (_, kw, _) in ENV_IDS.items() if kw == {"task": "position"})
+HARDWARE_ENV_ID = next(i for i, (_, kw, _) in HARDWARE_ENV_IDS.items() if kw == {"task": "position"})
 TASK_KEYS = ("observe_heights", "off_surface_penalty")  # of the training config, given to the display's env too
 
 
