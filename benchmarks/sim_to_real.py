@@ -2,7 +2,9 @@
 
 Each hidden model (``MODELS``) differs from the default physics the way the paper's display does: a
 camera latency, the paper's fast actuator with almost no rolling losses, a spread of actuator gains
-with a slower lag. The emulator (lock-step, so the machine's load does not matter) simulates it on
+with a slower lag. The latency is 0.115 s, under the APF's alpha (0.25 s): from a loop delay of
+0.15 s on, the APF lost the ball on every paper trial we ran (PyBullet and analytic), leaving nothing
+to compare. The emulator (lock-step, so the machine's load does not matter) simulates it on
 PyBullet and tells the host nothing of it. Per model: record the APF, fit with sysid, then score on
 the emulator, over the paper's position trials (Fig. 5a), (a) the APF, (b) PPO trained on the default
 physics (the kept ShapeBall model of benchmarks/results/rl, 3M steps), (c) (b) trained on under the
@@ -136,14 +138,19 @@ def run_model(name: str, steps: int) -> None:
             "randomised": configs["fitted"],  # its simulated score: on the fitted point it is centred on
             "apf": configs["fitted"],
         }
-        for key, spec in policies.items():
-            folder = where[key] / "scores" / f"sim_{key}"
-            sim = gym.make(S.ENV_ID, config=sim_physics[key])
-            try:
-                scores["sim"][key] = S.scored(folder, lambda s=spec, f=folder, k=key, e=sim: S.score(s, e, cfg, f, k))
-            finally:
-                sim.close()
-            log(f"sim {key}: success {scores['sim'][key]['success_rate']}")
+        truth = S.train_config(MODELS[name], sensing)  # the hidden physics: where the gap lies (not the loop's)
+        for place, physics in (("sim", sim_physics), ("sim_hidden", dict.fromkeys(policies, truth))):
+            scores[place] = {}
+            for key, spec in policies.items():
+                folder = where[key] / "scores" / f"{place}_{key}"
+                sim = gym.make(S.ENV_ID, config=physics[key])
+                try:
+                    scores[place][key] = S.scored(
+                        folder, lambda s=spec, f=folder, k=key, e=sim: S.score(s, e, cfg, f, k)
+                    )
+                finally:
+                    sim.close()
+                log(f"{place} {key}: success {scores[place][key]['success_rate']}")
     finally:
         emu.close()
     summary = {"hidden": MODELS[name], "fit": fitted, "randomization": ranges, "scores": scores, "steps": steps}
@@ -206,7 +213,11 @@ def report() -> None:
         f"{BUDGET['eval_s']:g} s, the same for every policy): success (within 0.5 pixel at the end) and the "
         "paper's criterion position_held (reached 0.5 pixel and stayed within 1 pixel), fractions of trials. "
         "Simulated: the same trials on PyBullet (default preset) under the physics the policy was trained "
-        "for ((b): the default; (c), (d): the fitted point; the APF: the fitted point).",
+        "for ((b): the default; (c), (d): the fitted point; the APF: the fitted point); simulated on the "
+        "hidden physics: the same on PyBullet under the emulator's hidden model, which the loop never sees "
+        "(it tells whether a gap is the fit's or the rest of the way: camera, tracker, skin resolution). "
+        "The latency model's 0.115 s is under the APF's alpha (0.25 s): from a loop delay of 0.15 s on, the "
+        "APF lost the ball on every paper trial we ran.",
         "",
         f"Budgets: APF recording {BUDGET['record_episodes']} episodes x {BUDGET['record_s']:g} s; sysid with "
         f"{BUDGET['fit_evals']} objective evaluations per delay / camera shift; PPO (repulsor action, "
@@ -231,22 +242,25 @@ def report() -> None:
             + ", ".join(f"{k} {_f(v)} +- {_f(fit['sigma'].get(k))}" for k, v in fit["values"].items())
             + f". Randomised: `{json.dumps(first['randomization'])}`.",
             "",
-            "| policy | fine-tuning steps | emulator success | emulator held | simulated success | simulated held |",
-            "|---|---|---|---|---|---|",
+            "| policy | fine-tuning steps | emulator success | emulator held | simulated success | simulated held "
+            "| success simulated on the hidden physics |",
+            "|---|---|---|---|---|---|---|",
         ]
         out["models"][name] = {"hidden": first["hidden"], "fit": fit, "randomization": first["randomization"]}
         for key in ("apf", "default"):
             em, sim = first["scores"]["emulator"][key], first["scores"]["sim"][key]
+            hidden = first["scores"].get("sim_hidden", {}).get(key, {}).get("success_rate")
             details.append(
                 f"| {LABELS[key]} | - | {_f(em['success_rate'])} | {_f(_held(em))} | "
-                f"{_f(sim['success_rate'])} | {_f(_held(sim))} |"
+                f"{_f(sim['success_rate'])} | {_f(_held(sim))} | {_f(hidden)} |"
             )
         for steps, s in budgets.items():
             em, sim = s["scores"]["emulator"], s["scores"]["sim"]
             for key in ("fitted", "randomised"):
+                hidden = s["scores"].get("sim_hidden", {}).get(key, {}).get("success_rate")
                 details.append(
                     f"| {LABELS[key]} | {steps:,} | {_f(em[key]['success_rate'])} | {_f(_held(em[key]))} | "
-                    f"{_f(sim[key]['success_rate'])} | {_f(_held(sim[key]))} |"
+                    f"{_f(sim[key]['success_rate'])} | {_f(_held(sim[key]))} | {_f(hidden)} |"
                 )
             t = _target(em, sim)
             lines.append(
@@ -262,6 +276,11 @@ def report() -> None:
                 f"- {steps:,} steps: emulator success gained by identification (c) - (b) {t['gain_c_minus_b']:+.2f}, "
                 f"by randomisation (d) - (c) {t['gain_d_minus_c']:+.2f}."
             )
+        walls = WORK / name / "wall_s.json"
+        if walls.exists():
+            w = json.loads(walls.read_text())
+            details.append("- Wall (s, shared machine): " + ", ".join(f"{k} {v:.0f}" for k, v in w.items()) + ".")
+            out["models"][name]["wall_s"] = w
         details.append("")
     missing = [n for n in MODELS if n not in models]
     lines += ["", "(a)-(d): emulator success; per model below, the paper's criterion and the fit.", ""]
