@@ -71,9 +71,10 @@ def _cfg(**kw):
     return LoopConfig(**{**BUDGET, **kw})
 
 
-def run_model(name: str, steps: int) -> None:
+def run_model(name: str, steps: int, oracle: bool = False) -> None:
     """One hidden model: record, fit, train (c) and (d) ``steps`` env steps on from (b), score (a)-(d)
-    on the emulator and in simulation."""
+    on the emulator and in simulation; ``oracle``: also (e), trained on the hidden physics itself (what
+    a perfect fit would give; not part of the loop)."""
     import gymnasium as gym
 
     from agents import sim2real as S
@@ -113,13 +114,16 @@ def run_model(name: str, steps: int) -> None:
             "fitted": S.train_config(fitted["config"], sensing),
             "randomised": S.train_config(fitted["config"], sensing, ranges),
         }
+        truth = S.train_config(MODELS[name], sensing)  # the hidden physics, which the loop never sees
+        if oracle:
+            configs["oracle"] = truth
         runs = {}
         for key, config in configs.items():
             t = time.monotonic()
             runs[key] = S.train_policy(config, tuned / f"train_{key}", cfg, log, init=DEFAULT_MODEL)
             timed(f"train_{key}_{steps}", t)
         policies = {"apf": "apf", "default": str(DEFAULT_MODEL), **{k: str(v) for k, v in runs.items()}}
-        where = {"apf": out, "default": out, "fitted": tuned, "randomised": tuned}
+        where = {"apf": out, "default": out, "fitted": tuned, "randomised": tuned, "oracle": tuned}
         scores: dict = {"emulator": {}, "sim": {}}
         task = {k: v for k, v in configs["fitted"].items() if k in S.TASK_KEYS}
         t = time.monotonic()
@@ -137,8 +141,8 @@ def run_model(name: str, steps: int) -> None:
             "fitted": configs["fitted"],
             "randomised": configs["fitted"],  # its simulated score: on the fitted point it is centred on
             "apf": configs["fitted"],
+            "oracle": truth,
         }
-        truth = S.train_config(MODELS[name], sensing)  # the hidden physics: where the gap lies (not the loop's)
         for place, physics in (("sim", sim_physics), ("sim_hidden", dict.fromkeys(policies, truth))):
             scores[place] = {}
             for key, spec in policies.items():
@@ -162,8 +166,9 @@ def run_model(name: str, steps: int) -> None:
 LABELS = {
     "apf": "(a) APF",
     "default": "(b) PPO, default physics",
-    "fitted": "(c) PPO, fitted physics",
-    "randomised": "(d) PPO, randomised around the fit",
+    "fitted": "(c) (b) + the fitted physics",
+    "randomised": "(d) (b) + randomised around the fit",
+    "oracle": "(e) (b) + the hidden physics (oracle, outside the loop)",
 }
 
 
@@ -228,8 +233,8 @@ def report() -> None:
         "lock-step makes the scores independent of that.",
         "",
         "| hidden model | fine-tuning steps | (a) APF | (b) | (c) | (d) | (d) simulated | (d) within 10 % of simulated "
-        "| (d) >= APF |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| (d) >= APF | (e) oracle | (e) simulated |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     out: dict = {"budget": BUDGET, "sigmas": SIGMAS, "models": {}}
     details: list[str] = []
@@ -256,7 +261,7 @@ def report() -> None:
             )
         for steps, s in budgets.items():
             em, sim = s["scores"]["emulator"], s["scores"]["sim"]
-            for key in ("fitted", "randomised"):
+            for key in [k for k in ("fitted", "randomised", "oracle") if k in em]:
                 hidden = s["scores"].get("sim_hidden", {}).get(key, {}).get("success_rate")
                 details.append(
                     f"| {LABELS[key]} | {steps:,} | {_f(em[key]['success_rate'])} | {_f(_held(em[key]))} | "
@@ -266,7 +271,8 @@ def report() -> None:
             lines.append(
                 f"| {name} | {steps:,} | {_f(t['apf_emulator'])} | {_f(em['default']['success_rate'])} | "
                 f"{_f(em['fitted']['success_rate'])} | {_f(t['d_emulator'])} | {_f(t['d_simulated'])} | "
-                f"{_met(t['d_within_10pct_of_sim'])} | {_met(t['d_at_least_apf'])} |"
+                f"{_met(t['d_within_10pct_of_sim'])} | {_met(t['d_at_least_apf'])} | "
+                f"{_f(em.get('oracle', {}).get('success_rate'))} | {_f(sim.get('oracle', {}).get('success_rate'))} |"
             )
             out["models"][name][f"ft{steps}"] = {"scores": s["scores"], "target": t}
         details += [""]
@@ -283,7 +289,13 @@ def report() -> None:
             out["models"][name]["wall_s"] = w
         details.append("")
     missing = [n for n in MODELS if n not in models]
-    lines += ["", "(a)-(d): emulator success; per model below, the paper's criterion and the fit.", ""]
+    lines += [
+        "",
+        "(a)-(e): emulator success; (e), outside the loop: (b) trained on under the hidden physics itself, what "
+        "a perfect fit would give. Per model below: the paper's criterion, the fit, each policy on the hidden "
+        "physics in simulation.",
+        "",
+    ]
     if missing:
         lines += [f"Not run yet: {', '.join(missing)}.", ""]
     (RESULTS / "sim_to_real.md").write_text("\n".join(lines + details))
@@ -296,13 +308,14 @@ def main(argv=None) -> None:
     ap.add_argument("what", choices=["model", "report"])
     ap.add_argument("name", nargs="?", choices=sorted(MODELS))
     ap.add_argument("--steps", type=int, default=500_000, help="fine-tuning env steps of (c) and (d) from (b)")
+    ap.add_argument("--oracle", action="store_true", help="also (e): (b) trained on under the hidden physics")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     if args.what == "model":
         if args.name is None:
             ap.error(f"model needs a NAME, one of {sorted(MODELS)}")
-        run_model(args.name, args.steps)
+        run_model(args.name, args.steps, args.oracle)
     else:
         report()
 
