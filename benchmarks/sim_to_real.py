@@ -188,6 +188,15 @@ def _budgets(name: str) -> dict[int, dict]:
     return dict(sorted(found.items()))
 
 
+def _brief(scores: dict) -> dict:
+    """place -> policy -> success, time to goal (s), final distance (pixel) and the paper's criteria."""
+    keep = ("success_rate", "time_to_goal_s", "final_distance_px")
+    return {
+        place: {p: {**{k: v[k] for k in keep}, **{c["name"]: c["value"] for c in v["paper"]}} for p, v in by.items()}
+        for place, by in scores.items()
+    }
+
+
 def _met(ok: bool) -> str:
     return "met" if ok else "not met"
 
@@ -251,7 +260,11 @@ def report() -> None:
             "| success simulated on the hidden physics |",
             "|---|---|---|---|---|---|---|",
         ]
-        out["models"][name] = {"hidden": first["hidden"], "fit": fit, "randomization": first["randomization"]}
+        out["models"][name] = {
+            "hidden": first["hidden"],
+            "fit": {k: fit[k] for k in ("values", "sigma", "residuals")},
+            "randomization": first["randomization"],
+        }
         for key in ("apf", "default"):
             em, sim = first["scores"]["emulator"][key], first["scores"]["sim"][key]
             hidden = first["scores"].get("sim_hidden", {}).get(key, {}).get("success_rate")
@@ -274,7 +287,7 @@ def report() -> None:
                 f"{_met(t['d_within_10pct_of_sim'])} | {_met(t['d_at_least_apf'])} | "
                 f"{_f(em.get('oracle', {}).get('success_rate'))} | {_f(sim.get('oracle', {}).get('success_rate'))} |"
             )
-            out["models"][name][f"ft{steps}"] = {"scores": s["scores"], "target": t}
+            out["models"][name][f"ft{steps}"] = {"scores": _brief(s["scores"]), "target": t}
         details += [""]
         for steps in budgets:
             t = out["models"][name][f"ft{steps}"]["target"]
