@@ -1,13 +1,13 @@
-"""rl-zoo3 runs as policies on the unwrapped shapeball env: ``shapeball evaluate --policy logs/ppo/ShapeBall-v0_1``.
+"""rl-zoo3 runs as policies on the unwrapped shapeball env: ``shapeball evaluate --policy logs/ppo/ShapeBall-v1_1``.
 
 rl-zoo3 trains on the project's YAML as it is::
 
-    python -m rl_zoo3.train --algo ppo --env ShapeBall-v0 --gym-packages shapeball_env \\
+    python -m rl_zoo3.train --algo ppo --env ShapeBall-v1 --gym-packages shapeball_env \\
         -conf agents/hyperparams/ppo.yml -f logs
 
-and writes a log folder ``logs/ppo/ShapeBall-v0_1/`` with the model (``ShapeBall-v0.zip``;
+and writes a log folder ``logs/ppo/ShapeBall-v1_1/`` with the model (``ShapeBall-v1.zip``;
 ``best_model.zip`` with evaluation, ``rl_model_<n>_steps.zip`` checkpoints) and a params folder
-``ShapeBall-v0/``: ``config.yml`` (the hyperparameters, an OrderedDict dumped by PyYAML),
+``ShapeBall-v1/``: ``config.yml`` (the hyperparameters, an OrderedDict dumped by PyYAML),
 ``args.yml`` (its command line) and, with ``normalize``, ``vecnormalize.pkl``. The model acts through
 the YAML's ``env_wrapper`` list (the action map: 3 numbers for ``repulsor``) on scaled observations.
 

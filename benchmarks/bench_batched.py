@@ -7,10 +7,10 @@
    0.5 pixel), and the v = 4 pixel/s uniform-field step (max speed difference, pixel/s); PyBullet's
    rolling-resistance deceleration against the model's (3/5) g b / r at 2080 / 4160 / 8320 Hz.
 3. Env-steps/s for N = 1, 64, 1024, 4096 worlds, numpy and numba backends, with and without the
-   batched APF choosing the actions: one ball = ``ShapeBallVectorEnv`` on ``ShapeBall-v0``, three
-   balls = ``MultiBallVectorEnv`` on ``ShapeBallMulti-v0`` (validation, physics, observations,
+   batched APF choosing the actions: one ball = ``ShapeBallVectorEnv`` on ``ShapeBall-v1``, three
+   balls = ``MultiBallVectorEnv`` on ``ShapeBallMulti-v1`` (validation, physics, observations,
    rewards, info, autoreset; ``BatchedAPFPolicy`` / ``BatchedCentralAPFPolicy``). Next to the PyBullet
-   envs (``ShapeBall-v0``, ``ShapeBallMulti-v0``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
+   envs (``ShapeBall-v1``, ``ShapeBallMulti-v1``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
 4. SB3 PPO training steps/s: ``PPO("MlpPolicy")`` on the analytic vector env through
    ``agents.vec_adapter.SB3VecAdapter`` against a PyBullet ``DummyVecEnv``.
 
@@ -212,7 +212,7 @@ def ppo(seconds: float) -> dict:
     def flat(env):
         return gym.wrappers.RescaleAction(gym.wrappers.FlattenObservation(env), -1.0, 1.0)
 
-    bullet = make_vec_env("ShapeBall-v0", n_envs=4, wrapper_class=flat)
+    bullet = make_vec_env("ShapeBall-v1", n_envs=4, wrapper_class=flat)
     model = PPO("MlpPolicy", bullet, n_steps=64, batch_size=256, n_epochs=1, device="cpu")
     model.learn(256)
     t = time.perf_counter()
@@ -240,12 +240,12 @@ def main(argv=None):
     results["pybullet_rolling_resistance_over_model"] = pybullet_rolling_resistance()
     bullet = {
         f"{env_id}{' + APF' if apf else ''}": pybullet_env(env_id, apf, sec)
-        for env_id in ("ShapeBall-v0", "ShapeBallMulti-v0")
+        for env_id in ("ShapeBall-v1", "ShapeBallMulti-v1")
         for apf in (False, True)
     }
     results["pybullet_env_steps_s"] = bullet
     rows = []
-    for balls, fn, ref in ((1, one_ball, "ShapeBall-v0"), (3, three_balls, "ShapeBallMulti-v0")):
+    for balls, fn, ref in ((1, one_ball, "ShapeBall-v1"), (3, three_balls, "ShapeBallMulti-v1")):
         for n in (1, 64, 1024, 4096):
             for backend in ("numpy", "numba"):
                 for apf in (False, True):
@@ -329,7 +329,7 @@ def markdown(r: dict) -> str:
     p = r["ppo_steps_s"]
     lines += [
         "",
-        "One ball: ShapeBallVectorEnv on ShapeBall-v0; three balls: MultiBallVectorEnv on ShapeBallMulti-v0.",
+        "One ball: ShapeBallVectorEnv on ShapeBall-v1; three balls: MultiBallVectorEnv on ShapeBallMulti-v1.",
         "",
         "## SB3 PPO training steps/s",
         "",

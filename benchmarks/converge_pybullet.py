@@ -38,7 +38,7 @@ def paths(rate_hz: float, vertices: int) -> tuple[list[np.ndarray], float]:
     t0 = time.perf_counter()
     r = evaluate(
         "apf",
-        "ShapeBall-v0",
+        "ShapeBall-v1",
         len(PAIRS),
         3,
         options=options,

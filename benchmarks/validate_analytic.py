@@ -1,8 +1,10 @@
-"""The analytic backend against PyBullet (the reference) on the paper's experiments, APF in the loop.
+"""Every backend against the converged PyBullet reference on the paper's experiments, APF in the loop.
 
-The same seeded episodes (the same starts, goals and fields) on both backends at the default preset
-and physics, through the evaluation harness; per experiment the path distance between the two runs
-of an episode (max and mean over its steps, pixel) and the experiment's own figure on each backend:
+The same seeded episodes (the same starts, goals and fields) on the reference (PyBullet at the rate and
+skin where it converged, benchmarks/results/pybullet_convergence.md: 16 skin vertices per pixel,
+8320 Hz), on PyBullet ``fast``, ``default`` and ``precise`` and on the analytic backend, default
+physics, through the evaluation harness; per experiment and backend the path distance to the
+reference's run of each episode (max and mean over its steps, pixel) and the experiment's own figure:
 
   position      the paper's run (2, 8) -> (8, 2) and 20 random ones, 10 s: time to goal (s)
   field         uniform field v = 2..8 pixel/s (n_theta = 0), 4 s: steady speed u_ss / v
@@ -10,16 +12,19 @@ of an episode (max and mean over its steps, pixel) and the experiment's own figu
   obstacle      (2, 8) -> (8, 2) around the static ball at (5, 5): clearance (pixel), time to goal
   formation     three balls from three corners, Table II, 10 s: time to formation (s)
 
-The targets: max path distance <= 0.15 pixel over a 10 s position episode, time to goal and
-steady speed within 3 %.
+Target: every backend within 0.1 pixel of the reference on the paper's runs and the 20 random position
+runs. Also the steps per second of each backend over all its runs (one process; the machine may be shared).
 
-    python benchmarks/validate_analytic.py
+    python benchmarks/validate_analytic.py                  # resumable: runs cached per backend and experiment
+    python benchmarks/validate_analytic.py --backends analytic "pybullet default"
 
-Writes benchmarks/results/analytic_validation.md and .json.
+Writes benchmarks/results/analytic_validation.md and .json (the runs are cached in ``--cache``,
+default runs/validate/).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import time
@@ -32,110 +37,156 @@ from shapeball_env.evaluation import evaluate
 RESULTS = Path(__file__).parent / "results"
 PAPER = {"start": [[2.0, 8.0]], "goal": [[8.0, 2.0]]}
 SPEEDS = (2, 3, 4, 5, 6, 7, 8)
-
-
-def runs(env_id: str, episodes: int, seed: int, options=None, policy: str = "apf", steps: int | None = None):
-    """{backend: EvaluationResult} of the same episodes on PyBullet and on the analytic backend."""
-    return {
-        b: evaluate(
-            policy,
-            env_id,
-            episodes,
-            seed,
-            options=options,
-            env_kwargs={"config": {"backend": b}},
-            max_steps=steps,
-            progress=False,
+TARGET_PX = 0.1
+REFERENCE = "reference"
+BACKENDS: dict[str, dict] = {
+    REFERENCE: {"backend": "pybullet", "display": {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}},
+    "pybullet fast": {"backend": "pybullet", "preset": "fast"},
+    "pybullet default": {"backend": "pybullet", "preset": "default"},
+    "pybullet precise": {"backend": "pybullet", "preset": "precise"},
+    "analytic": {"backend": "analytic"},
+}
+# name -> (env id, episodes, seed, options, policy, figure, counts toward the target)
+EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
+    "position, paper's run": ("ShapeBall-v1", 1, 0, PAPER, "apf", "time_to_goal", True),
+    "position, 20 random runs": ("ShapeBall-v1", 20, 100, None, "apf", "time_to_goal", True),
+    **{
+        f"uniform field v = {v}": (
+            "ShapeBallVelocityField-v1",
+            2,
+            10 * v,
+            {"speed": float(v), "n_theta": 0},
+            "apf",
+            "steady_speed_ratio",
+            False,
         )
-        for b in ("pybullet", "analytic")
+        for v in SPEEDS
+    },
+    "limit cycle, 20 s": ("ShapeBallLimitCycle-v1", 2, 0, None, "apf", "time_in_band", False),
+    "obstacle, paper's layout": ("ShapeBallObstacle-v1", 1, 0, PAPER, "apf", "min_clearance", True),
+    "formation, Table II": ("ShapeBallFormation-v1", 2, 0, None, "apf:table2", "time_to_formation", True),
+}
+
+
+def run(backend: str, name: str, cache: Path) -> dict:
+    """{"paths": [(T+1, m, 2) per episode], "figure": [per episode], "steps": n, "wall_s": s} (cached)."""
+    slug = "".join(ch if ch.isalnum() else "_" for ch in f"{backend}__{name}")
+    f = cache / f"{slug}.npz"
+    env_id, episodes, seed, options, policy, figure, _ = EXPERIMENTS[name]
+    if f.exists():
+        z = np.load(f)
+        return {
+            "paths": [z[f"p{i}"] for i in range(episodes)],
+            "figure": list(z["figure"]),
+            "steps": int(z["steps"]),
+            "wall_s": float(z["wall_s"]),
+        }
+    t0 = time.perf_counter()
+    res = evaluate(
+        policy, env_id, episodes, seed, options=options, env_kwargs={"config": BACKENDS[backend]}, progress=False
+    )
+    wall = time.perf_counter() - t0
+    (pol,) = res.policies
+    paths = [t.agent_positions for t in res.trajectories[pol]]
+    out = {
+        "paths": paths,
+        "figure": [r.get(figure, math.nan) for r in res.rows],
+        "steps": int(sum(len(p) - 1 for p in paths)),
+        "wall_s": wall,
     }
+    np.savez(
+        f, figure=np.array(out["figure"]), steps=out["steps"], wall_s=wall, **{f"p{i}": p for i, p in enumerate(paths)}
+    )
+    return out
 
 
-def path_distances(res) -> list[tuple[float, float]]:
-    """Per episode (max, mean) distance between the two backends' ball paths over their common steps."""
-    out, (policy,) = [], res["pybullet"].policies
-    for a, b in zip(res["pybullet"].trajectories[policy], res["analytic"].trajectories[policy]):
-        n = min(len(a.positions), len(b.positions))
-        d = np.linalg.norm(a.positions[:n] - b.positions[:n], axis=-1)
+def distances(a: list[np.ndarray], b: list[np.ndarray]) -> list[tuple[float, float]]:
+    """Per episode (max, mean) distance (pixel) between two runs' ball paths over their common steps."""
+    out = []
+    for x, y in zip(a, b):
+        n = min(len(x), len(y))
+        d = np.linalg.norm(x[:n] - y[:n], axis=-1)
         out.append((float(d.max()), float(d.mean())))
     return out
 
 
-def metric(res, name: str, backend: str) -> list[float]:
-    return [r.get(name, math.nan) for r in res[backend].rows]
-
-
-def rel(a: float, b: float) -> float:
-    return abs(b - a) / abs(a) if np.isfinite(a) and np.isfinite(b) and a else math.nan
-
-
-def experiment(name: str, res, figure: str) -> dict:
-    dist = path_distances(res)
-    fa, fb = metric(res, figure, "pybullet"), metric(res, figure, "analytic")
-    return {
-        "experiment": name,
-        "episodes": len(dist),
-        "max_path_px": max(d[0] for d in dist),
-        "mean_path_px": float(np.mean([d[1] for d in dist])),
-        "worst_episode_max_px": [round(d[0], 4) for d in dist],
-        "figure": figure,
-        "pybullet": fa,
-        "analytic": fb,
-        "worst_relative_difference": max((rel(a, b) for a, b in zip(fa, fb)), default=math.nan),
-    }
-
-
-def main() -> None:
-    t0 = time.perf_counter()
-    rows = [
-        experiment("position, paper's run", runs("ShapeBall-v0", 1, 0, PAPER), "time_to_goal"),
-        experiment("position, 20 random runs", runs("ShapeBall-v0", 20, 100), "time_to_goal"),
-    ]
-    for v in SPEEDS:
-        rows.append(
-            experiment(
-                f"uniform field v = {v}",
-                runs("ShapeBallVelocityField-v0", 2, 10 * v, {"speed": float(v), "n_theta": 0}),
-                "steady_speed_ratio",
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=list(BACKENDS))
+    ap.add_argument("--cache", default="runs/validate")
+    args = ap.parse_args(argv)
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    backends = [REFERENCE] + [b for b in args.backends if b != REFERENCE]
+    found: dict[tuple[str, str], dict] = {}
+    for b in backends:
+        for name in EXPERIMENTS:
+            t0 = time.perf_counter()
+            found[(b, name)] = run(b, name, cache)
+            print(f"{b} | {name}: {time.perf_counter() - t0:.0f} s", flush=True)
+    rows, speed = [], {}
+    for b in backends:
+        steps = sum(found[(b, n)]["steps"] for n in EXPERIMENTS)
+        speed[b] = steps / sum(found[(b, n)]["wall_s"] for n in EXPERIMENTS)
+        if b == REFERENCE:
+            continue
+        for name, (*_, figure, counts) in EXPERIMENTS.items():
+            d = distances(found[(b, name)]["paths"], found[(REFERENCE, name)]["paths"])
+            fr, fb = found[(REFERENCE, name)]["figure"], found[(b, name)]["figure"]
+            rows.append(
+                {
+                    "backend": b,
+                    "experiment": name,
+                    "episodes": len(d),
+                    "max_path_px": max(x[0] for x in d),
+                    "mean_path_px": float(np.mean([x[1] for x in d])),
+                    "episode_max_px": [round(x[0], 4) for x in d],
+                    "figure": figure,
+                    "reference": [float(x) for x in fr],
+                    "value": [float(x) for x in fb],
+                    "counts_toward_target": counts,
+                }
             )
-        )
-    rows.append(experiment("limit cycle, 20 s", runs("ShapeBallLimitCycle-v0", 2, 0), "time_in_band"))
-    rows.append(experiment("obstacle, paper's layout", runs("ShapeBallObstacle-v0", 1, 0, PAPER), "min_clearance"))
-    rows.append(
-        experiment("formation, Table II", runs("ShapeBallFormation-v0", 2, 0, policy="apf:table2"), "time_to_formation")
-    )
-    wall = time.perf_counter() - t0
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "analytic_validation.json").write_text(json.dumps({"wall_s": wall, "rows": rows}, indent=1))
-    lines = [
-        "# Analytic backend against PyBullet (default preset and physics, APF in the loop)",
+    out = {"reference": BACKENDS[REFERENCE], "target_px": TARGET_PX, "steps_per_s": speed, "rows": rows}
+    (RESULTS / "analytic_validation.json").write_text(json.dumps(out, indent=1))
+    md = [
+        "# Every backend against the converged PyBullet reference (default physics, APF in the loop)",
         "",
-        f"`python benchmarks/validate_analytic.py` ({wall:.0f} s). Same seeded episodes on both backends; path "
-        "distance between the two runs of each episode over their common steps. Targets: max path "
-        "distance <= 0.15 pixel over a 10 s position episode, time to goal and steady speed within 3 %.",
+        "`python benchmarks/validate_analytic.py`. Reference: PyBullet at 8320 Hz with 16 skin vertices per pixel "
+        "(where doubling the rate moves a path < 0.02 pixel). Same seeded episodes on every backend; path "
+        "distance to the reference's run of each episode over their common steps. Target: within "
+        f"{TARGET_PX} pixel on the paper's runs and the 20 random position runs.",
         "",
-        "| experiment | episodes | max path distance (pixel) | mean (pixel) | figure | PyBullet | analytic "
-        "| worst relative difference |",
+        "| backend | within target | worst of the target runs (pixel) | steps/s (shared machine) |",
+        "|---|---|---|---|",
+    ]
+    for b in backends[1:]:
+        worst = max(r["max_path_px"] for r in rows if r["backend"] == b and r["counts_toward_target"])
+        md.append(f"| {b} | {'yes' if worst <= TARGET_PX else 'no'} | {worst:.3f} | {speed[b]:.0f} |")
+    md += [
+        f"| {REFERENCE} | – | – | {speed[REFERENCE]:.0f} |",
+        "",
+        "| experiment | backend | episodes | max path distance (pixel) | mean (pixel) | figure | reference "
+        "| backend's |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        fmt = ", ".join(_f(x) for x in r["pybullet"][:6]), ", ".join(_f(x) for x in r["analytic"][:6])
-        more = " ..." if r["episodes"] > 6 else ""
-        lines.append(
-            f"| {r['experiment']} | {r['episodes']} | {r['max_path_px']:.3f} | {r['mean_path_px']:.3f} | {r['figure']} "
-            f"| {fmt[0]}{more} | {fmt[1]}{more} | {_pct(r['worst_relative_difference'])} |"
-        )
-    (RESULTS / "analytic_validation.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    for name in EXPERIMENTS:
+        for r in (r for r in rows if r["experiment"] == name):
+            more = " ..." if r["episodes"] > 4 else ""
+            ref, val = (", ".join(_f(x) for x in r[k][:4]) + more for k in ("reference", "value"))
+            md.append(
+                f"| {name} | {r['backend']} | {r['episodes']} | {r['max_path_px']:.3f} | {r['mean_path_px']:.3f} "
+                f"| {r['figure']} | {ref} | {val} |"
+            )
+    (RESULTS / "analytic_validation.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+    return 0
 
 
 def _f(x: float) -> str:
     return "–" if not np.isfinite(x) else f"{x:.3g}"
 
 
-def _pct(x: float) -> str:
-    return "–" if not np.isfinite(x) else f"{100 * x:.1f} %"
-
-
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

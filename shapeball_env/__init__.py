@@ -20,20 +20,32 @@ try:  # pyproject.toml holds the number; the installed package's metadata carrie
 except PackageNotFoundError:  # imported from a source tree that was never installed
     __version__ = "0+unknown"
 
-# id -> (entry point, kwargs, max_episode_steps at 26 Hz)
+# id -> (entry point, kwargs, max_episode_steps at 26 Hz). v1: the simulator applies the rolling losses
+# itself (config.Dissipation, models.rolling_losses), the same formula on PyBullet and the analytic backend.
 ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
-    "ShapeBall-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "position"}, 260),
-    "ShapeBallObstacle-v0": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
-    "ShapeBallVelocityField-v0": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
-    "ShapeBallLimitCycle-v0": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "limit_cycle"}, 520),
+    "ShapeBall-v1": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "position"}, 260),
+    "ShapeBallObstacle-v1": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
+    "ShapeBallVelocityField-v1": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
+    "ShapeBallLimitCycle-v1": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "limit_cycle"}, 520),
     # several balls, one centralised controller (shapeball_env.envs.multi_ball; PettingZoo: envs.parallel)
-    "ShapeBallMulti-v0": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "position", "n_balls": 3}, 260),
-    "ShapeBallMultiObstacle-v0": (
+    "ShapeBallMulti-v1": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "position", "n_balls": 3}, 260),
+    "ShapeBallMultiObstacle-v1": (
         "shapeball_env.envs.multi_ball:MultiBallEnv",
         {"task": "obstacle", "n_balls": 2},
         260,
     ),
-    "ShapeBallFormation-v0": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "formation", "n_balls": 3}, 260),
+    "ShapeBallFormation-v1": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "formation", "n_balls": 3}, 260),
+}
+
+# The same envs with PyBullet's own rolling friction and damping (shapeball_env.envs.v0), so that results
+# of the v0 ids reproduce.
+V0_ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
+    _id.replace("-v1", "-v0"): (
+        "shapeball_env.envs.v0:" + _entry.split(":")[1] + "V0",
+        _kwargs,
+        _steps,
+    )
+    for _id, (_entry, _kwargs, _steps) in ENV_IDS.items()
 }
 
 # The physical display (shapeball_env.hardware, the `hardware` extra): the same envs on a
@@ -57,14 +69,18 @@ HARDWARE_ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
 # The simulated ids also vectorise natively on the batched analytic backend:
 # gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point").
 _VECTOR_ENTRY = {
-    "shapeball_env.envs.single_ball": "shapeball_env.envs.vector:ShapeBallVectorEnv",
-    "shapeball_env.envs.multi_ball": "shapeball_env.envs.vector:MultiBallVectorEnv",
+    "ShapeBallEnv": "shapeball_env.envs.vector:ShapeBallVectorEnv",
+    "ShapeBallGoalEnv": "shapeball_env.envs.vector:ShapeBallVectorEnv",
+    "MultiBallEnv": "shapeball_env.envs.vector:MultiBallVectorEnv",
+    "ShapeBallEnvV0": "shapeball_env.envs.v0:ShapeBallVectorEnvV0",
+    "ShapeBallGoalEnvV0": "shapeball_env.envs.v0:ShapeBallVectorEnvV0",
+    "MultiBallEnvV0": "shapeball_env.envs.v0:MultiBallVectorEnvV0",
 }
 
-for _ids, _nondeterministic in ((ENV_IDS, False), (HARDWARE_ENV_IDS, True)):
+for _ids, _nondeterministic in ((ENV_IDS, False), (V0_ENV_IDS, False), (HARDWARE_ENV_IDS, True)):
     for _id, (_entry, _kwargs, _steps) in _ids.items():
         if _id not in registry:
-            _vector = _VECTOR_ENTRY.get(_entry.split(":")[0])
+            _vector = _VECTOR_ENTRY.get(_entry.split(":")[1])
             # disable_env_checker: Gymnasium 1.4's passive checker breaks every step after a failed first
             # reset (TypeError); the tests run gymnasium.utils.env_checker.check_env on every id instead.
             register(
@@ -80,6 +96,7 @@ for _ids, _nondeterministic in ((ENV_IDS, False), (HARDWARE_ENV_IDS, True)):
 __all__ = [
     "ENV_IDS",
     "HARDWARE_ENV_IDS",
+    "V0_ENV_IDS",
     "BallSpec",
     "BallState",
     "BatchDisplay",

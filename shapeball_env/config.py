@@ -50,6 +50,7 @@ MAX_SOLVER_ITERATIONS = 1000
 MAX_CONTROL_PERIOD_S = 1.0
 MAX_LATENCY_S = 1.0
 SKIN_INTERPOLATIONS = ("catmull-rom", "bilinear", "square")
+LOSS_MODELS = ("applied", "pybullet")  # Dissipation.model: the project's formula, or PyBullet's own losses
 MIN_TRANSITION_PX = 0.1  # square pads: narrower edges than 6 mm curve tighter than any skin resolution resolves
 
 
@@ -122,6 +123,12 @@ class Dissipation:
     damping_per_s: viscous decay rate c (1/s) of the ball's linear and angular velocity
         (v' = -c v between contacts events).
 
+    model: who applies the losses on PyBullet. ``"applied"`` (default): the simulator applies the
+        formula of ``models.rolling_losses`` each substep, the same as the analytic backend's, so the
+        losses do not depend on the physics rate; ``"pybullet"``: PyBullet's own rolling friction and
+        linear/angular damping (the v0 env ids; their deceleration grows with the step: 1.16x the
+        model at 2080 Hz). The analytic backend always applies the formula.
+
     Default (README, "Dissipation"): b = 0.05 mm, the hysteresis rolling friction of a 40 mm, 2.7 g ball on
     soft silicone (Tabor: b ~ (3/16) alpha a, Hertz contact radius a ~ 1.4 mm at E ~ 0.1 MPa, loss fraction
     alpha ~ 0.2); c = 0.05 /s, air drag on a table-tennis ball linearised at 5 pixel/s (C_d ~ 0.5).
@@ -129,9 +136,14 @@ class Dissipation:
 
     rolling_resistance_mm: float = 0.05
     damping_per_s: float = 0.05
+    model: str = "applied"
 
     def __post_init__(self):
         check_fields(self, "display.dissipation.")
+        _check(
+            self.model in LOSS_MODELS,
+            f"display.dissipation.model must be one of {LOSS_MODELS}, got {self.model!r}",
+        )
         _check(self.rolling_resistance_mm >= 0, "display.dissipation.rolling_resistance_mm must be >= 0")
         _check(self.damping_per_s >= 0, "display.dissipation.damping_per_s must be >= 0")
 
@@ -281,7 +293,9 @@ class SimConfig(DisplayConfig):
     from the env's seed). Skin: a heightfield with ``skin_vertices_per_pixel`` vertex intervals per
     pixel, replaced in place ``skin_updates_per_step`` times per control period. Physics at
     ``physics_hz`` (Hz, a multiple of the control rate). Ball of ``ball_mass_g`` (g), Coulomb
-    ``lateral_friction`` and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
+    ``lateral_friction`` on the skin, ``ball_ball_friction`` between two balls (PyBullet only; 0, the
+    default, is the analytic backend's frictionless contact: a rolling ball's spin then cannot brake it
+    in a collision) and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
     surface; PyBullet's ``contact_breaking_threshold_m`` (m) and ``solver_iterations``.
     ``randomization``: ranges sampled per episode from the reset seed (``Randomization``; empty: off).
     Build one with ``display_config(preset, **fields)``.
@@ -296,6 +310,7 @@ class SimConfig(DisplayConfig):
     skin_updates_per_step: int = 1
     ball_mass_g: float = 2.7
     lateral_friction: float = 0.8
+    ball_ball_friction: float = 0.0
     dissipation: Dissipation = field(default_factory=Dissipation)
     rim: bool = False
     rim_height_mm: float = 30.0
@@ -347,6 +362,7 @@ class SimConfig(DisplayConfig):
         )
         check_number("display.ball_mass_g", self.ball_mass_g, 0, low_open=True)
         check_number("display.lateral_friction", self.lateral_friction, 0, low_open=True)
+        check_number("display.ball_ball_friction", self.ball_ball_friction, 0, 10.0)
         check_number("display.rim_height_mm", self.rim_height_mm, 0, low_open=True)
         check_number("display.contact_breaking_threshold_m", self.contact_breaking_threshold_m, 0, low_open=True)
         check_number("display.solver_iterations", self.solver_iterations, 1, MAX_SOLVER_ITERATIONS, integer=True)

@@ -215,7 +215,7 @@ def test_batched_apf_equals_the_controller_per_world():
 
 
 @pytest.mark.parametrize(
-    "env_id", ["ShapeBall-v0", "ShapeBallObstacle-v0", "ShapeBallVelocityField-v0", "ShapeBallLimitCycle-v0"]
+    "env_id", ["ShapeBall-v1", "ShapeBallObstacle-v1", "ShapeBallVelocityField-v1", "ShapeBallLimitCycle-v1"]
 )
 def test_vector_env_world_equals_the_single_env_on_an_analytic_display(env_id):
     cfg = {"display": {"gain_spread": 0.05}}
@@ -245,7 +245,7 @@ def test_vector_env_world_equals_the_single_env_on_an_analytic_display(env_id):
     )
 
 
-@pytest.mark.parametrize("env_id", ["ShapeBallMulti-v0", "ShapeBallMultiObstacle-v0", "ShapeBallFormation-v0"])
+@pytest.mark.parametrize("env_id", ["ShapeBallMulti-v1", "ShapeBallMultiObstacle-v1", "ShapeBallFormation-v1"])
 def test_multi_ball_vector_env_world_equals_the_multi_ball_env_on_an_analytic_display(env_id):
     vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
     obs, _ = vec.reset(seed=3)
@@ -270,7 +270,7 @@ def test_multi_ball_vector_env_world_equals_the_multi_ball_env_on_an_analytic_di
 
 def test_vector_env_autoreset_modes_and_bad_actions():
     vec = gym.make_vec(
-        "ShapeBallVelocityField-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3
+        "ShapeBallVelocityField-v1", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3
     )
     obs, _ = vec.reset(seed=0)
     zeros = np.zeros((2, 10, 10), np.float32)
@@ -286,7 +286,7 @@ def test_vector_env_autoreset_modes_and_bad_actions():
     with pytest.raises(ValueError, match="shape"):
         vec.step(np.zeros((3, 10, 10)))
     same = gym.make_vec(
-        "ShapeBall-v0",
+        "ShapeBall-v1",
         num_envs=2,
         vectorization_mode="vector_entry_point",
         max_episode_steps=2,
@@ -300,7 +300,7 @@ def test_vector_env_autoreset_modes_and_bad_actions():
 
 
 def test_vector_env_partial_reset_and_per_world_seeds():
-    vec = gym.make_vec("ShapeBall-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("ShapeBall-v1", num_envs=3, vectorization_mode="vector_entry_point")
     obs, _ = vec.reset(seed=[5, 6, 7])
     again, _ = vec.reset(seed=[5, 9, 7], options={"reset_mask": np.array([False, True, False])})
     single, _ = ShapeBallGoalEnv("position", display=AnalyticDisplay(display_config(), [BallSpec()])).reset(seed=9)
@@ -317,7 +317,7 @@ def test_ppo_trains_on_the_sb3_adapter():
 
     vec = VecMonitor(
         SB3VecAdapter(
-            gym.make_vec("ShapeBall-v0", num_envs=16, vectorization_mode="vector_entry_point", max_episode_steps=8)
+            gym.make_vec("ShapeBall-v1", num_envs=16, vectorization_mode="vector_entry_point", max_episode_steps=8)
         )
     )
     model = PPO("MlpPolicy", vec, n_steps=8, batch_size=64, n_epochs=1, device="cpu")

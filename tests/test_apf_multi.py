@@ -75,7 +75,7 @@ def test_each_agent_shapes_only_its_own_ball():
     assert agents.params is TABLE_II  # formation defaults to Table II, other tasks to Table I
     assert APFAgents.from_env(parallel_env(n_balls=2, config=FAST)).params is TABLE_I
     with pytest.raises(ValueError, match="not a multi-ball"):
-        CentralAPFPolicy.from_env(gym.make("ShapeBall-v0", config=FAST))
+        CentralAPFPolicy.from_env(gym.make("ShapeBall-v1", config=FAST))
     pos = infos["ball_0"]["episode_summary"]["ball_positions"]
     for i, a in enumerate(penv.possible_agents):
         h = agents.act(obs[a])
@@ -90,7 +90,7 @@ def test_closed_loop_formation_table_ii():
     on the gym env: no ball lost; over the last 5 s the triangle stays near-equilateral and its mean
     side is close to the field's 4.12 pixel (the paper: 3.8). The triangle breathes (side std about
     0.7 pixel), so only averages are checked; the figures are printed."""
-    env = gym.make("ShapeBallFormation-v0")
+    env = gym.make("ShapeBallFormation-v1")
     policy = CentralAPFPolicy.from_env(env)
     obs, info = env.reset(seed=0)
     sides, done = [], False

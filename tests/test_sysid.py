@@ -31,7 +31,7 @@ def recorded():
     }
     cfg = {"config": {"display": display, "sensing": {"latency_s": HIDDEN["latency_s"]}}}
     trajs = []
-    for task, opts in (("ShapeBallVelocityField-v0", {"speed": 5}), ("ShapeBall-v0", None)):
+    for task, opts in (("ShapeBallVelocityField-v1", {"speed": 5}), ("ShapeBall-v1", None)):
         trajs += evaluate("apf", task, 2, seed=3, options=opts, env_kwargs=cfg, progress=False).trajectories["apf"]
     return trajs
 
@@ -55,7 +55,7 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
     assert main(["sysid", "--trajectories", str(tmp_path / "rec"), "--out", str(out), "--window-steps", "8"]) == 0
     assert "damping_per_s" in capsys.readouterr().out
     cfg = json.loads(out.read_text())
-    env = gym.make("ShapeBall-v0", config={**cfg, "backend": "analytic"})
+    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "analytic"})
     env.reset(seed=0)
     assert env.unwrapped.display.config.actuator_tau_s == pytest.approx(cfg["display"]["actuator_tau_s"])
     assert (tmp_path / "fit.json.fit.json").exists()
@@ -77,7 +77,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
         "analytic": {"physics_hz": rates["analytic_hz"]},
     }
     kwargs = {"options": {"speed": 5}, "env_kwargs": {"config": record}, "progress": False}
-    trajs = evaluate("apf", "ShapeBallVelocityField-v0", 2, seed=1, **kwargs).trajectories["apf"]
+    trajs = evaluate("apf", "ShapeBallVelocityField-v1", 2, seed=1, **kwargs).trajectories["apf"]
     assert trajs[0].meta["control_period_s"] == pytest.approx(period)
     r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32)
     assert r.values["actuator_tau_s"] == pytest.approx(0.05, rel=0.1)
@@ -85,7 +85,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
     cfg = r.config()
     assert cfg["display"]["control_period_s"] == pytest.approx(period) and cfg["analytic"]["physics_hz"] == 540.0
     for backend in ("analytic", "pybullet"):
-        env = gym.make("ShapeBallVelocityField-v0", config={**cfg, "backend": backend})
+        env = gym.make("ShapeBallVelocityField-v1", config={**cfg, "backend": backend})
         env.reset(seed=0)
         env.step(np.zeros((10, 10), np.float32))
         assert env.unwrapped.display.config.control_period_s == pytest.approx(period)

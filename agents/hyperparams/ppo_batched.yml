@@ -1,10 +1,10 @@
 # PPO on the batched analytic backend (``shapeball train --backend analytic -f agents/hyperparams/ppo_batched.yml``),
 # rl-zoo3's format. 256 worlds x 64 steps = 16384 steps per update, 10 epochs of minibatches of 1024
-# (with 5 epochs of 4096, 16x fewer gradient steps, ShapeBall-v0 had 9 % success at 5M steps; this: 100 % by 1.3M).
+# (with 5 epochs of 4096, 16x fewer gradient steps, ShapeBall-v1 had 9 % success at 5M steps; this: 100 % by 1.3M).
 # Observations are scaled by fixed bounds (ScaleObservation); VecNormalize normalises the reward only, so a
 # trained model needs no statistics at inference. Budgets (n_timesteps) are what 1 shared CPU core allowed in
 # benchmarks/train_rl.py (see benchmarks/results/rl/).
-ShapeBall-v0: &goal
+ShapeBall-v1: &goal
   n_timesteps: !!float 3e6
   policy: 'MultiInputPolicy'
   n_envs: 256
@@ -27,9 +27,9 @@ ShapeBall-v0: &goal
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallObstacle-v0: *goal
+ShapeBallObstacle-v1: *goal
 
-ShapeBallVelocityField-v0: &field
+ShapeBallVelocityField-v1: &field
   n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 256
@@ -51,9 +51,9 @@ ShapeBallVelocityField-v0: &field
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallLimitCycle-v0: *field
+ShapeBallLimitCycle-v1: *field
 
-ShapeBallMulti-v0: &multi
+ShapeBallMulti-v1: &multi
   n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 256
@@ -75,4 +75,4 @@ ShapeBallMulti-v0: &multi
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
 
-ShapeBallFormation-v0: *multi
+ShapeBallFormation-v1: *multi

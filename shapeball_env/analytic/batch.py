@@ -238,6 +238,12 @@ class AnalyticBatch(BatchDisplay):
         on[:, self._dyn] = self._moving.reshape(-1, self._nd)
         return on
 
+    def set_velocities_px_s(self, worlds, velocities_px_s: np.ndarray) -> None:
+        """Set the dynamic balls' velocities of ``worlds`` (k,) to ``velocities_px_s`` (k, n, 2) pixel/s."""
+        worlds = np.atleast_1d(np.asarray(worlds, dtype=np.intp))
+        v = np.asarray(velocities_px_s, dtype=float).reshape(len(worlds), self.n_balls, 2)
+        self._balls3(self._v)[worlds] = units.px_to_m(v[:, self._dyn], self.config.pitch_mm)
+
     def set_actual_heights_mm(self, worlds, heights_mm: np.ndarray) -> None:
         """Move the actuators of ``worlds`` to ``heights_mm`` at once (no lag), command included."""
         h = np.clip(heights_mm, 0.0, self.config.max_height_mm)

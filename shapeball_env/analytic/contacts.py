@@ -8,8 +8,10 @@ Positions in m, velocities in m/s, in place on the arrays (2, M), M = worlds x d
   is removed.
 - Ball-ball: balls are discs of radius r in the horizontal plane (their height difference is
   neglected). Touching balls are pushed apart to distance 2r and the approaching part of their
-  relative normal velocity removed (restitution 0, like PyBullet's): shared equally between two
-  dynamic balls (equal masses), all on the dynamic ball against a static one (``BallSpec(static=True)``).
+  relative normal velocity removed (restitution 0, no friction between the balls: PyBullet's contact
+  with the default ``ball_ball_friction`` 0, whose rolling velocities end the same, tests/test_ball_contacts.py):
+  shared equally between two dynamic balls (equal masses), all on the dynamic ball against a static one
+  (``BallSpec(static=True)``).
 """
 
 from __future__ import annotations

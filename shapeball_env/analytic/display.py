@@ -72,6 +72,13 @@ class AnalyticDisplay(Display):
     def set_actual_heights_mm(self, heights_mm: np.ndarray) -> None:
         self.batch.set_actual_heights_mm([0], np.asarray(heights_mm, dtype=float)[None])
 
+    def set_ball_velocities_px_s(self, velocities_px_s: np.ndarray) -> None:
+        """Give the dynamic balls velocities (n, 2) pixel/s (static balls' rows ignored), as SimDisplay's."""
+        velocities_px_s = np.asarray(velocities_px_s, dtype=float)
+        if velocities_px_s.shape != (self.n_balls, 2):
+            raise ValueError(f"velocities_px_s must have shape ({self.n_balls}, 2), got {velocities_px_s.shape}")
+        self.batch.set_velocities_px_s([0], velocities_px_s[None])
+
     def ball_heights_mm(self) -> np.ndarray:
         return self.batch.ball_heights_mm()[0]
 

@@ -11,8 +11,9 @@ G = 9.81 m/s^2; 3/5 = 1 / (1 + I / (M r^2)) for a hollow sphere, I = (2/3) M r^2
 centripetal term). On a static slope of angle theta this is exactly cos(theta) (3/5) G sin(theta).
 Evaluating at the ball centre instead of the offset surface costs 0.23 pixel over an APF run.
 
-Dissipation (``config.Dissipation``), after the velocity update of each substep dt:
-  damping: v *= exp(-c dt) (c in 1/s, as PyBullet's linearDamping 1 - exp(-c));
+Dissipation (``config.Dissipation``), after the velocity update of each substep dt, the formula of
+``models.rolling_losses`` that PyBullet applies too:
+  damping: v *= exp(-c dt) (c in 1/s);
   rolling resistance: |v| -= (3/5) (b / r) (N / M) dt, clamped at 0, b the rolling-resistance arm
   (m), N / M = max(G + v^T Hess H v, 0) / sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
 Integration: semi-implicit Euler, v first, then x += v dt.
@@ -25,15 +26,15 @@ that keeps the ball on the skin and changes its horizontal velocity by -dw grad 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .. import units
 from ..config import SimConfig
+from ..models import rolling_losses
+from ..models.rolling_losses import HOLLOW_FACTOR
 from .surface import SurfaceSampler
 
-HOLLOW_FACTOR = 3.0 / 5.0  # 1 / (1 + I / (M r^2)), I = (2/3) M r^2
+__all__ = ["HOLLOW_FACTOR", "MIN_CONTACT_DET", "RollingBall"]
 # Floor of det(I - r Hess h) in the offset surface's curvature: where the skin curves up more tightly than
 # the ball (square pads' narrow edges), the ball bridges the hollow; the floor caps the curvature at 4x the
 # skin's instead of dividing by zero. Never reached on the spline skins (APF bumps: det > 0.8).
@@ -53,8 +54,8 @@ class RollingBall:
         """(exp(-c dt), (3/5) b / r) of ``config``'s dissipation: the per-substep damping factor and the
         rolling-resistance factor."""
         d = config.dissipation
-        return math.exp(-d.damping_per_s * self.dt), HOLLOW_FACTOR * d.rolling_resistance_mm / (
-            config.ball_diameter_mm / 2
+        return rolling_losses.damping_factor(d.damping_per_s, self.dt), rolling_losses.rolling_factor(
+            d.rolling_resistance_mm, config.ball_diameter_mm / 2
         )
 
     def offset_surface(self, hx, hy, hxx, hxy, hyy):
@@ -84,8 +85,8 @@ class RollingBall:
         rolling = k_roll_col > 0.0
         if rolling.any():
             speed = np.sqrt(vx * vx + vy * vy)
-            loss = k_roll_col * np.maximum(self.g + vkv, 0.0) / np.sqrt(s) * dt_col
-            v *= np.where(rolling, np.maximum(speed - loss, 0.0) / np.where(speed > 0.0, speed, 1.0), 1.0)
+            normal = np.maximum(self.g + vkv, 0.0) / np.sqrt(s)
+            v *= np.where(rolling, rolling_losses.speed_scale_array(speed, normal, k_roll_col, dt_col), 1.0)
         p += v * dt_col
 
     def skin_push(self, p, v, sampler, padded_old, padded_new, offsets, dt_update, w_prev, moving) -> np.ndarray:

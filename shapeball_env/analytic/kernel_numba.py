@@ -14,7 +14,10 @@ import math
 import numpy as np
 from numba import njit
 
+from ..models.rolling_losses import speed_scale
+
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
+_speed_scale = njit(cache=True, inline="always")(speed_scale)  # the rolling-resistance formula PyBullet applies too
 
 
 @njit(cache=True, inline="always")
@@ -131,9 +134,7 @@ def roll(
                 vx = (vx - f * gx) * damp[m]
                 vy = (vy - f * gy) * damp[m]
                 if k_roll[m] > 0.0:
-                    speed = math.sqrt(vx * vx + vy * vy)
-                    loss = k_roll[m] * max(g + vkv, 0.0) / math.sqrt(s) * dtm
-                    scale = max(speed - loss, 0.0) / (speed if speed > 0.0 else 1.0)
+                    scale = _speed_scale(math.sqrt(vx * vx + vy * vy), max(g + vkv, 0.0) / math.sqrt(s), k_roll[m], dtm)
                     vx, vy = vx * scale, vy * scale
                 x, y = p[0, m] + vx * dtm, p[1, m] + vy * dtm
                 if rim:

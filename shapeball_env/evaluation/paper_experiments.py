@@ -229,17 +229,17 @@ def experiments(
     }
     return {
         "step": Experiment(
-            "step", "ShapeBallVelocityField-v0", "velocity_field", 1, STEP_S, tuple(step_groups), _measure_step
+            "step", "ShapeBallVelocityField-v1", "velocity_field", 1, STEP_S, tuple(step_groups), _measure_step
         ),
         "position": Experiment(
-            "position", "ShapeBall-v0", "position", 1, goal_s, goal_groups["position"], _measure_goal
+            "position", "ShapeBall-v1", "position", 1, goal_s, goal_groups["position"], _measure_goal
         ),
         "obstacle": Experiment(
-            "obstacle", "ShapeBallObstacle-v0", "obstacle", 1, goal_s, goal_groups["obstacle"], _measure_goal
+            "obstacle", "ShapeBallObstacle-v1", "obstacle", 1, goal_s, goal_groups["obstacle"], _measure_goal
         ),
         "limit_cycle": Experiment(
             "limit_cycle",
-            "ShapeBallLimitCycle-v0",
+            "ShapeBallLimitCycle-v1",
             "limit_cycle",
             1,
             orbit_s,
@@ -248,7 +248,7 @@ def experiments(
         ),
         "formation": Experiment(
             "formation",
-            "ShapeBallFormation-v0",
+            "ShapeBallFormation-v1",
             "formation",
             3,
             formation_s,

@@ -25,6 +25,14 @@ A moving skin needs two things PyBullet does not do by itself when a heightfield
   so the skin's vertical motion gives the ball no velocity, like the split impulse). A skin that drops
   needs nothing: the ball falls onto it under gravity.
 
+The ball's losses (``Dissipation``): with ``model="applied"`` (default) the display applies the formula
+of ``models.rolling_losses`` after every substep, as the analytic backend does: damping on the velocity
+and spin, and rolling resistance on the velocity along the skin and the spin about the skin's tangent,
+both scaled by the same factor (a ball rolling without slip keeps rolling), with N / M the normal force
+per mass PyBullet's solver applied at the ball's skin contacts in that substep. PyBullet's own rolling
+friction and damping are off (0). With ``model="pybullet"`` they carry the losses instead (the v0 env
+ids): Bullet's rolling-friction constraint and its damping, which grow with the step.
+
 Copies (``copy.deepcopy``) and pickles (any process) step exactly like the original: the display keeps
 what it was given since its last reset (the positions, the seed, each period's command, any set
 heights) and a copy builds a new physics world from the config and runs that episode again. Restoring
@@ -49,6 +57,7 @@ import pybullet as p
 from .. import units
 from ..config import Randomization, SensingConfig, SimConfig, require_sim_config
 from ..display import BallSpec, BallState, Display
+from ..models import rolling_losses
 from ..models.actuators import Actuators
 from ..models.skin import Skin
 from ..sensing import CameraSensor
@@ -108,6 +117,7 @@ class SimDisplay(Display):
         self._actual = self.actuators.actual[0]
         self._step_count = 0
         self._state: BallState | None = None
+        self._losses: tuple[float, float, float] | None = None  # applied losses (_set_losses)
         self._episode_log: list[list] | None = []  # what a copy replays: the reset, commands (with counts), set heights
         diagonal = np.linspace(1.5, min(c.rows, c.cols) - 1.5, len(self.balls))
         self.reset(np.stack([diagonal, diagonal], axis=1))
@@ -123,6 +133,7 @@ class SimDisplay(Display):
         self._episode_log = [["reset", positions_px.copy(), seed]]
         if self.config.randomization:
             self._randomize(seed)
+        self._set_losses()
         self.actuators.reset([0], [rng], [self._episode.gain_spread])
         self._step_count = 0
         self._build_world(positions_px)
@@ -143,16 +154,19 @@ class SimDisplay(Display):
         self.actuators.begin_period()
         cid, step = self._cid, p.stepSimulation
         camera = self._camera
+        losses = self._apply_losses if self._losses is not None else None
         for u in range(self.config.skin_updates_per_step):
             self.actuators.update()
             self._replace_skin()
-            if camera is None:
+            if camera is None and losses is None:
                 for _ in range(self._steps_per_update):
                     step(physicsClientId=cid)
             else:
                 for k in range(u * self._steps_per_update + 1, (u + 1) * self._steps_per_update + 1):
                     step(physicsClientId=cid)
-                    if k % self._substeps_per_frame == 0:
+                    if losses is not None:
+                        losses()
+                    if camera is not None and k % self._substeps_per_frame == 0:
                         self._sample_camera(k)
         self._step_count += 1
         self._state = self._read_state()
@@ -223,6 +237,19 @@ class SimDisplay(Display):
         self.actuators.hold([0], np.clip(heights_mm, 0.0, self.config.max_height_mm))
         self._replace_skin()
 
+    def set_ball_velocities_px_s(self, velocities_px_s: np.ndarray) -> None:
+        """Give the dynamic balls horizontal velocities (n, 2) pixel/s (static balls' rows ignored),
+        each with the spin of rolling without slip on a flat skin (e.g. to measure a coasting ball)."""
+        velocities_px_s = np.asarray(velocities_px_s, dtype=float)
+        if velocities_px_s.shape != (self.n_balls, 2):
+            raise ValueError(f"velocities_px_s must have shape ({self.n_balls}, 2), got {velocities_px_s.shape}")
+        if self._episode_log is not None:
+            self._episode_log.append(["launch", velocities_px_s.copy()])
+        for b, spec, (vx, vy) in zip(self._ball_ids, self.balls, units.px_to_m(velocities_px_s, self.config.pitch_mm)):
+            if not spec.static:
+                r = self._radius_m
+                p.resetBaseVelocity(b, (vx, vy, 0.0), (-vy / r, vx / r, 0.0), physicsClientId=self._cid)
+
     @property
     def episode_config(self) -> SimConfig:
         """The physics of the current episode: the config, or its randomised copy drawn at reset."""
@@ -261,6 +288,8 @@ class SimDisplay(Display):
                 for _ in range(count):
                     self.command(command)
                     self.advance()
+            elif op == "launch":
+                self.set_ball_velocities_px_s(args[0])
             else:
                 self.set_actual_heights_mm(args[0])
         self.command(state["command"])
@@ -341,11 +370,12 @@ class SimDisplay(Display):
         )
         self._skin_body = skin
         p.setCollisionFilterGroupMask(skin, -1, _SKIN_GROUP, _SKIN_MASK, physicsClientId=cid)
-        # Ball-skin friction combines as product (lateral) and rolling_ball x friction_skin: skin at 1.
+        # Bullet combines friction as the product of the two bodies' (lateral) and as rolling_ball x friction_skin:
+        # the balls' own friction sqrt(ball_ball_friction) and the skin's lateral_friction / that (_friction).
         p.changeDynamics(
             skin,
             -1,
-            lateralFriction=1.0,
+            lateralFriction=self._friction()[1],
             restitution=0.0,
             rollingFriction=0.0,
             spinningFriction=0.0,
@@ -360,30 +390,90 @@ class SimDisplay(Display):
         c, cid = self._episode, self._cid
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=self._radius_m, physicsClientId=cid)
         pos = [units.px_to_m(xy_px[0], c.pitch_mm), units.px_to_m(xy_px[1], c.pitch_mm), self._radius_m]
+        ball_mu, skin_mu = self._friction()
         if spec.static:
             body = p.createMultiBody(0, shape, basePosition=pos, useMaximalCoordinates=True, physicsClientId=cid)
-            p.changeDynamics(body, -1, lateralFriction=c.lateral_friction, restitution=0.0, physicsClientId=cid)
+            p.changeDynamics(body, -1, lateralFriction=ball_mu, restitution=0.0, physicsClientId=cid)
             return body
         self._mass_kg = c.ball_mass_g * 1e-3
         inertia = (2.0 / 3.0) * self._mass_kg * self._radius_m**2  # hollow sphere
         body = p.createMultiBody(
             self._mass_kg, shape, basePosition=pos, useMaximalCoordinates=True, physicsClientId=cid
         )
-        damping = 1.0 - math.exp(-c.dissipation.damping_per_s)  # Bullet: v *= (1 - d)^dt
+        native = c.dissipation.model == "pybullet"
+        damping = 1.0 - math.exp(-c.dissipation.damping_per_s) if native else 0.0  # Bullet: v *= (1 - d)^dt
         p.changeDynamics(
             body,
             -1,
             mass=self._mass_kg,
             localInertiaDiagonal=[inertia] * 3,
-            lateralFriction=c.lateral_friction,
+            lateralFriction=ball_mu,
             restitution=0.0,
-            rollingFriction=units.mm_to_m(c.dissipation.rolling_resistance_mm),
+            rollingFriction=units.mm_to_m(c.dissipation.rolling_resistance_mm) / skin_mu if native else 0.0,
             spinningFriction=0.0,
             linearDamping=damping,
             angularDamping=damping,
             physicsClientId=cid,
         )
         return body
+
+    def _friction(self) -> tuple[float, float]:
+        """(the balls', the skin's and rim's) friction coefficients: their products are ``ball_ball_friction``
+        between balls (at least 1e-6: Bullet needs a nonzero coefficient per body) and ``lateral_friction``
+        between a ball and the skin."""
+        ball = max(math.sqrt(self.config.ball_ball_friction), 1e-3)
+        return ball, self.config.lateral_friction / ball
+
+    def _set_losses(self) -> None:
+        """This episode's applied losses per substep: (damping factor, rolling factor, dt s), or None."""
+        d, dt = self._episode.dissipation, 1.0 / self.config.physics_hz
+        applied = d.model == "applied" and (d.damping_per_s > 0 or d.rolling_resistance_mm > 0)
+        self._losses = (
+            (
+                rolling_losses.damping_factor(d.damping_per_s, dt),
+                rolling_losses.rolling_factor(d.rolling_resistance_mm, self._episode.ball_diameter_mm / 2),
+                dt,
+            )
+            if applied
+            else None
+        )
+
+    def _apply_losses(self) -> None:
+        """One substep of ``models.rolling_losses`` on every dynamic ball (after PyBullet's step).
+
+        On the skin (contact normal n from the skin to the ball, N the solver's normal force): the
+        velocity and spin along the skin are scaled by the rolling-resistance factor, then everything
+        by the damping factor; off the skin only the damping acts."""
+        damp, k_roll, dt = cast(tuple, self._losses)
+        cid, skin, mass = self._cid, self._skin_body, self._mass_kg
+        for b in self._dynamic_ids:
+            (vx, vy, vz), (wx, wy, wz) = p.getBaseVelocity(b, physicsClientId=cid)
+            scale = 1.0
+            if k_roll > 0.0:
+                force = nx = ny = nz = 0.0
+                for c in p.getContactPoints(bodyA=b, bodyB=skin, physicsClientId=cid):
+                    f, (cx, cy, cz) = c[9], c[7]
+                    force += f
+                    nx, ny, nz = nx + f * cx, ny + f * cy, nz + f * cz
+                if force > 0.0:
+                    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+                    nx, ny, nz = nx / norm, ny / norm, nz / norm
+                    vn, wn = vx * nx + vy * ny + vz * nz, wx * nx + wy * ny + wz * nz
+                    tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz  # velocity along the skin
+                    scale = rolling_losses.speed_scale(math.sqrt(tx * tx + ty * ty + tz * tz), force / mass, k_roll, dt)
+                    vx, vy, vz = vn * nx + scale * tx, vn * ny + scale * ty, vn * nz + scale * tz
+                    wx, wy, wz = (
+                        wn * nx + scale * (wx - wn * nx),
+                        wn * ny + scale * (wy - wn * ny),
+                        wn * nz + scale * (wz - wn * nz),
+                    )
+            if scale != 1.0 or damp != 1.0:
+                p.resetBaseVelocity(
+                    b,
+                    (damp * vx, damp * vy, damp * vz),
+                    (damp * wx, damp * wy, damp * wz),
+                    physicsClientId=cid,
+                )
 
     def _build_rim(self):
         c, cid = self.config, self._cid
@@ -400,7 +490,7 @@ class SimDisplay(Display):
             body = p.createMultiBody(
                 0, shape, basePosition=[x, y, z / 2], useMaximalCoordinates=True, physicsClientId=cid
             )
-            p.changeDynamics(body, -1, lateralFriction=1.0, restitution=0.0, physicsClientId=cid)
+            p.changeDynamics(body, -1, lateralFriction=self._friction()[1], restitution=0.0, physicsClientId=cid)
 
     def _replace_skin(self):
         """Give the heightfield the current actuator heights, carry the balls up with it, drop stale contacts."""
