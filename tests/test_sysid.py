@@ -61,6 +61,74 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
     assert (tmp_path / "fit.json.fit.json").exists()
 
 
+# (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): grid points of
+# benchmarks/sysid_grid.py, whose results table covers all 8 on PyBullet.
+GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3), (0.09, 1.5, 0.08, 0, 4)]
+
+
+def _record(point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))):
+    b, c, tau, d, lat = point
+    config = {
+        "backend": backend,
+        "display": {
+            "actuator_delay_s": d * T,
+            "actuator_tau_s": tau,
+            "dissipation": {"rolling_resistance_mm": b, "damping_per_s": c},
+        },
+        "sensing": {"latency_s": lat * T, "noise_px": 0.01},
+    }
+    trajs = []
+    for env_id, n, options in episodes:
+        kwargs = {"options": options, "env_kwargs": {"config": config}, "progress": False}
+        trajs += evaluate("apf", env_id, n, seed=17, **kwargs).trajectories["apf"]
+    return trajs
+
+
+def _check_point(r, point, ball_rel):
+    """Delays exact, the lag within 15 %, the losses within ``ball_rel`` (None: not checked), every
+    hidden value within 3 sigma."""
+    b, c, tau, d, lat = point
+    assert r.values["actuator_delay_s"] == pytest.approx(d * T) and r.values["latency_s"] == pytest.approx(lat * T)
+    assert r.values["actuator_tau_s"] == pytest.approx(tau, rel=0.15)
+    for name, hidden in (("actuator_tau_s", tau), ("rolling_resistance_mm", b), ("damping_per_s", c)):
+        if ball_rel is not None and name != "actuator_tau_s":
+            assert r.values[name] == pytest.approx(hidden, rel=ball_rel), name
+        assert abs(r.values[name] - hidden) <= 3 * r.sigma[name], f"{name}: hidden value beyond 3 sigma"
+
+
+@pytest.mark.parametrize(
+    "point,ball_rel",
+    [pytest.param(GRID[1], 0.15, marks=pytest.mark.slow), (GRID[0], None)],
+    ids=["large losses", "small losses"],
+)
+def test_the_fit_gives_back_hidden_values_of_its_own_model_with_honest_sigma(point, ball_rel):
+    """Analytic recordings with camera noise (the model the ball fit replays). Losses as small as
+    0.03 mm and 0.05 /s barely move the ball within a 0.5 s window: there only the sigma is checked
+    (it was 0.045 +- 0.011 mm and 0.026 +- 0.12 /s)."""
+    r = fit(_record(point, "analytic"), max_delay_steps=point[3] + 1, max_shift_steps=point[4] + 1, evals=48)
+    _check_point(r, point, ball_rel)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("point", GRID[2:], ids=["slow actuator", "high damping"])
+def test_the_fit_gives_back_hidden_values_of_its_own_model_at_more_grid_points(point):
+    trajs = _record(point, "analytic")
+    _check_point(fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64), point, ball_rel=0.15)
+
+
+def test_the_fitted_config_names_its_backend_and_the_applied_losses():
+    from shapeball_env.sysid import SysIdResult
+
+    values = dict.fromkeys(
+        ["actuator_delay_s", "actuator_tau_s", "actuator_max_rate_mm_s", "gain_spread", "latency_s"], 0.0
+    )
+    cfg = SysIdResult({**values, "rolling_resistance_mm": 0.1, "damping_per_s": 0.2}, {}).config()
+    assert cfg["backend"] == "analytic" and cfg["display"]["dissipation"]["model"] == "applied"
+    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "pybullet"})
+    assert env.unwrapped.display.config.dissipation.model == "applied"
+    env.close()
+
+
 def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
     """A 30 Hz display: 2080 Hz and 520 Hz are no whole multiples of it; sysid picks rates that are
     (config.rates_for_period) and writes them into the config it returns."""

@@ -20,8 +20,12 @@ longer than ``fit.CHUNK_STEPS`` in chunks side by side, each started from the re
 steps earlier; stage 2 keeps at most ``fit.MAX_WINDOWS`` windows, evenly spread.
 
 Uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 of each stage's residuals at the optimum (1
-sigma; residuals within a window are correlated, so read it as a lower bound). The ball's mass cancels
-out of rolling and is not identifiable from kinematics.
+sigma), with the search's own resolution added in quadrature (noise-free heights leave only that); for
+the ball the larger of that and the cluster-robust (sandwich) covariance over groups of neighbouring
+windows, since residuals within a window are correlated (benchmarks/results/sysid_grid.md checks it
+over a grid of hidden values). The ball's mass cancels out of rolling and is not identifiable from
+kinematics. The fitted config names the backend whose model it was fitted with and the losses it
+applies (``Dissipation.model = "applied"``, the same on PyBullet).
 """
 
 from .fit import SysIdResult, fit

@@ -31,19 +31,24 @@ MAX_WINDOWS = 256  # ball windows per fit at most (evenly spread over the record
 
 @dataclass
 class SysIdResult:
-    """Fitted values, their 1-sigma uncertainty (same keys) and the fit's residuals."""
+    """Fitted values, their 1-sigma uncertainty (same keys), the fit's residuals, and the backend whose
+    model the ball was fitted with (``backend``: its windows were replayed there)."""
 
     values: dict[str, float]
     sigma: dict[str, float]
     residuals: dict[str, float] = field(default_factory=dict)
     control_period_s: float = DEFAULT_PERIOD_S  # of the recordings
+    backend: str = "analytic"
 
     def config(self) -> dict:
-        """An env config (``gym.make(id, config=...)``) with the fitted physics; for recordings at a
-        control period other than 1/26 s also that period and simulation rates that fit it
-        (``config.rates_for_period``)."""
+        """An env config (``gym.make(id, config=...)``) with the fitted physics, for ``backend`` and
+        the losses it applies (``Dissipation.model = "applied"``: PyBullet applies the same formula, so
+        the config holds there too; not with PyBullet's own losses, which add their numerical loss);
+        for recordings at a control period other than 1/26 s also that period and simulation rates
+        that fit it (``config.rates_for_period``)."""
         v = self.values
         out: dict[str, Any] = {
+            "backend": self.backend,
             "display": {
                 "actuator_delay_s": v["actuator_delay_s"],
                 "actuator_tau_s": v["actuator_tau_s"],
@@ -52,6 +57,7 @@ class SysIdResult:
                 "dissipation": {
                     "rolling_resistance_mm": v["rolling_resistance_mm"],
                     "damping_per_s": v["damping_per_s"],
+                    "model": "applied",
                 },
             },
             "sensing": {"latency_s": v["latency_s"]},
@@ -70,21 +76,33 @@ class SysIdResult:
 
 
 def _minimise(f, x0, lo, hi, evals: int = 120, seed: int = 1):
-    """Bounded minimum of f over a box (CMA-ES in unit coordinates)."""
+    """(x, f(x), resolution) of the bounded minimum of f over a box: CMA-ES in unit coordinates
+    (``evals`` evaluations), then a second, narrow one (step 0.01 of the box, ``evals`` more) from its
+    best to polish it (a first run of 64 evaluations left the lag 0.5 % off on noise-free heights);
+    ``resolution`` the last search's standard deviations in x's units (how far it still looked)."""
     import cma
 
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    u0 = (np.asarray(x0, float) - lo) / (hi - lo)
-    es = cma.CMAEvolutionStrategy(
-        u0, 0.3, {"bounds": [0, 1], "maxfevals": evals, "seed": seed, "verbose": -9, "popsize": 8}
-    )
-    es.optimize(lambda u: f(lo + np.clip(u, 0, 1) * (hi - lo)))
-    u = np.clip(es.result.xbest, 0, 1)
-    return lo + u * (hi - lo), float(es.result.fbest)
+    best_u, best_f = (np.asarray(x0, float) - lo) / (hi - lo), math.inf
+    stds = np.ones_like(best_u)
+    for step in (0.3, 0.01):
+        es = cma.CMAEvolutionStrategy(
+            np.clip(best_u, 0, 1),
+            step,
+            {"bounds": [0, 1], "maxfevals": evals, "seed": seed, "verbose": -9, "popsize": 8},
+        )
+        es.optimize(lambda u: f(lo + np.clip(u, 0, 1) * (hi - lo)))
+        if es.result.fbest <= best_f:
+            best_u, best_f = np.clip(es.result.xbest, 0, 1), float(es.result.fbest)
+        stds = np.asarray(es.result.stds, float)
+    return lo + best_u * (hi - lo), best_f, stds * (hi - lo)
 
 
-def _sigma(residual_fn, x, scale) -> np.ndarray:
-    """1-sigma of x from the Gauss-Newton covariance of residual_fn at x (central differences)."""
+def _sigma(residual_fn, x, scale, groups: np.ndarray | None = None) -> np.ndarray:
+    """1-sigma of x from the Gauss-Newton covariance s^2 (J^T J)^-1 of residual_fn at x (central
+    differences); with ``groups`` (a cluster id per residual) the larger of that and the cluster-robust
+    covariance B (sum_g J_g^T r_g r_g^T J_g) B G / (G - 1), B = (J^T J)^-1, which holds where the
+    residuals within a cluster are correlated (a window's camera noise and model error)."""
     r0 = residual_fn(x)
     cols = []
     for i, h in enumerate(scale):
@@ -96,9 +114,18 @@ def _sigma(residual_fn, x, scale) -> np.ndarray:
     seen = np.abs(J).max(axis=0) > 0  # a parameter the residuals do not depend on: sigma inf
     out = np.full(len(x), math.inf)
     try:
-        out[seen] = np.sqrt(np.diag(np.linalg.inv(J[:, seen].T @ J[:, seen])) * s2)
+        bread = np.linalg.inv(J[:, seen].T @ J[:, seen])
     except np.linalg.LinAlgError:
-        pass
+        return out
+    var = np.diag(bread) * s2
+    if groups is not None:
+        ids, inverse = np.unique(groups, return_inverse=True)
+        if len(ids) > 1:
+            scores = np.zeros((len(ids), int(seen.sum())))
+            np.add.at(scores, inverse, J[:, seen] * r0[:, None])  # J_g^T r_g per cluster
+            robust = bread @ (scores.T @ scores) @ bread * len(ids) / (len(ids) - 1)
+            var = np.maximum(var, np.diag(robust))
+    out[seen] = np.sqrt(var)
     return out
 
 
@@ -173,7 +200,7 @@ def fit_actuators(
     best = None
     for d in range(max_delay_steps + 1):
         tick()
-        x, f = _minimise(
+        x, f, res = _minimise(
             lambda x, d=d: float(np.mean(data.residual(d, x) ** 2)),
             [0.05, 0.005],
             [0, 0],
@@ -181,16 +208,16 @@ def fit_actuators(
             evals,
         )
         if best is None or f < best[2]:
-            best = (d, x, f)
+            best = (d, x, f, res)
     assert best is not None  # max_delay_steps >= 0: at least one delay was fitted
-    d, x, _ = best
+    d, x, _, res = best
     unit = data.replay(d, x[0], x[1])[data.mask]  # (samples, rows, cols)
     H = data.H[data.mask]
     den = (unit * unit).sum(0)
     strong = den > 1e-3 * max(den.max(), 1e-12)
     gains = np.where(strong, (H * unit).sum(0) / np.where(strong, den, 1.0), 1.0)
     spread = float(gains[strong].std()) if strong.sum() > 1 else 0.0
-    sig = _sigma(lambda y: data.residual(d, y), np.asarray(x, float), [1e-3, 1e-4])
+    sig = np.hypot(_sigma(lambda y: data.residual(d, y), np.asarray(x, float), [1e-3, 1e-4]), res)  # + the search's
     dt = base.control_period_s / base.skin_updates_per_step
     prev = np.concatenate([data.H0[None], data.H[:-1]])  # the heights one step before each
     observed = float(np.abs(data.H - prev)[data.mask].max() / dt)
@@ -258,6 +285,10 @@ class _BallData:
         self.h0 = np.stack([t.heights_mm[j0] for t, j0 in w])
         self.heights = np.stack([t.heights_mm[j0 + 1 : j0 + K + 1] for t, j0 in w], axis=1)  # (K, n, rows, cols)
         self.rec = np.stack([t.positions[j0 + 1 + L : j0 + K + 1 + L, 0] for t, j0 in w], axis=1)  # (K, n, 2)
+        # The cluster of each residual (step-major, as residual() orders them): windows whose starts lie
+        # within two window lengths of one episode, which share recorded samples and skin.
+        cluster = np.array([i * 1_000_000 + j0 // (2 * K) for i, j0 in starts])
+        self.groups = np.tile(np.repeat(cluster, 2), K)
 
     def residual(self, x) -> np.ndarray:
         if not self.starts:
@@ -297,7 +328,7 @@ def fit_ball(
         left_out = max(left_out, data.hidden_windows)
         if not data.starts:
             break
-        x, f = _minimise(
+        x, f, res = _minimise(
             lambda x, data=data: float(np.mean(data.residual(x) ** 2)),
             [0.05, 0.2],
             [0, 0],
@@ -305,7 +336,7 @@ def fit_ball(
             evals,
         )
         if best is None or f < best[2]:
-            best = (L, x, f, data)
+            best = (L, x, f, data, res)
     if hidden:
         warnings.warn(
             f"the ball was not visible in {hidden} recorded sample(s); the {left_out} window(s) that read them "
@@ -317,8 +348,8 @@ def fit_ball(
             f"no window of {window_steps} steps with the ball on the surface and visible in the recordings "
             "(record longer episodes or pass a smaller --window-steps)"
         )
-    L, x, f, data = best
-    sig = _sigma(data.residual, np.asarray(x, float), [0.01, 0.02])
+    L, x, f, data, res = best
+    sig = np.hypot(_sigma(data.residual, np.asarray(x, float), [0.01, 0.02], data.groups), res)  # + the search's
     T = base.control_period_s
     return SysIdResult(
         {"rolling_resistance_mm": float(x[0]), "damping_per_s": float(x[1]), "latency_s": L * T},

@@ -1,0 +1,163 @@
+"""System identification over a grid of hidden physics: PyBullet recordings with camera noise fitted back.
+
+For each of 8 hidden combinations (rolling resistance 0.03-0.5 mm, damping 0.05-2 /s, actuator lag
+0.01-0.1 s, actuator delay 0-3 periods, camera latency 0-4 periods) three APF episodes are recorded on
+PyBullet (default preset, v1 physics; camera noise 0.01 pixel at 260 Hz; a uniform field v = 5 twice
+and a position run, seed 17), ``shapeball_env.sysid.fit`` fits them, and the fitted config is run
+again on the backend it names, the same seeded episodes, for the path error. Per parameter: the fitted
+value, its 1-sigma and (value - hidden) / sigma. Targets: delays exact; lag, rolling resistance and
+damping within 15 %; the hidden value within 3 sigma in at least 90 % of the cases.
+
+    python benchmarks/sysid_grid.py                  # resumable: each grid point cached in --cache
+    python benchmarks/sysid_grid.py --points 0 1
+
+Writes benchmarks/results/sysid_grid.md and .json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shapeball_env.evaluation import evaluate
+from shapeball_env.sysid import fit
+
+RESULTS = Path(__file__).parent / "results"
+T = 1 / 26
+# (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods)
+GRID = [
+    (0.03, 0.05, 0.01, 0, 0),
+    (0.05, 2.0, 0.1, 3, 4),
+    (0.1, 0.3, 0.03, 1, 2),
+    (0.2, 1.0, 0.06, 2, 1),
+    (0.5, 0.1, 0.045, 1, 3),
+    (0.3, 0.6, 0.02, 3, 0),
+    (0.09, 1.5, 0.08, 0, 4),
+    (0.15, 0.8, 0.06, 2, 2),
+]
+NOISE_PX = 0.01
+EPISODES = (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))
+SEED = 17
+FITTED = ("rolling_resistance_mm", "damping_per_s", "actuator_tau_s")
+REL_TARGET = 0.15
+
+
+def hidden_config(point) -> dict:
+    b, c, tau, d, L = point
+    return {
+        "display": {
+            "actuator_delay_s": d * T,
+            "actuator_tau_s": tau,
+            "dissipation": {"rolling_resistance_mm": b, "damping_per_s": c},
+        },
+        "sensing": {"latency_s": L * T, "noise_px": NOISE_PX},
+    }
+
+
+def record(config: dict) -> list:
+    trajs = []
+    for env_id, n, options in EPISODES:
+        r = evaluate("apf", env_id, n, SEED, options=options, env_kwargs={"config": config}, progress=False)
+        trajs += r.trajectories["apf"]
+    return trajs
+
+
+def path_error_px(a: list, b: list) -> float:
+    return max(
+        float(np.linalg.norm(x.positions[: len(y.positions), 0] - y.positions[: len(x.positions), 0], axis=-1).max())
+        for x, y in zip(a, b)
+    )
+
+
+def run_point(k: int, backend: str = "pybullet", preset: str = "default") -> dict:
+    point = GRID[k]
+    t0 = time.perf_counter()
+    hidden = hidden_config(point)
+    trajs = record({"backend": backend, "preset": preset, **hidden})
+    r = fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64)
+    cfg = r.config()
+    cfg["sensing"]["noise_px"] = NOISE_PX  # the same camera, to replay the same seeded episodes
+    again = record(cfg)
+    return {
+        "point": k,
+        "hidden": dict(
+            zip(("rolling_resistance_mm", "damping_per_s", "actuator_tau_s", "delay_steps", "latency_steps"), point)
+        ),
+        "values": r.values,
+        "sigma": r.sigma,
+        "residuals": r.residuals,
+        "backend": cfg.get("backend"),
+        "path_error_px": path_error_px(trajs, again),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--points", type=int, nargs="+", default=list(range(len(GRID))))
+    ap.add_argument("--cache", default="runs/sysid_grid")
+    ap.add_argument("--record-backend", default="pybullet", help="where the recordings are made (pybullet)")
+    ap.add_argument("--preset", default="default", help="the recordings' fidelity preset (default)")
+    args = ap.parse_args(argv)
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for k in args.points:
+        f = cache / f"point{k}.json"
+        if not f.exists():
+            f.write_text(json.dumps(run_point(k, args.record_backend, args.preset), indent=1))
+        rows.append(json.loads(f.read_text()))
+        print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)
+    write(rows)
+    return 0
+
+
+def write(rows: list) -> None:
+    cases, within, lines = 0, 0, []
+    for r in rows:
+        h, v, s = r["hidden"], r["values"], r["sigma"]
+        delays_ok = (
+            round(v["actuator_delay_s"] / T) == h["delay_steps"] and round(v["latency_s"] / T) == h["latency_steps"]
+        )
+        cells = []
+        for name in FITTED:
+            rel = (v[name] - h[name]) / h[name]
+            z = (v[name] - h[name]) / s[name] if s[name] > 0 else math.inf
+            cases += 1
+            within += abs(z) <= 3
+            cells.append(f"{h[name]:g} -> {v[name]:.3g} ± {s[name]:.2g} ({100 * rel:+.0f} %, {z:+.1f} σ)")
+        lines.append(
+            f"| {r['point']} | {h['delay_steps']} -> {round(v['actuator_delay_s'] / T)} "
+            f"| {h['latency_steps']} -> {round(v['latency_s'] / T)} | {' | '.join(cells)} "
+            f"| {'yes' if delays_ok else 'no'} | {r['path_error_px']:.3f} |"
+        )
+    rel_ok = sum(abs(r["values"][n] - r["hidden"][n]) <= REL_TARGET * r["hidden"][n] for r in rows for n in FITTED)
+    out = {"rows": rows, "within_3_sigma": within / max(cases, 1), "within_15_percent": rel_ok / max(cases, 1)}
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "sysid_grid.json").write_text(json.dumps(out, indent=1))
+    md = [
+        "# System identification over a grid of hidden physics (PyBullet recordings, camera noise)",
+        "",
+        f"`python benchmarks/sysid_grid.py`: per grid point 3 APF episodes on PyBullet (default preset, camera "
+        f"noise {NOISE_PX} pixel), fitted by `shapeball sysid`'s `fit`; the fitted config run again (same seeds) "
+        "for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma (error, error in sigma).",
+        "",
+        f"Fitted within 15 %: {rel_ok} of {cases}; hidden within 3 sigma: {within} of {cases} "
+        f"({100 * within / max(cases, 1):.0f} %).",
+        "",
+        "| point | delay (periods) | camera latency (periods) | rolling resistance (mm) | damping (1/s) | lag (s) "
+        "| delays exact | path error of a rerun (pixel) |",
+        "|---|---|---|---|---|---|---|---|",
+        *lines,
+    ]
+    (RESULTS / "sysid_grid.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
