@@ -46,10 +46,11 @@ BACKENDS: dict[str, dict] = {
     "pybullet precise": {"backend": "pybullet", "preset": "precise"},
     "analytic": {"backend": "analytic"},
 }
+PAPER_RUN, RANDOM_RUNS, OBSTACLE = "position, paper's run", "position, 20 random runs", "obstacle, paper's layout"
 # name -> (env id, episodes, seed, options, policy, figure, counts toward the target)
 EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
-    "position, paper's run": ("ShapeBall-v1", 1, 0, PAPER, "apf", "time_to_goal", True),
-    "position, 20 random runs": ("ShapeBall-v1", 20, 100, None, "apf", "time_to_goal", True),
+    PAPER_RUN: ("ShapeBall-v1", 1, 0, PAPER, "apf", "time_to_goal", True),
+    RANDOM_RUNS: ("ShapeBall-v1", 20, 100, None, "apf", "time_to_goal", True),
     **{
         f"uniform field v = {v}": (
             "ShapeBallVelocityField-v1",
@@ -63,7 +64,7 @@ EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
         for v in SPEEDS
     },
     "limit cycle, 20 s": ("ShapeBallLimitCycle-v1", 2, 0, None, "apf", "time_in_band", False),
-    "obstacle, paper's layout": ("ShapeBallObstacle-v1", 1, 0, PAPER, "apf", "min_clearance", True),
+    OBSTACLE: ("ShapeBallObstacle-v1", 1, 0, PAPER, "apf", "min_clearance", True),
     "formation, Table II": ("ShapeBallFormation-v1", 2, 0, None, "apf:table2", "time_to_formation", True),
 }
 
@@ -114,7 +115,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=list(BACKENDS))
     ap.add_argument("--cache", default="runs/validate")
+    ap.add_argument(
+        "--skin-updates",
+        type=int,
+        default=1,
+        help="the reference's skin updates per control period (precise updates twice: compare it at 2)",
+    )
     args = ap.parse_args(argv)
+    suffix = "" if args.skin_updates == 1 else f"_updates{args.skin_updates}"
+    BACKENDS[REFERENCE]["display"]["skin_updates_per_step"] = args.skin_updates
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
     backends = [REFERENCE] + [b for b in args.backends if b != REFERENCE]
@@ -149,23 +158,34 @@ def main(argv=None) -> int:
             )
     RESULTS.mkdir(exist_ok=True)
     out = {"reference": BACKENDS[REFERENCE], "target_px": TARGET_PX, "steps_per_s": speed, "rows": rows}
-    (RESULTS / "analytic_validation.json").write_text(json.dumps(out, indent=1))
+    (RESULTS / f"analytic_validation{suffix}.json").write_text(json.dumps(out, indent=1))
     md = [
         "# Every backend against the converged PyBullet reference (default physics, APF in the loop)",
         "",
-        "`python benchmarks/validate_analytic.py`. Reference: PyBullet at 8320 Hz with 16 skin vertices per pixel "
-        "(where doubling the rate moves a path < 0.02 pixel). Same seeded episodes on every backend; path "
+        f"`python benchmarks/validate_analytic.py{'' if not suffix else f' --skin-updates {args.skin_updates}'}`. "
+        "Reference: PyBullet at 8320 Hz with 16 skin vertices per pixel "
+        f"(where doubling the rate moves a path < 0.02 pixel), {args.skin_updates} skin update(s) per control "
+        "period. Same seeded episodes on every backend; path "
         "distance to the reference's run of each episode over their common steps. Target: within "
         f"{TARGET_PX} pixel on the paper's runs and the 20 random position runs.",
         "",
-        "| backend | within target | worst of the target runs (pixel) | steps/s (shared machine) |",
-        "|---|---|---|---|",
+        "| backend | paper's position run (pixel) | 20 random runs: worst (pixel), within target | obstacle: path "
+        "(pixel), clearance (reference: "
+        f"{found[(REFERENCE, OBSTACLE)]['figure'][0]:.3f}) | formation (pixel) "
+        "| steps/s (shared machine) |",
+        "|---|---|---|---|---|---|",
     ]
     for b in backends[1:]:
-        worst = max(r["max_path_px"] for r in rows if r["backend"] == b and r["counts_toward_target"])
-        md.append(f"| {b} | {'yes' if worst <= TARGET_PX else 'no'} | {worst:.3f} | {speed[b]:.0f} |")
+        by = {r["experiment"]: r for r in rows if r["backend"] == b}
+        rand, obst = by[RANDOM_RUNS], by[OBSTACLE]
+        within = sum(x <= TARGET_PX for x in rand["episode_max_px"])
+        md.append(
+            f"| {b} | {by[PAPER_RUN]['max_path_px']:.3f} "
+            f"| {rand['max_path_px']:.3f}, {within} of {rand['episodes']} | {obst['max_path_px']:.2f}, "
+            f"{obst['value'][0]:.3f} | {by['formation, Table II']['max_path_px']:.3f} | {speed[b]:.0f} |"
+        )
     md += [
-        f"| {REFERENCE} | – | – | {speed[REFERENCE]:.0f} |",
+        f"| {REFERENCE} | – | – | – | – | {speed[REFERENCE]:.1f} |",
         "",
         "| experiment | backend | episodes | max path distance (pixel) | mean (pixel) | figure | reference "
         "| backend's |",
@@ -179,7 +199,7 @@ def main(argv=None) -> int:
                 f"| {name} | {r['backend']} | {r['episodes']} | {r['max_path_px']:.3f} | {r['mean_path_px']:.3f} "
                 f"| {r['figure']} | {ref} | {val} |"
             )
-    (RESULTS / "analytic_validation.md").write_text("\n".join(md) + "\n")
+    (RESULTS / f"analytic_validation{suffix}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     return 0
 
