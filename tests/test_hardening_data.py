@@ -179,8 +179,8 @@ def test_samples_where_the_ball_is_hidden_are_left_out_of_the_ball_fit_with_a_wa
     clean = fit_ball([recording], SimConfig(), 13, 0, 24)
     with pytest.warns(UserWarning, match=r"not visible in 40 recorded sample\(s\); the 9 window"):
         hidden = fit_ball([hide(recording, 30, 70)], SimConfig(), 13, 0, 24)
-    for k in ("rolling_resistance_mm", "damping_per_s"):
-        assert hidden.values[k] == pytest.approx(clean.values[k], abs=0.02)
+    for k in ("rolling_resistance_mm", "damping_per_s"):  # fewer windows: the same fit within its 1-sigma
+        assert abs(hidden.values[k] - clean.values[k]) <= clean.sigma[k]
     assert hidden.residuals["hidden_samples"] == 40 and hidden.residuals["windows"] < clean.residuals["windows"]
 
 
