@@ -31,7 +31,7 @@ def test_grid_values_win_over_the_base_randomisation_and_grid_json_records_the_p
     base = {**FAST, "display": {"randomization": {"damping_per_s": [0.0, 20.0], "latency_s": [0.0, 0.05]}}}
     result = pg.physics_grid(
         "apf",
-        "ShapeBall-v0",
+        "ShapeBall-v1",
         {"damping_per_s": [0.0, 20.0]},
         episodes=1,
         env_kwargs={"config": base},
@@ -156,7 +156,7 @@ def recording():
 
     cfg = {"backend": "analytic", "display": {"dissipation": {"rolling_resistance_mm": 0.05, "damping_per_s": 0.3}}}
     r = evaluate(
-        "apf", "ShapeBallVelocityField-v0", 1, seed=2, options={"speed": 4}, env_kwargs={"config": cfg}, progress=False
+        "apf", "ShapeBallVelocityField-v1", 1, seed=2, options={"speed": 4}, env_kwargs={"config": cfg}, progress=False
     )
     return r.trajectories["apf"][0]
 
@@ -179,8 +179,8 @@ def test_samples_where_the_ball_is_hidden_are_left_out_of_the_ball_fit_with_a_wa
     clean = fit_ball([recording], SimConfig(), 13, 0, 24)
     with pytest.warns(UserWarning, match=r"not visible in 40 recorded sample\(s\); the 9 window"):
         hidden = fit_ball([hide(recording, 30, 70)], SimConfig(), 13, 0, 24)
-    for k in ("rolling_resistance_mm", "damping_per_s"):
-        assert hidden.values[k] == pytest.approx(clean.values[k], abs=0.02)
+    for k in ("rolling_resistance_mm", "damping_per_s"):  # fewer windows: the same fit within its 1-sigma
+        assert abs(hidden.values[k] - clean.values[k]) <= clean.sigma[k]
     assert hidden.residuals["hidden_samples"] == 40 and hidden.residuals["windows"] < clean.residuals["windows"]
 
 

@@ -31,7 +31,7 @@ def recorded():
     }
     cfg = {"config": {"display": display, "sensing": {"latency_s": HIDDEN["latency_s"]}}}
     trajs = []
-    for task, opts in (("ShapeBallVelocityField-v0", {"speed": 5}), ("ShapeBall-v0", None)):
+    for task, opts in (("ShapeBallVelocityField-v1", {"speed": 5}), ("ShapeBall-v1", None)):
         trajs += evaluate("apf", task, 2, seed=3, options=opts, env_kwargs=cfg, progress=False).trajectories["apf"]
     return trajs
 
@@ -55,10 +55,81 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
     assert main(["sysid", "--trajectories", str(tmp_path / "rec"), "--out", str(out), "--window-steps", "8"]) == 0
     assert "damping_per_s" in capsys.readouterr().out
     cfg = json.loads(out.read_text())
-    env = gym.make("ShapeBall-v0", config={**cfg, "backend": "analytic"})
+    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "analytic"})
     env.reset(seed=0)
     assert env.unwrapped.display.config.actuator_tau_s == pytest.approx(cfg["display"]["actuator_tau_s"])
     assert (tmp_path / "fit.json.fit.json").exists()
+
+
+# (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): grid points of
+# benchmarks/sysid_grid.py, whose results table covers all 8 on PyBullet.
+GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3), (0.09, 1.5, 0.08, 0, 4)]
+
+
+def _record(point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))):
+    b, c, tau, d, lat = point
+    config = {
+        "backend": backend,
+        "display": {
+            "actuator_delay_s": d * T,
+            "actuator_tau_s": tau,
+            "dissipation": {"rolling_resistance_mm": b, "damping_per_s": c},
+        },
+        "sensing": {"latency_s": lat * T, "noise_px": 0.01},
+    }
+    trajs = []
+    for env_id, n, options in episodes:
+        kwargs = {"options": options, "env_kwargs": {"config": config}, "progress": False}
+        trajs += evaluate("apf", env_id, n, seed=17, **kwargs).trajectories["apf"]
+    return trajs
+
+
+def _check_point(r, point, within_15_percent=("rolling_resistance_mm", "damping_per_s")):
+    """Delays exact, the lag and the losses named within 15 %, every hidden value within 3 sigma."""
+    b, c, tau, d, lat = point
+    assert r.values["actuator_delay_s"] == pytest.approx(d * T) and r.values["latency_s"] == pytest.approx(lat * T)
+    for name, hidden in (("actuator_tau_s", tau), ("rolling_resistance_mm", b), ("damping_per_s", c)):
+        if name == "actuator_tau_s" or name in within_15_percent:
+            assert r.values[name] == pytest.approx(hidden, rel=0.15), name
+        assert abs(r.values[name] - hidden) <= 3 * r.sigma[name], f"{name}: hidden value beyond 3 sigma"
+
+
+@pytest.mark.parametrize(
+    "point,within",
+    [pytest.param(GRID[1], ("rolling_resistance_mm", "damping_per_s"), marks=pytest.mark.slow), (GRID[0], ())],
+    ids=["large losses", "small losses"],
+)
+def test_the_fit_gives_back_hidden_values_of_its_own_model_with_honest_sigma(point, within):
+    """Analytic recordings with camera noise (the model the ball fit replays). Losses as small as
+    0.03 mm and 0.05 /s barely move the ball within a 0.5 s window: there only the sigma is checked
+    (it was 0.045 +- 0.011 mm and 0.026 +- 0.12 /s)."""
+    r = fit(_record(point, "analytic"), max_delay_steps=point[3] + 1, max_shift_steps=point[4] + 1, evals=48)
+    _check_point(r, point, within)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "point,within",
+    [(GRID[2], ("rolling_resistance_mm", "damping_per_s")), (GRID[3], ("damping_per_s",))],
+    ids=["slow actuator", "high damping"],
+)
+def test_the_fit_gives_back_hidden_values_of_its_own_model_at_more_grid_points(point, within):
+    """At 1.5 /s damping the rolling resistance is hard to tell from it: 0.09 mm came back 0.110 +- 0.015."""
+    trajs = _record(point, "analytic")
+    _check_point(fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64), point, within)
+
+
+def test_the_fitted_config_names_its_backend_and_the_applied_losses():
+    from shapeball_env.sysid import SysIdResult
+
+    values = dict.fromkeys(
+        ["actuator_delay_s", "actuator_tau_s", "actuator_max_rate_mm_s", "gain_spread", "latency_s"], 0.0
+    )
+    cfg = SysIdResult({**values, "rolling_resistance_mm": 0.1, "damping_per_s": 0.2}, {}).config()
+    assert cfg["backend"] == "analytic" and cfg["display"]["dissipation"]["model"] == "applied"
+    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "pybullet"})
+    assert env.unwrapped.display.config.dissipation.model == "applied"
+    env.close()
 
 
 def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
@@ -77,7 +148,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
         "analytic": {"physics_hz": rates["analytic_hz"]},
     }
     kwargs = {"options": {"speed": 5}, "env_kwargs": {"config": record}, "progress": False}
-    trajs = evaluate("apf", "ShapeBallVelocityField-v0", 2, seed=1, **kwargs).trajectories["apf"]
+    trajs = evaluate("apf", "ShapeBallVelocityField-v1", 2, seed=1, **kwargs).trajectories["apf"]
     assert trajs[0].meta["control_period_s"] == pytest.approx(period)
     r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32)
     assert r.values["actuator_tau_s"] == pytest.approx(0.05, rel=0.1)
@@ -85,7 +156,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
     cfg = r.config()
     assert cfg["display"]["control_period_s"] == pytest.approx(period) and cfg["analytic"]["physics_hz"] == 540.0
     for backend in ("analytic", "pybullet"):
-        env = gym.make("ShapeBallVelocityField-v0", config={**cfg, "backend": backend})
+        env = gym.make("ShapeBallVelocityField-v1", config={**cfg, "backend": backend})
         env.reset(seed=0)
         env.step(np.zeros((10, 10), np.float32))
         assert env.unwrapped.display.config.control_period_s == pytest.approx(period)

@@ -18,7 +18,10 @@ from typing import NamedTuple
 
 from numba import njit, prange
 
+from ..models.rolling_losses import speed_scale
+
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
+_speed_scale = njit(cache=True, inline="always")(speed_scale)  # the rolling-resistance formula PyBullet applies too
 PARALLEL_MIN_WORLDS = 64  # smaller batches run on the calling thread: a parallel launch costs more than it saves
 
 
@@ -106,9 +109,7 @@ def dissipate(vx, vy, damp, k_roll, g, vkv, s, dt):
     """Damping, then rolling resistance (``dynamics`` module docstring): the velocity after the losses."""
     vx, vy = vx * damp, vy * damp
     if k_roll > 0.0:
-        speed = math.sqrt(vx * vx + vy * vy)
-        loss = k_roll * max(g + vkv, 0.0) / math.sqrt(s) * dt
-        scale = max(speed - loss, 0.0) / (speed if speed > 0.0 else 1.0)
+        scale = _speed_scale(math.sqrt(vx * vx + vy * vy), max(g + vkv, 0.0) / math.sqrt(s), k_roll, dt)
         vx, vy = vx * scale, vy * scale
     return vx, vy
 
