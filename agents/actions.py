@@ -17,6 +17,9 @@ range, a least-squares projection otherwise) for round trips and for imitating t
   ``scale_mm`` * delta(a), delta the raw (per actuator) or DCT image of the action. a = 0 is the APF.
 - ``repulsors``: one ``repulsor`` bump per controlled ball (multi-ball envs), composed by the maximum
   (Eq. 23): the centralised APF's own output space. 3 dims per ball.
+- ``apf_bump``: the APF with a residual in its own parameters (``baselines.apf.residual``): its bump
+  (Eqs. 9-11) moved by ``radius_px`` * (dx, dy) and its peak changed by ``scale_mm`` * dh. a = 0 is
+  the APF. 3 dims.
 
 Every map clips its result to [0, h_max]. ``heights_batch(actions, obs)`` maps B actions and the
 batched raw observations of a vector env at once (B, rows, cols), equal to ``heights`` per world
@@ -31,7 +34,9 @@ import numpy as np
 from gymnasium import spaces
 
 from baselines.apf import TABLE_I, APFPolicy, Geometry, ppf
+from baselines.apf.batched import BatchedAPFPolicy
 from baselines.apf.params import APFParams
+from baselines.apf.residual import BumpResidual
 from shapeball_env.envs.batch_core import core_of
 from shapeball_env.observation import ObservationSpec
 
@@ -314,7 +319,43 @@ class Repulsors(ActionMap):
         raise NotImplementedError("a max of bumps has no unique inverse")
 
 
-ACTION_MAPS: dict[str, type[ActionMap]] = {m.name: m for m in (RawHeights, Repulsor, DCT, ResidualAPF, Repulsors)}
+class APFBump(ActionMap):
+    """The single-ball APF's bump with a residual in its parameters, a = (dx, dy, dh) in [-1, 1]^3:
+    centre x_rep (Eq. 11) + ``radius_px`` * (dx, dy) pixel, peak h_rep (Eq. 10) + ``scale_mm`` * dh
+    mm (``baselines.apf.residual.BumpResidual``). a = 0 is the APF's batched surface exactly."""
+
+    name = "apf_bump"
+
+    def __init__(self, geometry: Geometry, apf: BatchedAPFPolicy, radius_px: float = 1.0, scale_mm: float = 5.0):
+        super().__init__(geometry)
+        self.apf, self.residual = apf, BumpResidual(radius_px, scale_mm)
+        self.space = self._box(3)
+
+    @classmethod
+    def from_env(cls, env, params: APFParams | str = "table1", **kwargs) -> APFBump:
+        geometry = Geometry.of(core_of(env).cfg)
+        return cls(geometry, BatchedAPFPolicy(ObservationSpec.of(env), geometry, params), **kwargs)
+
+    def heights(self, action, obs):
+        return self.heights_batch(np.asarray(action, float).reshape(1, 3), _batch_of(obs))[0]
+
+    def heights_batch(self, actions, obs):
+        parts = self.apf.spec.split(obs)
+        desired = self.apf.desired(parts)
+        bumps = self.residual.bumps(self.apf.apf, parts.positions, parts.velocities, desired, actions)
+        return self._clip(self.apf.apf.compose(bumps))
+
+
+def _batch_of(obs):
+    """One observation (vector or goal Dict) as a batch of one."""
+    if isinstance(obs, dict):
+        return {k: np.asarray(v)[None] for k, v in obs.items()}
+    return np.asarray(obs)[None]
+
+
+ACTION_MAPS: dict[str, type[ActionMap]] = {
+    m.name: m for m in (RawHeights, Repulsor, DCT, ResidualAPF, Repulsors, APFBump)
+}
 
 
 def make_action_map(name: str, env, **kwargs) -> ActionMap:

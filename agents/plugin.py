@@ -6,19 +6,38 @@ from __future__ import annotations
 from pathlib import Path
 
 import gymnasium as gym
+import yaml
 
 from shapeball_env.evaluation.policies import zoo_run
+from shapeball_env.model_files import MAX_TEXT_BYTES, read_checked
+from shapeball_env.plugins import RUN_CONFIG_FILE
 
-from .loader import TrainedPolicy, load_agent
+from .loader import TrainedPolicy, find_run, load_agent
+from .marl import is_marl_config
+from .shared_policy import SharedAgentPolicy, load_shared_run
 from .zoo import load_zoo_run
 
 
-def load_run(path: str | Path, env: gym.Env, allow_list: str | Path | None = None) -> TrainedPolicy:
-    """``load_agent(path, env, allow_list)`` (an rl-zoo3 log folder: ``zoo.load_zoo_run``): every file
-    it loads (the model, the run config and, once the checked config says observations are
+def load_run(path: str | Path, env: gym.Env, allow_list: str | Path | None = None) -> TrainedPolicy | SharedAgentPolicy:
+    """``load_agent(path, env, allow_list)`` (an rl-zoo3 log folder: ``zoo.load_zoo_run``; a
+    parameter-shared multi-agent run of ``agents.marl``: ``shared_policy.load_shared_run``): every
+    file it loads (the model, the run config and, once the checked config says observations are
     normalised, the ``vecnormalize.pkl`` pickle) is read once, its SHA-256 checked against
     ``allow_list`` (a ``sha256sum``-format file; None checks nothing), and loaded from the bytes that
     were checked."""
     if zoo_run(path) is not None:
         return load_zoo_run(path, env, allow_list)
+    if _is_shared_run(path):
+        return load_shared_run(path, env, allow_list)
     return load_agent(path, env, allow_list)
+
+
+def _is_shared_run(path: str | Path) -> bool:
+    """Whether the run's ``config.yml`` marks a shared-agent run (read without the allow-list: the
+    loader it picks checks every file it loads, this one included)."""
+    try:
+        run_dir, _ = find_run(path)
+        data = yaml.safe_load(read_checked(run_dir / RUN_CONFIG_FILE, None, MAX_TEXT_BYTES).decode("utf-8"))
+    except (FileNotFoundError, ValueError, yaml.YAMLError, UnicodeDecodeError):
+        return False
+    return is_marl_config(data)

@@ -22,6 +22,8 @@ action space to them, ``multi_policy.APFAgents`` reads PettingZoo agent vectors.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from shapeball_env.display import on_surface
@@ -33,6 +35,15 @@ from .controller import APFController, Geometry
 from .params import PRESETS, TABLE_I, TABLE_II, APFParams
 
 KPF_MODES = ("goal", "field", "formation")
+
+
+class Repulsors(NamedTuple):
+    """Every ball's APF bump (``BatchedAPF.repulsors``): centres (B, n, 2) pixel, peaks (B, n) mm,
+    ``active`` (B, n) where the ball is on the surface and its bump is on."""
+
+    centres: np.ndarray
+    peaks_mm: np.ndarray
+    active: np.ndarray
 
 
 def is_formation(env) -> bool:
@@ -74,7 +85,10 @@ class BatchedAPF:
         self._ex, self._mx, self._ey, self._my = c._ex, c._mx, c._ey, c._my
         self._offset, self._reach = c._offset, c._reach
 
-    def surface(self, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray) -> np.ndarray:
+    def repulsors(self, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray) -> Repulsors:
+        """Each ball's bump, Eqs. (6), (7), (10), (11): centre (B, n, 2) pixel and peak (B, n) mm from
+        positions, velocities, desired velocities (B, n, 2); ``active`` where the ball is on the surface
+        with something to correct (elsewhere the peak is 0 and the centre a neutral 0)."""
         g, p = self.geometry, self.params
         pos, vel, des = (
             np.asarray(a, dtype=float).reshape(len(positions), -1, 2) for a in (positions, velocities, desired)
@@ -98,15 +112,29 @@ class BatchedAPF:
             offset = ppf.repulsor_offset_px(np.where(active, h_req, p.literal_reference_mm / np.e), p)
         back = offset / np.where(active, speed, 1.0)  # Eq. (11)
         xr, yr = x - back * rx + p.alpha * vel[..., 0], y - back * ry + p.alpha * vel[..., 1]
-        # inactive balls: a neutral centre (their scale is 0); active ones clamped as in APFController
+        # inactive balls: a neutral centre (their peak is 0); active ones clamped as in APFController
         xr = np.where(active, np.clip(xr, -self._reach, g.rows + self._reach), 0.0)
         yr = np.where(active, np.clip(yr, -self._reach, g.cols + self._reach), 0.0)
-        scale = np.where(active, h_rep * np.exp(self._k_g * (xr * xr + yr * yr)), 0.0)  # Eq. (9)
+        return Repulsors(np.stack([xr, yr], axis=-1), np.where(active, h_rep, 0.0), active)
+
+    def bumps(self, centres: np.ndarray, peaks_mm: np.ndarray) -> np.ndarray:
+        """Eq. (9) at the actuator centres: (B, n, rows, cols) mm of bumps centred at ``centres``
+        (B, n, 2) pixel with peaks ``peaks_mm`` (B, n) (variance sigma2 of the params)."""
+        xr, yr = centres[..., 0], centres[..., 1]
+        scale = peaks_mm * np.exp(self._k_g * (xr * xr + yr * yr))
         gx = scale[..., None] * self._ex * np.exp(self._mx * xr[..., None])  # (B, n, rows)
         gy = self._ey * np.exp(self._my * yr[..., None])  # (B, n, cols)
-        bumps = gx[..., :, None] * gy[..., None, :]
-        out = bumps[:, 0] if bumps.shape[1] == 1 else bumps.max(axis=1)  # Eq. (23)
-        return np.minimum(out, g.max_height_mm, out=out)
+        return gx[..., :, None] * gy[..., None, :]
+
+    def compose(self, bumps: np.ndarray) -> np.ndarray:
+        """Eq. (23): the surface (B, rows, cols) mm is the maximum of the balls' bumps (B, n, rows,
+        cols), clipped to max_height_mm."""
+        out = bumps[:, 0] if bumps.shape[1] == 1 else bumps.max(axis=1)
+        return np.minimum(out, self.geometry.max_height_mm, out=out)
+
+    def surface(self, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        r = self.repulsors(positions, velocities, desired)
+        return self.compose(self.bumps(r.centres, r.peaks_mm))
 
     def heights(self, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray, batch: bool) -> np.ndarray:
         """(B, rows, cols) mm in one ``surface`` call for a batch; for one world (B = 1, ``batch``

@@ -55,11 +55,17 @@ class APFAgents(SpecAPF):
     def surface(self, observation: np.ndarray) -> np.ndarray:
         """This agent's own ball's surface in mm, Eq. (9): (rows, cols) for one agent vector,
         (B, rows, cols) for a batch of them (one ``BatchedAPF`` call)."""
+        pos, vel, desired = self.kinematics(observation)
+        return self.apf.heights(pos, vel, desired, np.ndim(observation) == 2)
+
+    def kinematics(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position, velocity, KPF desired velocity), each (B, 1, 2) pixel or pixel/s, of the own
+        ball of one agent vector or a batch of them (Eqs. 19-21, or 24-25 for formation)."""
         parts = self.spec.split_agent(observation)
         pos, vel, others = parts.position[:, None], parts.velocity[:, None], parts.others[:, None, :, :2]
         weight = self._on_surface(others)  # (B, 1, n - 1)
         desired = kpf_desired(self.params, self.mode, pos, parts.block[:, None], others, weight, parts.obstacles)
-        return self.apf.heights(pos, vel, desired, np.ndim(observation) == 2)
+        return pos, vel, desired
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         """(rows, cols) float32 heights in mm for one agent's observation."""

@@ -3,9 +3,12 @@ triangle about their centroid.
 
 The balls start at rest near three of the four corners (which three, their order and a small
 jitter are drawn per episode; option ``start`` (3, 2) fixes them). Rewards from the triangle's side
-lengths s_01, s_12, s_20 (pixel) against ``target_side_px``:
-  ball i (individual): -mean(|s_ij - target|) over its own two sides, pixel;
-  the mean of the individual rewards is the shared reward -mean over all three sides.
+lengths s_01, s_12, s_20 (pixel) against ``target_side_px``, by ``reward_type``:
+  ``"own_sides"`` (default): ball i gets -mean(|s_ij - target|) over its own two sides, pixel (the
+  mean of the individual rewards is -mean over all three sides);
+  ``"side_error"`` (what the paper measures): every ball gets -max_k |s_k - target| (the side
+  error, pixel) plus ``formation_bonus`` for each step all three sides are within
+  ``side_tolerance_px`` (in formation), so reaching it sooner earns more.
 Success of ball i: both its sides within ``side_tolerance_px`` of the target. ``info`` reports
 ``side_lengths`` (3,) pixel, ``triangle_area`` pixel^2, ``side_error`` (max |s - target|, pixel)
 and ``centroid`` (2,) pixel.
@@ -25,6 +28,7 @@ from ..config import check_number
 from .base import Task
 
 PAPER_SIDE_PX = 3.8
+REWARD_TYPES = ("own_sides", "side_error")
 PAPER_AREA_PX2 = 6.25
 
 
@@ -80,6 +84,8 @@ class FormationTask(Task):
         corner_margin_px=1.5,
         jitter_px=0.25,
         start=None,
+        reward_type="own_sides",
+        formation_bonus=1.0,
     ):
         if n_agents != self.n_agents_required:
             raise ValueError(f"the formation task needs exactly 3 balls, got {n_agents}")
@@ -91,6 +97,10 @@ class FormationTask(Task):
         if self.jitter_px >= self.corner_margin_px:
             raise ValueError("need 0 <= task_params.jitter_px < corner_margin_px (starts stay on the surface)")
         self.start = self._option_points(None, "start", start)
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(f"task_params.reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
+        self.reward_type = reward_type
+        self.formation_bonus = check_number("task_params.formation_bonus", formation_bonus, 0)
 
     def corners(self) -> np.ndarray:
         """(4, 2) the start corners, ``corner_margin_px`` in from each edge (pixel)."""
@@ -110,6 +120,9 @@ class FormationTask(Task):
 
     def reward(self, episode, positions, velocities):
         e = self.side_errors(positions)
+        if self.reward_type == "side_error":
+            shared = -e.max(axis=-1) + self.formation_bonus * (e < self.side_tolerance_px).all(axis=-1)
+            return np.repeat(shared[..., None], self.n_agents, axis=-1)
         # ball i owns sides i (to i+1) and i-1 (from i-1)
         return -0.5 * (e + np.roll(e, 1, axis=-1))
 

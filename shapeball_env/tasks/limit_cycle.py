@@ -1,7 +1,10 @@
 """Limit-cycle trajectory (the paper's Experiment 3, Eq. 18): orbit (5, 5) in the band 2.5-3.5 pixel.
 
-The ball starts at rest at a random radius inside the band. Reward: -|x_dot - x_des| (pixel/s)
-minus 1 for each step outside the band. ``info`` reports the orbit radius and whether it is in band.
+The ball starts at rest at a random radius inside the band. Reward by ``reward_type``: ``"speed"``
+(default) -|x_dot - x_des| (pixel/s) minus 1 for each step outside the band; ``"band"`` (what the
+paper measures: time in the band, orbits) 1 for each step in the band plus ``tangential_weight_s_per_px``
+* v_t, v_t the velocity along the orbit's sense of rotation (pixel/s, counter-clockwise for gamma > 0),
+clipped to +-|gamma| r_outer. ``info`` reports the orbit radius and whether it is in band.
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ import numpy as np
 from ..config import check_number
 from ..fields import limit_cycle_field
 from .base import Task
+
+REWARD_TYPES = ("speed", "band")
 
 
 class LimitCycleTask(Task):
@@ -36,6 +41,8 @@ class LimitCycleTask(Task):
         r_outer=3.5,
         gamma=1.0,
         band_tolerance_px=0.0,
+        reward_type="speed",
+        tangential_weight_s_per_px=0.2,
     ):
         super().__init__(rows, cols, n_agents, obstacles)
         self.centre = self._points(centre, "task_params.centre")
@@ -47,6 +54,12 @@ class LimitCycleTask(Task):
         self.r_outer = check_number("task_params.r_outer", r_outer, self.r_inner)
         self.gamma = check_number("task_params.gamma", gamma)
         self.band_tolerance_px = check_number("task_params.band_tolerance_px", band_tolerance_px, 0)
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(f"task_params.reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
+        self.reward_type = reward_type
+        self.tangential_weight_s_per_px = check_number(
+            "task_params.tangential_weight_s_per_px", tangential_weight_s_per_px, 0
+        )
 
     def draw(self, rng, options=None):
         start = self._option_points(self._check_options(options), "start", None)
@@ -76,7 +89,18 @@ class LimitCycleTask(Task):
         tol = self.band_tolerance_px
         return (r >= self.r_inner - tol) & (r <= self.r_outer + tol)
 
+    def tangential_speed(self, positions, velocities) -> np.ndarray:
+        """Velocity along the orbit's sense of rotation (pixel/s; 0 at the centre)."""
+        d = positions - self.centre
+        r = np.linalg.norm(d, axis=-1)
+        tangent = np.stack([-d[..., 1], d[..., 0]], axis=-1) / np.maximum(r, 1e-9)[..., None]
+        return np.sign(self.gamma) * (velocities * tangent).sum(axis=-1)
+
     def reward(self, episode, positions, velocities):
+        if self.reward_type == "band":
+            cap = abs(self.gamma) * self.r_outer
+            v_t = np.clip(self.tangential_speed(positions, velocities), -cap, cap)
+            return self.in_band(positions) + self.tangential_weight_s_per_px * v_t
         err = np.linalg.norm(velocities - self.field(positions), axis=-1)
         return -err - (~self.in_band(positions))
 
