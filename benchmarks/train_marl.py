@@ -48,32 +48,21 @@ LAGRANGE = {"target": 0.03, "lr": 20.0, "init": 1.0}
 FORMATION_REWARD = {"task_params": {"reward_type": "side_error"}}
 
 # (env id, name) -> MARLSpec fields (the rest: MARLSpec's defaults)
+# the residual starts at the APF: a quieter exploration (std 0.37) and a smaller budget
+RESIDUAL = dict(action="apf_residual", log_std_init=-1.0, n_timesteps=1_000_000, eval_freq=100_000)
+BUMP = dict(action="bump", n_timesteps=3_000_000)
 CONFIGS: dict[tuple[str, str], dict] = {
-    ("ShapeBallMulti-v0", "ippo_bump"): dict(critic="independent", action="bump", n_timesteps=3_000_000),
-    ("ShapeBallMulti-v0", "mappo_bump"): dict(critic="central", action="bump", n_timesteps=3_000_000),
-    ("ShapeBallMulti-v0", "ippo_apf_residual"): dict(
-        critic="independent", action="apf_residual", n_timesteps=2_000_000, log_std_init=-1.0
-    ),
+    ("ShapeBallMulti-v0", "ippo_bump"): dict(critic="independent", **BUMP),
+    ("ShapeBallMulti-v0", "mappo_bump"): dict(critic="central", **BUMP),
+    ("ShapeBallMulti-v0", "ippo_apf_residual"): dict(critic="independent", **RESIDUAL),
+    ("ShapeBallMulti-v0", "ippo_apf_residual_dr"): dict(critic="independent", **RESIDUAL, config=DR),
     ("ShapeBallMultiObstacle-v0", "mappo_apf_residual_lagrange"): dict(
-        critic="central", action="apf_residual", n_timesteps=2_000_000, log_std_init=-1.0, lagrangian=LAGRANGE
-    ),
-    ("ShapeBallMultiObstacle-v0", "ippo_bump_lagrange"): dict(
-        critic="independent", action="bump", n_timesteps=3_000_000, lagrangian=LAGRANGE
-    ),
-    ("ShapeBallFormation-v0", "mappo_bump"): dict(
-        critic="central", action="bump", n_timesteps=3_000_000, reward_mix=1.0, config=FORMATION_REWARD
+        critic="central", **RESIDUAL, lagrangian=LAGRANGE
     ),
     ("ShapeBallFormation-v0", "ippo_apf_residual"): dict(
-        critic="independent",
-        action="apf_residual",
-        n_timesteps=2_000_000,
-        log_std_init=-1.0,
-        reward_mix=1.0,
-        config=FORMATION_REWARD,
+        critic="independent", **RESIDUAL, reward_mix=1.0, config=FORMATION_REWARD
     ),
-    ("ShapeBallMulti-v0", "ippo_apf_residual_dr"): dict(
-        critic="independent", action="apf_residual", n_timesteps=2_000_000, log_std_init=-1.0, config=DR
-    ),
+    ("ShapeBallFormation-v0", "mappo_bump"): dict(critic="central", **BUMP, reward_mix=1.0, config=FORMATION_REWARD),
 }
 
 # the harness's metrics per task (key, column title, better: "low" | "high" | None)
@@ -305,15 +294,13 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
             "curves": {str(s): curve_summary(o) for s, o in members},
             "metrics": {k: _stats([per[f"{name}_s{s}"][k] for s, _ in members]) for k in keys},
         }
-        if pettingzoo:
-            pz = {k: [] for k in pz_keys}
-            for _, o in members:
-                rows = pettingzoo_episodes(
-                    lambda env, o=o: load_run(o / "best_model.zip", env), env_id, episodes, EVAL_SEED
-                )
-                for k in pz_keys:
-                    pz[k].append(_mean(_values(rows, k)))
-            entry["pettingzoo"] = {k: _stats(v) for k, v in pz.items()}
+        if pettingzoo:  # the configuration's best seed on the centralised id (the kept model's)
+            seed, out = members[max(range(len(members)), key=lambda i, e=entry: _seed_score(e, i, PRIMARY[env_id]))]
+            rows = pettingzoo_episodes(
+                lambda env, o=out: load_run(o / "best_model.zip", env), env_id, episodes, EVAL_SEED
+            )
+            entry["pettingzoo"] = {k: {"mean": _mean(_values(rows, k)), "std": _std(_values(rows, k))} for k in pz_keys}
+            entry["pettingzoo_seed"] = seed
         task["policies"][name] = entry
     return task
 
@@ -391,7 +378,12 @@ def task_table(task: dict) -> list[str]:
             + " | ".join(cells)
             + f" | {rising} |"
         )
-    lines += ["", "On the PettingZoo env (each ball its own agent; a lost ball ends only its agent):", ""]
+    lines += [
+        "",
+        "On the PettingZoo env (each ball its own agent; a lost ball ends only its agent; the APF agents and "
+        "each configuration's best seed on the centralised id; +- over episodes):",
+        "",
+    ]
     pz_cols = [k for k in next((p["pettingzoo"] for p in task["policies"].values() if "pettingzoo" in p), {})]
     if pz_cols:
         lines += ["| policy | " + " | ".join(pz_cols) + " |", "|---|" + "---|" * len(pz_cols)]
