@@ -436,28 +436,35 @@ def task_markdown(task: dict) -> str:
     )
 
 
+def _merge(env_id: str, task: dict) -> None:
+    """Put one task into summary.json's ``multi_agent`` section, re-read just before (evaluations of
+    other tasks may run in other processes), written atomically."""
+    from agents.train import atomic_save
+
+    summary_file = RESULTS / "summary.json"
+    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {"tasks": {}}
+    section = summary.setdefault("multi_agent", {"tasks": {}})
+    section["tasks"][env_id] = task
+    section.update(
+        eval_seed=EVAL_SEED,
+        trainer="agents.marl (SB3 PPO over (world, ball) pairs of the analytic MultiBallVectorEnv)",
+        machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
+    )
+    atomic_save(lambda tmp: tmp.write_text(json.dumps(summary, indent=2)), summary_file)
+
+
 def cmd_evaluate(args) -> int:
     import torch
 
     torch.set_num_threads(1)
     runs = Path(args.runs)
     OUT.mkdir(parents=True, exist_ok=True)
-    summary_file = RESULTS / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {"tasks": {}}
-    section = summary.setdefault("multi_agent", {"tasks": {}})
     for env_id in args.only or sorted({e for e, _ in CONFIGS}):
         task = evaluate_task(runs, env_id, args.episodes, not args.no_pettingzoo)
         keep_best(runs, task)
-        section["tasks"][env_id] = task
+        _merge(env_id, task)
         (OUT / f"{env_id}.md").write_text(task_markdown(task))
         print(task_markdown(task), flush=True)
-        summary_file.write_text(json.dumps(summary, indent=2))
-    section.update(
-        eval_seed=EVAL_SEED,
-        trainer="agents.marl (SB3 PPO over (world, ball) pairs of the analytic MultiBallVectorEnv)",
-        machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
-    )
-    summary_file.write_text(json.dumps(summary, indent=2))
     return 0
 
 
