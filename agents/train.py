@@ -18,8 +18,8 @@ wrappers in their batched forms, ``VecMonitor``; ``n_envs`` worlds in one proces
 so ``agents.loader`` runs it on the PyBullet env unchanged. A YAML ``normalize`` entry (rl-zoo3's:
 ``true`` or a kwargs string such as ``"dict(norm_obs=False, norm_reward=True)"``) wraps the training
 env in ``VecNormalize``; its statistics are saved as ``vecnormalize.pkl`` (and with each checkpoint).
-A ``residual`` action map starts from a zero-initialised output layer: the untrained agent's
-deterministic action is 0, i.e. exactly the APF.
+A ``residual`` or ``apf_bump`` action map starts from a zero-initialised output layer: the untrained
+agent's deterministic action is 0, i.e. exactly the APF.
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ from shapeball_env.plugins import RUN_CONFIG_FILE as CONFIG_FILE
 from . import hyperparams as hpmod
 
 VECNORMALIZE_FILE = "vecnormalize.pkl"
+RESIDUAL_MAPS = ("residual", "apf_bump")  # action maps whose action 0 is the APF: zero-initialised
 HER_KWARGS = "dict(n_sampled_goal=4, goal_selection_strategy='future', copy_info_dict=True)"
 
 
@@ -256,7 +257,7 @@ def build_model(spec: RunSpec, env, verbose: int = 0):
     model = algo_class(spec.algo)(
         hp["policy"], env, seed=spec.seed, verbose=verbose, device="cpu", **hpmod.algo_kwargs(hp)
     )
-    if spec.action_name() == "residual":
+    if spec.action_name() in RESIDUAL_MAPS:
         zero_output_layer(model)
     return model
 

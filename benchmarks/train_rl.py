@@ -54,11 +54,24 @@ CONFIGS: dict[tuple[str, str], tuple[str, str, dict, int]] = {
     ("ShapeBallMulti-v0", "ppo_repulsors"): ("ppo", "repulsors", {}, 3_000_000),
     ("ShapeBallFormation-v0", "ppo_repulsors"): ("ppo", "repulsors", {}, 3_000_000),
     ("ShapeBall-v0", "ppo_residual_small"): ("ppo", "residual", {**RESIDUAL, "scale_mm": 1.0}, 1_500_000),
+    # the reward options that measure what the paper measures, and the residual in the APF's own bump
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20"): ("ppo", "apf_bump", {}, 1_000_000),
+    ("ShapeBallLimitCycle-v0", "ppo_repulsor_band"): ("ppo", "repulsor", {}, 2_000_000),
 }
+GOAL_CONFIG = {"observe_heights": False, "off_surface_penalty": 1000.0}
 # hyperparameters of a configuration that differ from the YAML's: a smaller, quieter residual (std 0.22, 1 mm)
 OVERRIDES = {
     ("ShapeBall-v0", "ppo_residual_small"): {
         "policy_kwargs": "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.5)"
+    },
+    # a tuned clearance penalty: 20 reward units per step closer than 1 pixel to the obstacle
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20"): {
+        "env_kwargs": {"config": {**GOAL_CONFIG, "task_params": {"collision_penalty": 20.0}}},
+        "policy_kwargs": "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)",
+    },
+    # time in the band plus speed along the orbit, rather than the speed error
+    ("ShapeBallLimitCycle-v0", "ppo_repulsor_band"): {
+        "env_kwargs": {"config": {"observe_heights": False, "task_params": {"reward_type": "band"}}}
     },
 }
 

@@ -210,3 +210,28 @@ def test_agent_bump_sits_at_the_own_ball():
     i, j = np.unravel_index(np.argmax(h), h.shape)
     x, y = spec.split_agent(agents[:1]).position[0]
     assert abs(i + 0.5 - x) <= 0.5 and abs(j + 0.5 - y) <= 0.5 and h.max() > 10.0
+
+
+def test_untrained_single_ball_apf_bump_agent_is_the_apf(tmp_path):
+    from agents.loader import load_agent
+    from agents.train import RunSpec
+    from agents.train import train as train_single
+
+    spec = RunSpec(
+        "ppo",
+        "ShapeBallObstacle-v0",
+        action="apf_bump",
+        n_timesteps=16,
+        hyperparams_file=str(ROOT / "agents" / "hyperparams" / "ppo_batched.yml"),
+        overrides={"n_envs": 2, "n_steps": 8, "batch_size": 16, "n_epochs": 1, "learning_rate": 1e-12},
+        backend="analytic",
+        eval_freq=10**9,
+    )
+    train_single(spec, tmp_path / "run")
+    env = gym.make("ShapeBallObstacle-v0", config=ANALYTIC)
+    policy, apf = load_agent(tmp_path / "run", env), BatchedAPFPolicy.from_vector_env(env)
+    obs, _ = env.reset(seed=4)
+    for _ in range(20):
+        action = policy.predict(obs)[0]
+        np.testing.assert_allclose(action, apf.surface(obs), atol=1e-4)  # float32 actions of the same surface
+        obs, *_ = env.step(action)
