@@ -11,9 +11,11 @@ in its ``agent_actions`` map (3 numbers); a world's surface is the maximum of it
 (Eq. 23), as the PettingZoo env composes them. Reward of pair (w, i): (1 - ``reward_mix``) * own +
 ``reward_mix`` * the mean over the world's balls, own being ball i's reward of the multi-ball env
 (task reward, collision and loss penalties). A world's episode ends for all its pairs at once (a lost
-ball ends it, as ``lost_ball_ends_episode=True`` in the PettingZoo env); SB3's conventions for the
-rest (same-step autoreset, ``terminal_observation``, ``TimeLimit.truncated``, ``is_success`` of the
-ball at the end).
+ball ends it, as ``lost_ball_ends_episode=True`` in the PettingZoo env), but only the lost ball's pair
+is terminated: the others are truncated (``TimeLimit.truncated``, so PPO bootstraps their values from
+the terminal observation), so that no ball gains from another's loss ending its episode of negative
+rewards. SB3's conventions for the rest (same-step autoreset, ``terminal_observation``,
+``is_success`` of the ball at the end).
 """
 
 from __future__ import annotations
@@ -148,13 +150,14 @@ class AgentPairVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():
             success = final_info.get("success_per_ball")
-            lost = final_info.get("balls_lost")
+            lost = np.asarray(final_info["balls_lost"])
             for w in np.flatnonzero(done):
                 terminal = self.observe(info["final_obs"][w][None])
                 for i in range(self.n):
                     k = w * self.n + i
                     infos[k]["terminal_observation"] = terminal[i]
-                    infos[k]["TimeLimit.truncated"] = bool(truncated[w] and not terminated[w])
+                    # only a ball's own loss ends its episode; the others are cut (their values bootstrap)
+                    infos[k]["TimeLimit.truncated"] = not bool(lost[w][i])
                     if success is not None:
                         infos[k]["is_success"] = bool(success[w][i] and not lost[w][i])
         dones = np.repeat(done, self.n)

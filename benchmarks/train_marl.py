@@ -141,7 +141,7 @@ def train_one(runs: Path, env_id: str, name: str, seed: int, steps: int | None =
 def cmd_train(args) -> int:
     runs = Path(args.runs)
     runs.mkdir(parents=True, exist_ok=True)
-    chosen = [c for c in CONFIGS if not args.only or f"{c[0]}/{c[1]}" in args.only]
+    chosen = [c for c in CONFIGS if not args.only] or [tuple(o.split("/", 1)) for o in args.only]  # in the order given
     for seed in args.seeds:
         for env_id, name in chosen:
             train_one(runs, env_id, name, seed, args.steps)
@@ -237,7 +237,6 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
     from agents.plugin import load_run
     from agents.train import zip_timesteps
     from baselines.apf.multi_policy import APFAgents
-    from shapeball_env.evaluation import evaluate
 
     policies, groups = {"apf": "apf"}, {}
     for eid, name in CONFIGS:
@@ -249,11 +248,14 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
                 policies[f"{name}_s{seed}"] = str(out / "best_model.zip")
                 groups.setdefault(name, []).append((seed, out))
     t = time.perf_counter()
-    result = evaluate(policies, env_id, episodes=episodes, seed=EVAL_SEED, progress=False)
+    rows_of = {
+        p: cached(runs, ("harness", env_id, episodes, spec), lambda spec=spec: _harness_rows(spec, env_id, episodes))
+        for p, spec in policies.items()
+    }
     wall = time.perf_counter() - t
     keys = [k for k, _, _ in METRICS[env_id]] + ["return"]
-    per = {p: {k: _mean(_values([r for r in result.rows if r["policy"] == p], k)) for k in keys} for p in policies}
-    apf_rows = [r for r in result.rows if r["policy"] == "apf"]
+    per = {p: {k: _mean(_values(rows_of[p], k)) for k in keys} for p in policies}
+    apf_rows = rows_of["apf"]
     task: dict = {
         "env_id": env_id,
         "episodes": episodes,
@@ -273,7 +275,11 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
         ["clear_1px", "success_clear"] if env_id == "ShapeBallMultiObstacle-v0" else []
     )
     if pettingzoo:
-        rows = pettingzoo_episodes(APFAgents.from_env, env_id, episodes, EVAL_SEED)
+        rows = cached(
+            runs,
+            ("pettingzoo", env_id, episodes, "apf"),
+            lambda: pettingzoo_episodes(APFAgents.from_env, env_id, episodes, EVAL_SEED),
+        )
         task["policies"]["apf"]["pettingzoo"] = {
             k: {"mean": _mean(_values(rows, k)), "std": _std(_values(rows, k))} for k in pz_keys
         }
@@ -296,13 +302,40 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
         }
         if pettingzoo:  # the configuration's best seed on the centralised id (the kept model's)
             seed, out = members[max(range(len(members)), key=lambda i, e=entry: _seed_score(e, i, PRIMARY[env_id]))]
-            rows = pettingzoo_episodes(
-                lambda env, o=out: load_run(o / "best_model.zip", env), env_id, episodes, EVAL_SEED
+            model = str(out / "best_model.zip")
+            rows = cached(
+                runs,
+                ("pettingzoo", env_id, episodes, model),
+                lambda m=model: pettingzoo_episodes(lambda env: load_run(m, env), env_id, episodes, EVAL_SEED),
             )
             entry["pettingzoo"] = {k: {"mean": _mean(_values(rows, k)), "std": _std(_values(rows, k))} for k in pz_keys}
             entry["pettingzoo_seed"] = seed
         task["policies"][name] = entry
     return task
+
+
+def _harness_rows(policy: str, env_id: str, episodes: int) -> list[dict]:
+    """One policy's episode rows from the evaluation harness on the PyBullet env (seeds EVAL_SEED + i)."""
+    from shapeball_env.evaluation import evaluate
+
+    result = evaluate({"p": policy}, env_id, episodes=episodes, seed=EVAL_SEED, progress=False)
+    return [{k: v for k, v in r.items() if k != "policy"} for r in result.rows]
+
+
+def cached(runs: Path, key: tuple, compute) -> list[dict]:
+    """Episode rows of one policy, cached in <runs>/eval_cache/ by the key and, for a model file, its
+    SHA-256 (so a retrained model is judged again); the evaluation is resumable policy by policy."""
+    import hashlib
+
+    kind, env_id, episodes, policy = key
+    digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:16] if Path(policy).is_file() else policy
+    f = runs / "eval_cache" / f"{kind}_{env_id}_{episodes}_{digest}.json"
+    if f.exists():
+        return json.loads(f.read_text())
+    rows = compute()
+    f.parent.mkdir(parents=True, exist_ok=True)
+    f.write_text(json.dumps(rows, default=float))
+    return rows
 
 
 def _reward_name(spec) -> str:

@@ -235,3 +235,17 @@ def test_untrained_single_ball_apf_bump_agent_is_the_apf(tmp_path):
         action = policy.predict(obs)[0]
         np.testing.assert_allclose(action, apf.surface(obs), atol=1e-4)  # float32 actions of the same surface
         obs, *_ = env.step(action)
+
+
+def test_only_the_lost_balls_pair_is_terminated():
+    pairs = make_pair_env(MARLSpec(**TINY), 1)
+    pairs.seed(2)
+    pairs.reset()
+    for _ in range(300):
+        _, _, done, infos = pairs.step(np.tile([0.0, 0.0, 1.0], (pairs.num_envs, 1)))  # tall bumps throw balls off
+        if done.any():
+            break
+    assert done.all()
+    lost = pairs.last_info["final_info"]["balls_lost"][0]
+    truncated = [i["TimeLimit.truncated"] for i in infos]
+    assert lost.any() and truncated == [not x for x in lost]
