@@ -5,11 +5,13 @@
         (skips finished runs, resumes interrupted ones from their checkpoints); lines in <runs>/train.log
   python benchmarks/train_marl.py evaluate [--episodes 20] [--only ENV_ID ...]
         every finished run (its best_model.zip, chosen on analytic evaluation worlds) and the APF on
-        PyBullet, episodes seeded EVAL_SEED + i (never used in training), both through the centralised
-        id (the evaluation harness, ``gym.make(id)``) and through the PettingZoo env (each ball its own
-        agent, proposals composed by the env); merges the tasks into benchmarks/results/rl/summary.json
-        (key ``multi_agent``), writes benchmarks/results/rl/multi_agent/<env id>.md and keeps the best
-        seed of each task's best configuration in benchmarks/results/rl/models/<env id>/
+        PyBullet, episodes seeded EVAL_SEED + i (never used in training), through the centralised id
+        (the evaluation harness, ``gym.make(id)``), then the APF agents and the best configuration's
+        best seed through the PettingZoo env (each ball its own agent, proposals composed by the env;
+        rows cached in <runs>/eval_cache/ per model hash, so it resumes); merges the tasks into
+        benchmarks/results/rl/summary.json (key ``multi_agent``), writes
+        benchmarks/results/rl/multi_agent/<env id>.md and keeps each configuration's best seed as
+        benchmarks/results/rl/models/<env id>/<name>/model.zip (+ its config.yml)
   python benchmarks/train_marl.py curves   -> benchmarks/results/rl/multi_agent/curves.png
 
 Steps count (world, ball) samples: world steps x balls. Run it niced, one training at a time, torch
@@ -300,18 +302,27 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
             "curves": {str(s): curve_summary(o) for s, o in members},
             "metrics": {k: _stats([per[f"{name}_s{s}"][k] for s, _ in members]) for k in keys},
         }
-        if pettingzoo:  # the configuration's best seed on the centralised id (the kept model's)
-            seed, out = members[max(range(len(members)), key=lambda i, e=entry: _seed_score(e, i, PRIMARY[env_id]))]
-            model = str(out / "best_model.zip")
-            rows = cached(
-                runs,
-                ("pettingzoo", env_id, episodes, model),
-                lambda m=model: pettingzoo_episodes(lambda env: load_run(m, env), env_id, episodes, EVAL_SEED),
-            )
-            entry["pettingzoo"] = {k: {"mean": _mean(_values(rows, k)), "std": _std(_values(rows, k))} for k in pz_keys}
-            entry["pettingzoo_seed"] = seed
         task["policies"][name] = entry
+    if pettingzoo and groups:  # the best configuration's best seed on the centralised id (its kept model)
+        name = max(groups, key=lambda n: _config_score(task["policies"][n], PRIMARY[env_id]))
+        entry, members = task["policies"][name], groups[name]
+        seed, out = members[max(range(len(members)), key=lambda i: _seed_score(entry, i, PRIMARY[env_id]))]
+        model = str(out / "best_model.zip")
+        rows = cached(
+            runs,
+            ("pettingzoo", env_id, episodes, model),
+            lambda: pettingzoo_episodes(lambda env: load_run(model, env), env_id, episodes, EVAL_SEED),
+        )
+        entry["pettingzoo"] = {k: {"mean": _mean(_values(rows, k)), "std": _std(_values(rows, k))} for k in pz_keys}
+        entry["pettingzoo_seed"] = seed
     return task
+
+
+def _config_score(entry: dict, primary: str) -> tuple[float, float]:
+    """(primary criterion over seeds, higher better; return) of a configuration's entry."""
+    v = entry["metrics"][primary]["mean"]
+    v = (-v if primary.startswith("time") else v) if v is not None else -math.inf
+    return v, entry["metrics"]["return"]["mean"] or -math.inf
 
 
 def _harness_rows(policy: str, env_id: str, episodes: int) -> list[dict]:
@@ -414,7 +425,7 @@ def task_table(task: dict) -> list[str]:
     lines += [
         "",
         "On the PettingZoo env (each ball its own agent; a lost ball ends only its agent; the APF agents and "
-        "each configuration's best seed on the centralised id; +- over episodes):",
+        "the best configuration's best seed on the centralised id; +- over episodes):",
         "",
     ]
     pz_cols = [k for k in next((p["pettingzoo"] for p in task["policies"].values() if "pettingzoo" in p), {})]
