@@ -7,7 +7,7 @@ randomisation): all of them and the APF on the same unseen seeded episodes at ea
 0.05 / 1 /s x latency 0 / 0.2 s with actuator lag 0.1 s and gain spread 0.1, the corners of the
 randomised training ranges), through ``evaluation.physics_grid``, then on the ``paper`` physics.
 
-    python benchmarks/rl_physics_grid.py [--episodes 5] [--only ShapeBallMulti-v0] [--wide]
+    python benchmarks/rl_physics_grid.py [--episodes 5] [--only ShapeBallMulti-v0] [--wide] [--names a b]
 
 Writes benchmarks/results/rl/physics_grid/<env id>/grid.{md,csv,json,png} (``--wide``: grid_wide/),
 paper.json, and physics_grid/README.md (the tasks run, replacing their sections).
@@ -44,6 +44,7 @@ def main(argv=None) -> None:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--only", nargs="*", help="env ids (default: every task with kept models)")
     ap.add_argument("--wide", action="store_true", help="the corners of the randomised training ranges")
+    ap.add_argument("--names", nargs="*", help="kept models to include, by name (default: all)")
     args = ap.parse_args(argv)
     grid, folder = (WIDE, "grid_wide") if args.wide else (GRID, "")
     readme = ROOT / "physics_grid" / "README.md"
@@ -51,7 +52,7 @@ def main(argv=None) -> None:
     for env_id, models in kept_models().items():
         if args.only and env_id not in args.only:
             continue
-        policies = {"apf": "apf", **models}
+        policies = {"apf": "apf", **{k: v for k, v in models.items() if not args.names or k in args.names}}
         result = physics_grid(policies, env_id, grid, args.episodes, SEED, progress=False)
         out = result.save(ROOT / "physics_grid" / env_id / folder)
         paper = evaluate(

@@ -301,9 +301,9 @@ def keep_best_model(runs: Path, task: dict) -> str | None:
     _, name, seed = best
     src = run_dir(runs, task["env_id"], name, seed)
     dst = RESULTS / "models" / task["env_id"]
-    if dst.exists():
-        shutil.rmtree(dst)
-    dst.mkdir(parents=True)
+    dst.mkdir(parents=True, exist_ok=True)
+    for old in [*dst.glob("*.zip"), dst / "config.yml"]:  # the task's previous model (not the multi-agent folders)
+        old.unlink(missing_ok=True)
     shutil.copy(src / "best_model.zip", dst / f"{name}.zip")
     config = yaml.safe_load((src / "config.yml").read_text())
     config["hyperparams_file"] = str(HYPERPARAMS.relative_to(ROOT))  # the repository's, not this machine's path
