@@ -518,26 +518,27 @@ def cmd_curves(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from agents.marl import MARLSpec, evaluate_analytic
+    from agents.marl import evaluate_analytic
 
     runs = Path(args.runs)
     env_ids = sorted({e for e, _ in CONFIGS})
     fig, axes = plt.subplots(1, len(env_ids), figsize=(6 * len(env_ids), 4.5))
     for ax, env_id in zip(np.atleast_1d(axes), env_ids):
+        apf_done: dict[str, float] = {}
         for k, name in enumerate(n for e, n in CONFIGS if e == env_id):
-            for seed in SEEDS:
-                f = run_dir(runs, env_id, name, seed) / "evaluations.npz"
-                if f.exists():
-                    with np.load(f) as z:
-                        ax.plot(
-                            z["timesteps"] / 1e6,
-                            z["results"].mean(axis=1),
-                            color=f"C{k}",
-                            alpha=0.7,
-                            label=name if seed == SEEDS[0] else None,
-                        )
-        apf = evaluate_analytic(None, MARLSpec(env_id=env_id), 32, 10_000 * 1_000_003, apf=True)["returns"].mean()
-        ax.axhline(apf, color="k", ls="--", label="APF (same worlds)")
+            curves = [run_dir(runs, env_id, name, s) / "evaluations.npz" for s in SEEDS]
+            curves = [f for f in curves if f.exists()]
+            for j, f in enumerate(curves):
+                with np.load(f) as z:
+                    label = name if j == 0 else None
+                    ax.plot(z["timesteps"] / 1e6, z["results"].mean(axis=1), color=f"C{k}", alpha=0.7, label=label)
+            if not curves:
+                continue
+            spec = make_spec(env_id, name, 0)  # the APF on the same worlds, reward and randomisation as the run
+            key = json.dumps(spec.env_config(), sort_keys=True)
+            if key not in apf_done:
+                apf_done[key] = evaluate_analytic(None, spec, 32, 10_000 * 1_000_003, apf=True)["returns"].mean()
+                ax.axhline(apf_done[key], color=f"C{k}", ls="--", label=f"APF ({name}'s worlds and reward)")
         ax.set_title(env_id)
         ax.set_xlabel("(world, ball) samples (millions)")
         ax.set_ylabel("analytic eval return (32 worlds)")
