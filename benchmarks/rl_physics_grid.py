@@ -58,7 +58,7 @@ def main(argv=None) -> None:
         paper = evaluate(
             policies, env_id, args.episodes, SEED, env_kwargs={"config": {"physics": "paper"}}, progress=False
         )
-        summary = {p: {k: (v if math.isfinite(v) else None) for k, v in s.items()} for p, s in paper.summary().items()}
+        summary = {p: {k: (v if math.isfinite(v) else None) for k, v in s.items()} for p, s in paper.summary.items()}
         (ROOT / "physics_grid" / env_id / "paper.json").write_text(json.dumps(summary, indent=2))
         rel = f"{env_id}/{folder}/grid.png" if folder else f"{env_id}/grid.png"
         sections[f"{env_id}{' (wide)' if args.wide else ''}"] = "\n".join(
