@@ -63,7 +63,7 @@ class AnalyticBatch(BatchDisplay):
         n, nd, ns = len(self.balls), len(self._dyn), len(self._sta)
         self.n_balls, self._nd = n, nd
 
-        self.ball = RollingBall(c, 1.0 / a.physics_hz)
+        self.ball = RollingBall(c, 1.0 / a.physics_hz, a.footprint_n)
         self.sampler = SurfaceSampler(c.rows, c.cols, self._pitch_m, c.skin_interpolation)
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
@@ -107,6 +107,7 @@ class AnalyticBatch(BatchDisplay):
                 c.cols * self._pitch_m,
                 HOLLOW_FACTOR,
                 MIN_CONTACT_DET,
+                a.footprint_n,
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():

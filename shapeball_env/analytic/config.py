@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from ..config import SensingConfig, SimConfig, _is_whole, rates_for_period
 
 BACKENDS = ("auto", "numpy", "numba")
+CONTACTS = ("offset", "footprint")
 
 
 @dataclass(frozen=True)
@@ -31,12 +32,25 @@ class AnalyticConfig:
     physics_hz: float = 520.0
     skin_velocity_push: bool = False
     backend: str = "auto"
+    # the contact model (``footprint``)
+    contact: str = "offset"
+    footprint_samples_per_radius: int = 4
 
     def __post_init__(self):
         if not self.physics_hz > 0:
             raise ValueError("analytic.physics_hz must be > 0")
         if self.backend not in BACKENDS:
             raise ValueError(f"analytic.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.contact not in CONTACTS:
+            raise ValueError(f"analytic.contact must be one of {CONTACTS}, got {self.contact!r}")
+        n = self.footprint_samples_per_radius
+        if not (isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= 16):
+            raise ValueError(f"analytic.footprint_samples_per_radius must be an integer in [2, 16], got {n!r}")
+
+    @property
+    def footprint_n(self) -> int:
+        """Search-grid points per radius of the footprint contact; 0 with the offset surface."""
+        return self.footprint_samples_per_radius if self.contact == "footprint" else 0
 
     def resolved_backend(self) -> str:
         """ "numpy" or "numba"; ImportError if numba was asked for and is missing."""

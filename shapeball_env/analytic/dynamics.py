@@ -17,6 +17,10 @@ Dissipation (``config.Dissipation``), after the velocity update of each substep 
   (m), N / M = max(G + v^T Hess H v, 0) / sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
 Integration: semi-implicit Euler, v first, then x += v dt.
 
+Contact (``AnalyticConfig.contact``): the offset surface above, or the footprint contact
+(``footprint``), which gives grad H and Hess H of the exact sphere-on-skin contact for any skin; the
+equations of motion and losses above take either.
+
 Optional skin push (``AnalyticConfig.skin_velocity_push``): the skin's vertical velocity under the
 ball over a skin update is w = (h_new - h_old) / dt_update; a change dw of it is a normal impulse
 that keeps the ball on the skin and changes its horizontal velocity by -dw grad H / (1 + |grad H|^2)
@@ -43,9 +47,10 @@ MIN_CONTACT_DET = 0.25
 class RollingBall:
     """Constants and the substep for M balls at once (each on its own world's skin)."""
 
-    def __init__(self, config: SimConfig, dt_s: float):
+    def __init__(self, config: SimConfig, dt_s: float, footprint_n: int = 0):
         self.r = units.mm_to_m(config.ball_diameter_mm / 2)
         self.dt = dt_s
+        self.footprint_n = footprint_n  # > 0: the footprint contact's search grid (``footprint``)
         self.g = units.G_M_S2
         self.damp, self.k_roll = self.losses(config)
 
@@ -67,13 +72,21 @@ class RollingBall:
         inv_det = 1.0 / np.maximum(1.0 - r * (hxx + hyy) + r * r * det_k, MIN_CONTACT_DET)
         return gx, gy, (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
 
+    def contact_surface(self, p, sampler: SurfaceSampler, padded_flat, offsets):
+        """(grad H x, y; Hess H xx, xy, yy) of the surface the centres at p (2, M) m ride."""
+        if self.footprint_n:
+            from .footprint import contact_reference  # needs numba (the compiled twin lives beside it)
+
+            return contact_reference(sampler, padded_flat, offsets, p, self.r, self.footprint_n, MIN_CONTACT_DET)
+        _, hx, hy, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p)
+        return self.offset_surface(hx, hy, hxx, hxy, hyy)
+
     def substep(self, p, v, sampler: SurfaceSampler, padded_flat, offsets, dt_col, damp_col, k_roll_col) -> None:
         """Advance positions p (2, M) m and velocities v (2, M) m/s in place by one substep.
 
         dt_col (M,) is dt for moving balls and 0 for frozen ones; damp_col (M,) exp(-c dt) or 1;
         k_roll_col (M,) the rolling-resistance factor (3/5) b / r of each ball's world."""
-        _, hx, hy, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p)
-        gx, gy, kxx, kxy, kyy = self.offset_surface(hx, hy, hxx, hxy, hyy)
+        gx, gy, kxx, kxy, kyy = self.contact_surface(p, sampler, padded_flat, offsets)
         vx, vy = v[0], v[1]
         vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
         s = 1.0 + gx * gx + gy * gy

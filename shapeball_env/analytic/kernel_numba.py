@@ -78,6 +78,9 @@ def _surface(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w):
     return hx * k1, hy * k1, hxx * k2, hxy * k2, hyy * k2
 
 
+from . import footprint  # noqa: E402  (imports _weights above: after it is defined)
+
+
 @njit(cache=True)
 def roll(
     p,
@@ -104,9 +107,11 @@ def roll(
     size_y,
     hollow,
     min_det,
+    footprint_n,
 ):
     """``n_sub`` substeps of every world in place: p, v (2, M); moving, dt, damp (M,) updated when a ball leaves;
-    k_roll (M,) the rolling-resistance factor and inv_w (M,) 1 / the square pads' edge width (pixel) per ball."""
+    k_roll (M,) the rolling-resistance factor and inv_w (M,) 1 / the square pads' edge width (pixel) per ball;
+    footprint_n > 0: the footprint contact with that search grid (``AnalyticConfig.footprint_n``)."""
     n_worlds = p.shape[1] // n_dyn
     n_static = static_p.shape[1]
     d2min, dmin = (2.0 * r) ** 2, 2.0 * r
@@ -115,15 +120,23 @@ def roll(
         for _ in range(n_sub):
             for j in range(n_dyn):
                 m = w * n_dyn + j
-                hx, hy, hxx, hxy, hyy = _surface(
-                    padded, offsets[m], p[0, m], p[1, m], inv_pitch, width, rows, cols, mode, inv_w[m]
-                )
-                q = r / math.sqrt(1.0 + hx * hx + hy * hy)
-                gx = hx + q * (hxx * hx + hxy * hy)
-                gy = hy + q * (hxy * hx + hyy * hy)
-                det_k = hxx * hyy - hxy * hxy
-                inv_det = 1.0 / max(1.0 - r * (hxx + hyy) + r * r * det_k, min_det)
-                kxx, kxy, kyy = (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
+                # -- contact: footprint (analytic.footprint) or the offset surface --
+                if footprint_n > 0:
+                    gx, gy, kxx, kxy, kyy = footprint.contact(
+                        padded, offsets[m], p[0, m], p[1, m], r, footprint_n, inv_pitch, width, rows, cols, mode,
+                        inv_w[m], min_det,
+                    )
+                else:
+                    hx, hy, hxx, hxy, hyy = _surface(
+                        padded, offsets[m], p[0, m], p[1, m], inv_pitch, width, rows, cols, mode, inv_w[m]
+                    )
+                    q = r / math.sqrt(1.0 + hx * hx + hy * hy)
+                    gx = hx + q * (hxx * hx + hxy * hy)
+                    gy = hy + q * (hxy * hx + hyy * hy)
+                    det_k = hxx * hyy - hxy * hxy
+                    inv_det = 1.0 / max(1.0 - r * (hxx + hyy) + r * r * det_k, min_det)
+                    kxx, kxy, kyy = (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
+                # -- end contact --
                 vx, vy, dtm = v[0, m], v[1, m], dt[m]
                 vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
                 s = 1.0 + gx * gx + gy * gy
@@ -207,4 +220,5 @@ def warm_up() -> None:
         0.6,
         0.6,
         0.25,
+        0,
     )

@@ -80,13 +80,15 @@ class SurfaceSampler:
         """Flat offset of each point's world in the padded height array."""
         return np.asarray(worlds, dtype=np.intp) * self._world_stride
 
-    def evaluate(self, padded_flat: np.ndarray, offsets: np.ndarray, p_m: np.ndarray):
+    def evaluate(self, padded_flat: np.ndarray, offsets: np.ndarray, p_m: np.ndarray, transition_px=None):
         """(h, hx, hy, hxx, hxy, hyy), each (M,), at points p_m (2, M) metres.
 
-        ``padded_flat`` is ``padded_heights(...).ravel()``; ``offsets`` from ``world_offsets``."""
+        ``padded_flat`` is ``padded_heights(...).ravel()``; ``offsets`` from ``world_offsets``;
+        ``transition_px`` (a number or (M,)) overrides ``self.transition_px`` for these points."""
         s = p_m * self._inv_pitch - 0.5
         i0 = np.clip(np.floor(s), self._lo, self._hi)
-        w, d, e = (np.stack(k) for k in weights(s - i0, self.method, self.transition_px))  # (4 knots, 2 axes, M) each
+        tp = self.transition_px if transition_px is None else transition_px
+        w, d, e = (np.stack(k) for k in weights(s - i0, self.method, tp))  # (4 knots, 2 axes, M) each
         i = i0.astype(np.intp)
         start = offsets + (i[0] + 1) * self._width + (i[1] + 1)  # knot (i0x - 1, i0y - 1), padded
         g = padded_flat.take(start + self._stencil).reshape(4, 4, -1)  # (x knot, y knot, M)
