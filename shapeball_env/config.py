@@ -138,6 +138,35 @@ class Dissipation:
 
 NO_DISSIPATION = Dissipation(0.0, 0.0)
 
+
+@dataclass(frozen=True)
+class ActuatorResponse:
+    """Mechanisms of a real actuator beyond the first-order lag (``models.actuators``); all off by default.
+
+    natural_frequency_hz: f_n of a second-order response (Hz) after the lag: h'' = w^2 (u - h) - 2 zeta w h',
+        w = 2 pi f_n, u the lag's output; 0 = off (the height is the lag's output). Plausible 2-20 Hz for
+        a soft pouch with its fluid's inertia.
+    damping_ratio: zeta of that response (dimensionless); a step overshoots by exp(-pi zeta / sqrt(1 - zeta^2))
+        for zeta < 1 (0.3: 37 %, 0.7: 4.6 %). Plausible 0.2-1.5.
+    dead_band_mm: the actuator moves only while its target is more than this away from its height (mm),
+        driven by the excess (stiction, a voltage threshold); it settles within the band. Plausible 0-1 mm.
+    dead_band_spread: std of a multiplicative per-actuator factor on the dead band, clip(1 + s N(0, 1), 0)
+        (dimensionless; drawn from the world's seed after the gains; the actuators' voltage-displacement
+        curves differ). Plausible 0-0.5.
+    """
+
+    natural_frequency_hz: float = 0.0
+    damping_ratio: float = 1.0
+    dead_band_mm: float = 0.0
+    dead_band_spread: float = 0.0
+
+    def __post_init__(self):
+        check_fields(self, "display.actuator_response.")
+        check_number("display.actuator_response.natural_frequency_hz", self.natural_frequency_hz, 0)
+        check_number("display.actuator_response.damping_ratio", self.damping_ratio, 0, low_open=True)
+        check_number("display.actuator_response.dead_band_mm", self.dead_band_mm, 0)
+        check_number("display.actuator_response.dead_band_spread", self.dead_band_spread, 0)
+
 # Named dissipation models, usable as SimConfig(dissipation="none") or {"display": {"dissipation": "none"}}.
 # "none" is the lossless contact model (benchmarks/results/calibration.md compares both with the paper).
 DISSIPATION_PRESETS: dict[str, Dissipation] = {"default": Dissipation(), "none": NO_DISSIPATION}
@@ -284,6 +313,7 @@ class SimConfig(DisplayConfig):
     ``lateral_friction`` and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
     surface; PyBullet's ``contact_breaking_threshold_m`` (m) and ``solver_iterations``.
     ``randomization``: ranges sampled per episode from the reset seed (``Randomization``; empty: off).
+    ``actuator_response``: second-order response and dead band (``ActuatorResponse``; off by default).
     Build one with ``display_config(preset, **fields)``.
     """
 
@@ -302,8 +332,11 @@ class SimConfig(DisplayConfig):
     contact_breaking_threshold_m: float = 0.002
     solver_iterations: int = 10
     randomization: Randomization = field(default_factory=lambda: Randomization())
+    actuator_response: ActuatorResponse = field(default_factory=ActuatorResponse)
 
     def __post_init__(self):
+        if isinstance(self.actuator_response, Mapping):
+            object.__setattr__(self, "actuator_response", from_dict(ActuatorResponse, self.actuator_response))
         if isinstance(self.randomization, Mapping):
             object.__setattr__(self, "randomization", Randomization.from_ranges(self.randomization))
         if isinstance(self.dissipation, str):

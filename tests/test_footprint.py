@@ -84,6 +84,21 @@ def test_contact_is_the_exact_sphere_on_a_steep_skin():
             assert gx[0] > 0.5 and s.evaluate(flat, np.zeros(1, np.intp), x[:, None])[1][0] == 0.0
 
 
+def test_contact_in_a_groove_narrower_than_the_ball_is_exact():
+    """Between two 20 mm rows of square pads (0.25 pixel edges) the ball touches a wall's steep face,
+    where f is not concave on the way: the safeguarded search still finds the brute-force slope."""
+    heights = np.zeros((1, 10, 10))
+    heights[0, [3, 5]] = 20.0
+    s = SurfaceSampler(10, 10, PITCH, "square", 0.25)
+    flat = padded_heights(heights).ravel()
+    e = 1e-4
+    for x_px in (4.2, 4.25):
+        x = np.array([x_px, 5.3]) * PITCH
+        gx = F.contact_reference(s, flat, np.zeros(1, np.intp), x[:, None], R, 4, MIN_CONTACT_DET)[0]
+        z = [exact_centre_height(s, flat, 0, x + [d, 0.0]) for d in (-e, e)]
+        assert gx[0] == pytest.approx((z[1] - z[0]) / (2 * e), rel=1e-3)
+
+
 def test_equals_the_offset_surface_on_a_smooth_skin():
     """APF bumps (slopes up to 10 degrees): the slopes agree to 2 % of the largest, the curvatures to
     second order in the slope; at the flat top and on shallow slopes (< 3 degrees) to 1e-3."""

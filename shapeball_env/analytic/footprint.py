@@ -21,7 +21,8 @@ as the ball.
 Search: the maximum of f over a square grid of spacing r / n inside the disc (n =
 ``footprint_samples_per_radius``, (2n - 1)^2 points, those with |y - x| < r), then ``NEWTON_STEPS``
 Newton steps on f from the best point (steps of at most r / n, |y - x| kept below r (1 - 1e-6);
-where A - K is not positive definite, a step along A^-1 grad f). ``contact`` (numba, one ball) and
+where A - K is not positive definite, a step along A^-1 grad f; a step that lowers f is halved up to
+3 times, else the point stays, so the search never leaves the best point found). ``contact`` (numba, one ball) and
 ``contact_reference`` (numpy, M balls) do the same operations in the same order and agree to rounding.
 """
 
@@ -36,6 +37,7 @@ from .kernel_numba import _weights
 from .surface import SurfaceSampler
 
 NEWTON_STEPS = 3
+HALVINGS = 4  # a Newton step that lowers f is halved up to 3 times, else the point stays
 RIM = 1.0 - 1e-6  # the contact point stays within RIM r of the centre (s > 0)
 
 
@@ -129,7 +131,14 @@ def contact(padded, offset, px, py, r, n, inv_pitch, width, rows, cols, mode, in
     for _ in range(NEWTON_STEPS):
         _, hx, hy, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w)
         ux, uy = _newton_step(bx, by, hx, hy, hxx, hxy, hyy, r, step)
-        bx, by = _onto_disc(bx + ux, by + uy, r)
+        for _ in range(HALVINGS):  # accept the first of u, u / 2, ... that does not lower f
+            cx, cy = _onto_disc(bx + ux, by + uy, r)
+            h = skin_point(padded, offset, px + cx, py + cy, inv_pitch, width, rows, cols, mode, inv_w)[0]
+            f = h + math.sqrt(max(r * r - cx * cx - cy * cy, 0.0))
+            if f >= best:
+                best, bx, by = f, cx, cy
+                break
+            ux, uy = 0.5 * ux, 0.5 * uy
     _, _, _, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w)
     return _slopes(bx, by, hxx, hxy, hyy, r, min_det)
 
@@ -151,6 +160,7 @@ def contact_reference(sampler: SurfaceSampler, padded_flat, offsets, p, r: float
     k = np.argmax(f, axis=1)  # first maximum, as the scalar loop's strict ">"
     d = grid[:, k].copy()
     step = r / n
+    best = f[np.arange(m), k]
     for _ in range(NEWTON_STEPS):
         _, hx, hy, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p + d, tp)
         s, axx, axy, ayy = _cap_np(d, r)
@@ -163,9 +173,17 @@ def contact_reference(sampler: SurfaceSampler, padded_flat, offsets, p, r: float
         ux, uy = (myy * fx - mxy * fy) / det, (mxx * fy - mxy * fx) / det
         ln = np.sqrt(ux * ux + uy * uy)
         scale = np.where(ln > step, step / np.where(ln > 0, ln, 1.0), 1.0)
-        d = d + np.stack([ux * scale, uy * scale])
-        ln = np.sqrt((d * d).sum(0))
-        d = d * np.where(ln > RIM * r, RIM * r / np.where(ln > 0, ln, 1.0), 1.0)
+        u = np.stack([ux * scale, uy * scale])
+        done = np.zeros(m, bool)
+        for _ in range(HALVINGS):
+            c = d + u
+            ln = np.sqrt((c * c).sum(0))
+            c = c * np.where(ln > RIM * r, RIM * r / np.where(ln > 0, ln, 1.0), 1.0)
+            fc = sampler.evaluate(padded_flat, offsets, p + c, tp)[0] + np.sqrt(np.maximum(r * r - (c * c).sum(0), 0.0))
+            ok = ~done & (fc >= best)
+            d[:, ok], best[ok] = c[:, ok], fc[ok]
+            done |= ok
+            u = 0.5 * u
     _, _, _, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p + d, tp)
     s, axx, axy, ayy = _cap_np(d, r)
     mxx, mxy, myy = axx - hxx, axy - hxy, ayy - hyy
