@@ -17,7 +17,8 @@ Experiments (trial counts as in the paper):
 Each writes ``<out>/<experiment>.md`` and ``.json`` (the paper's numbers beside the simulated ones)
 and its figure; ``<out>/README.md`` collects every table found in ``<out>``; ``<out>/summary.json``
 holds under ``criteria`` each paper criterion's name, bound, simulated value and pass
-(``shapeball_env.evaluation.paper``). ``--physics paper`` runs the calibrated physical model
+(``shapeball_env.evaluation.paper``; rise times from the sensed velocity, as the paper's camera
+measured them) and under ``rise_times_from_true_speed`` the Fig. 4a entries from the true speed. ``--physics paper`` runs the calibrated physical model
 (``config.PHYSICS_PRESETS``; results in ``results/reproduction/``), the default physics is in
 ``results/reproduction_default/``. Every simulated number
 comes from this run; the paper's are quoted from its text (Sec. IV).
@@ -354,6 +355,7 @@ def write_summary(out: Path) -> Path:
         "criteria": crit,
         "passed": sum(c["pass"] for c in crit),
         "total": len(crit),
+        "rise_times_from_true_speed": paper.true_rise_criteria(values),
         "display": _display_summary_of(out),
     }
     path = out / "summary.json"
@@ -382,6 +384,12 @@ def criteria_md(out: Path) -> str:
     lines += ["|---|---|---|---|"] + [
         f"| {c['name']} | {c['bound']} | {c['value']:.3g} | {'yes' if c['pass'] else 'no'} |" for c in s["criteria"]
     ]
+    true = s.get("rise_times_from_true_speed", [])
+    if true:
+        lines += ["", "The Fig. 4a rise times from the true speed instead of the sensed one (not counted above):", ""]
+        lines += ["| criterion | paper | simulated | pass |", "|---|---|---|---|"] + [
+            f"| {c['name']} | {c['bound']} | {c['value']:.3g} | {'yes' if c['pass'] else 'no'} |" for c in true
+        ]
     return "\n".join(lines + [""])
 
 

@@ -76,3 +76,23 @@ def test_batched_paper_values_gives_every_criterion():
     names = {c["name"] for c in paper.criteria(values)}
     assert names == set(paper.CRITERIA)
     assert 0.0 <= values["position_reached"] <= 1.0 and np.isfinite(values["formation_time_s"])
+
+
+@pytest.mark.parametrize("physics", ["default", "paper"])
+def test_rise_times_are_measured_from_the_sensed_and_from_the_true_speed(physics):
+    """Default physics (no camera model): both are one measurement. The paper's camera (260 Hz, the
+    velocity filter's lag, its latency): the sensed speed differs from the true one, and so do the
+    measures taken from it."""
+    exp = _tiny()["step"]
+    runs, task = PE.run_batched(exp, {"physics": physics}, BATCHED_POLICIES.factory("apf"))
+    values = exp.values(runs, task)
+    r = runs["speed v=4"]
+    assert r.true_velocities is not None and r.true_velocities.shape == r.velocities.shape
+    true = {c["name"]: c["value"] for c in paper.true_rise_criteria(values)}
+    assert set(true) == {"rise_time_true_v4", "rise_time_true_v6"}
+    if physics == "default":
+        np.testing.assert_array_equal(r.true_velocities, r.velocities)
+        assert true["rise_time_true_v4"] == values["rise_time_v4"]
+    else:
+        assert np.abs(r.true_velocities - r.velocities).max() > 0.1
+        assert values["peak_ratio_true_v4"] != values["peak_ratio_v4"]

@@ -331,6 +331,7 @@ class _Recorder:
         self.t: list = []
         self.pos: list = []
         self.vel: list = []
+        self.true_vel: list = []
         self.vis: list = []
         self.h: list = []
         self.lost: list = []
@@ -347,6 +348,7 @@ class _Recorder:
         self.t.append(float(info["time_s"]))
         self.pos.append(pos)
         self.vel.append(np.asarray(info["ball_velocities"], float))
+        self.true_vel.append(np.asarray(info.get("true_ball_velocities", info["ball_velocities"]), float))
         self.vis.append(np.asarray(info.get("ball_visible", np.ones(len(pos), bool)), bool))
         self.h.append(np.asarray(info["heights"], float))
         self.lost.append(np.asarray(info.get("balls_lost", np.zeros(self.m, bool)), bool)[: self.m])
@@ -388,6 +390,7 @@ class _Recorder:
             goals=goals,
             obstacles=obstacles,
             meta=meta,
+            true_velocities=st(self.true_vel),
         )
 
 

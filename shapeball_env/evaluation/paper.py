@@ -23,6 +23,11 @@ limit_cycle_orbits          orbits in 4 trials of 90 s (scaled to shorter trials
 formation_time_s            median time to formation (s; 7 trials; never: 10 s)          <= 2.5
 ==========================  ===========================================================  =========
 
+The rise times are measured, as the paper measured them, from the velocity the controller senses:
+with camera-like sensing (the ``paper`` physics) the camera's samples at 260 Hz with its noise
+through the paper's velocity filter (Eqs. 26-28). ``true_rise_criteria(values)`` gives the same
+criteria from the true speed (``rise_time_true_v{2..8}``), reported beside them.
+
 ``shortfall(values)`` is each criterion's violation relative to its bound (0 when it passes); the
 calibration minimises their sum.
 """
@@ -60,6 +65,18 @@ def criteria(values: dict[str, float]) -> list[dict]:
             v = float(values[name])
             ok = v <= bound + 1e-12 if kind == "max" else v >= bound - 1e-12
             out.append({"name": name, "bound": text, "value": v, "pass": bool(ok)})
+    return out
+
+
+def true_rise_criteria(values: dict[str, float]) -> list[dict]:
+    """``criteria``'s Fig. 4a entries measured from the true speed (names ``rise_time_true_v{v}``)."""
+    out = []
+    for v in SPEEDS:
+        name = f"rise_time_true_v{v}"
+        if name in values:
+            text, _, bound = CRITERIA[f"rise_time_v{v}"]
+            x = float(values[name])
+            out.append({"name": name, "bound": text, "value": x, "pass": bool(x <= bound + 1e-12)})
     return out
 
 

@@ -50,13 +50,16 @@ class Group:
 @dataclass(frozen=True)
 class Runs:
     """The recorded trials of one group: ``t`` (T+1,) s; ``positions`` and ``velocities``
-    (T+1, K, n, 2) in pixel and pixel/s for K trials of n balls; ``lost`` (T+1, K) bool, cumulative
-    (after a loss the positions and velocities stay at their last values)."""
+    (T+1, K, n, 2) in pixel and pixel/s for K trials of n balls, as the controller sensed them (with
+    camera-like sensing: the camera's samples, noise and velocity filter); ``lost`` (T+1, K) bool,
+    cumulative (after a loss the positions and velocities stay at their last values);
+    ``true_velocities`` like ``velocities``, the true ones (None: equal to ``velocities``)."""
 
     t: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
     lost: np.ndarray
+    true_velocities: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -132,11 +135,13 @@ def _measure_step(exp: Experiment, runs: Mapping[str, Runs], task: TaskFacts) ->
         r, e = runs[g.label], direction(g.n_theta)
         trials = range(r.positions.shape[1])
         if g.label.startswith("speed"):
-            rises = [M.rise_time(r.t, M.speed_along(r.velocities[:, w, 0], e), g.speed) for w in trials]
-            values[f"rise_time_v{g.speed:g}"] = censored_median(rises, STEP_S)
-            values[f"peak_ratio_v{g.speed:g}"] = float(
-                np.median([M.speed_along(r.velocities[:, w, 0][~r.lost[:, w]], e).max() / g.speed for w in trials])
-            )
+            true = r.velocities if r.true_velocities is None else r.true_velocities
+            for tag, vel in (("", r.velocities), ("true_", true)):  # as sensed (the paper's camera), true
+                rises = [M.rise_time(r.t, M.speed_along(vel[:, w, 0], e), g.speed) for w in trials]
+                values[f"rise_time_{tag}v{g.speed:g}"] = censored_median(rises, STEP_S)
+                values[f"peak_ratio_{tag}v{g.speed:g}"] = float(
+                    np.median([M.speed_along(vel[:, w, 0][~r.lost[:, w]], e).max() / g.speed for w in trials])
+                )
         else:
             paths = [r.positions[:, w, 0][~r.lost[:, w]] for w in trials]
             errors.append(abs(M.direction_error_deg(paths, e)))
@@ -283,23 +288,25 @@ def run_batched(exp: Experiment, config: Mapping[str, Any], make_policy) -> tupl
                 obs, _ = env.reset(seed=seeds, options={**options, "reset_mask": mask})
             start += len(g.seeds)
         steps = exp.steps(env.unwrapped.dcfg.control_period_s)
-        t, pos, vel, lost = _rollout(env, make_policy(env), obs, steps, exp.balls)
+        t, pos, vel, lost, true = _rollout(env, make_policy(env), obs, steps, exp.balls)
         task = TaskFacts.of(env.unwrapped.task)
     finally:
         env.close()
     runs, start = {}, 0
     for g in exp.groups:
         w = slice(start, start + len(g.seeds))
-        runs[g.label] = Runs(t, pos[:, w], vel[:, w], lost[:, w])
+        runs[g.label] = Runs(t, pos[:, w], vel[:, w], lost[:, w], true[:, w])
         start += len(g.seeds)
     return runs, task
 
 
 def _rollout(env, policy, obs, steps: int, balls: int):
-    """Step every world ``steps`` times; (t (T+1,), positions (T+1, N, balls, 2), velocities, lost (T+1, N))."""
+    """Step every world ``steps`` times; (t (T+1,), positions (T+1, N, balls, 2), sensed velocities,
+    lost (T+1, N), true velocities)."""
     batch = env.unwrapped.core.display
     s = batch.state()
     pos, vel = [s.positions[:, :balls].copy()], [s.velocities[:, :balls].copy()]
+    true = [batch.true_state()[1][:, :balls].copy()]
     gone = np.zeros(env.num_envs, bool)
     lost = [gone.copy()]
     for _ in range(steps):
@@ -312,9 +319,10 @@ def _rollout(env, policy, obs, steps: int, balls: int):
         gone |= term | np.asarray(info["balls_lost"])[:, :balls].any(1)
         pos.append(np.where(gone[:, None, None], pos[-1], s.positions[:, :balls]))
         vel.append(np.where(gone[:, None, None], vel[-1], s.velocities[:, :balls]))
+        true.append(np.where(gone[:, None, None], true[-1], batch.true_state()[1][:, :balls]))
         lost.append(gone.copy())
     t = np.arange(steps + 1) * env.unwrapped.dcfg.control_period_s
-    return t, np.stack(pos), np.stack(vel), np.stack(lost)
+    return t, np.stack(pos), np.stack(vel), np.stack(lost), np.stack(true)
 
 
 def run_with_harness(
@@ -352,9 +360,11 @@ def runs_of(trajectories, steps: int, balls: int, control_period_s: float) -> Ru
     k at k control periods (when the policy saw it; a camera's timestamp lags that by its latency);
     from the step a ball is lost on (the episode ends there) the trial keeps its last state on the
     surface, marked lost, to the end."""
-    pos, vel, lost = [], [], []
+    pos, vel, true_vel, lost = [], [], [], []
     for tr in trajectories:
         p, v = tr.agent_positions[: steps + 1, :balls], tr.agent_velocities[: steps + 1, :balls]
+        true = getattr(tr, "true_velocities", None)
+        tv = v if true is None else true[: steps + 1, :balls]
         gone = np.zeros(steps + 1, bool)
         gone[: len(p)] = np.asarray(tr.lost, bool)[: steps + 1].any(axis=1)
         gone[len(p) :] = True
@@ -362,6 +372,7 @@ def runs_of(trajectories, steps: int, balls: int, control_period_s: float) -> Ru
         keep = len(p) if not gone.any() else max(int(np.argmax(gone)), 1)
         pos.append(np.concatenate([p[:keep], np.repeat(p[keep - 1 : keep], steps + 1 - keep, 0)]))
         vel.append(np.concatenate([v[:keep], np.repeat(v[keep - 1 : keep], steps + 1 - keep, 0)]))
+        true_vel.append(np.concatenate([tv[:keep], np.repeat(tv[keep - 1 : keep], steps + 1 - keep, 0)]))
         lost.append(gone)
     t = np.arange(steps + 1) * control_period_s
-    return Runs(t, np.stack(pos, 1), np.stack(vel, 1), np.stack(lost, 1))
+    return Runs(t, np.stack(pos, 1), np.stack(vel, 1), np.stack(lost, 1), np.stack(true_vel, 1))

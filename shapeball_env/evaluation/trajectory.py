@@ -26,6 +26,8 @@ desired_velocity   (T+1, m, 2) float64  the task's desired velocity at each agen
                                         NaN where the task has no field
 goals              (m, 2) float64       goals (pixel); shape (0, 2) for field tasks
 obstacles          (k, 2) float64       static obstacle positions (pixel)
+true_velocities    (T+1, n, 2) float64  optional (displays with camera-like sensing): the true ball
+                                        velocities beside the sensed ``velocities`` (pixel/s)
 =================  ===================  =====================================================
 
 ``save`` writes to a temporary file in the destination folder and renames it into place with
@@ -80,6 +82,7 @@ class Trajectory:
     goals: np.ndarray
     obstacles: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    true_velocities: np.ndarray | None = None
 
     @property
     def n_agents(self) -> int:
@@ -110,6 +113,8 @@ class Trajectory:
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, Any] = {k: np.asarray(getattr(self, k)) for k in _ARRAYS}
+        if self.true_velocities is not None:
+            arrays["true_velocities"] = np.asarray(self.true_velocities)
         meta = np.array(json.dumps(_jsonable(self.meta)))
         return write_atomically(path, lambda f: np.savez_compressed(f, format=np.array(FORMAT), meta=meta, **arrays))
 
@@ -119,7 +124,8 @@ class Trajectory:
             fmt = str(z["format"]) if "format" in z else None
             if fmt != FORMAT:
                 raise ValueError(f"{path}: not a {FORMAT} file (format={fmt!r})")
-            return cls(**{k: z[k] for k in _ARRAYS}, meta=json.loads(str(z["meta"])))
+            true = z["true_velocities"] if "true_velocities" in z else None
+            return cls(**{k: z[k] for k in _ARRAYS}, meta=json.loads(str(z["meta"])), true_velocities=true)
 
 
 def save_all(trajectories: list[Trajectory], folder: str | os.PathLike, stem: str) -> list[Path]:
