@@ -49,7 +49,7 @@ MAX_SUBSTEPS = 1000  # physics steps per control period
 MAX_SOLVER_ITERATIONS = 1000
 MAX_CONTROL_PERIOD_S = 1.0
 MAX_LATENCY_S = 1.0
-SKIN_INTERPOLATIONS = ("catmull-rom", "bilinear", "square")
+SKIN_INTERPOLATIONS = ("catmull-rom", "bilinear", "square", "domed", "membrane")
 MIN_TRANSITION_PX = 0.1  # square pads: narrower edges than 6 mm curve tighter than any skin resolution resolves
 
 
@@ -255,7 +255,11 @@ class DisplayConfig:
     pixel; heights in [0, max_height_mm] (mm); one height command per ``control_period_s`` (s); balls of
     ``ball_diameter_mm`` (mm). The skin between actuators (simulated, and drawn for any backend):
     ``skin_interpolation`` Catmull-Rom bicubic, bilinear, or ``"square"`` (flat pads with a smooth edge
-    of width ``skin_transition_px`` pixel between neighbours, 0.25-1; ``models.skin``). A hardware config
+    of width ``skin_transition_px`` pixel between neighbours, 0.25-1; ``models.skin``), ``"domed"``
+    (those pads with tops bulging: where two equal pads meet the skin dips by ``skin_dome_fraction`` of
+    their height, 0-0.5, plausible 0.05-0.3) or ``"membrane"`` (a tensioned skin, D h^(4) = T h^(2) between
+    centres: ``skin_membrane_length_px`` = sqrt(D / T) in pixel, 0.02-20; a 2 mm silicone sheet under
+    10-100 N/m is 0.05-0.15: nearly straight between centres; large: the Catmull-Rom spline). A hardware config
     builds one (``HardwareConfig.display_config``); a simulator needs the ``SimConfig`` subclass.
     """
 
@@ -267,6 +271,8 @@ class DisplayConfig:
     ball_diameter_mm: float = 40.0
     skin_interpolation: str = "catmull-rom"
     skin_transition_px: float = 0.5
+    skin_dome_fraction: float = 0.2
+    skin_membrane_length_px: float = 0.1
 
     def __post_init__(self):
         check_fields(self, "display.")
@@ -282,6 +288,8 @@ class DisplayConfig:
             f"display.skin_interpolation must be one of {SKIN_INTERPOLATIONS}, got {self.skin_interpolation!r}",
         )
         check_number("display.skin_transition_px", self.skin_transition_px, MIN_TRANSITION_PX, 1.0)
+        check_number("display.skin_dome_fraction", self.skin_dome_fraction, 0.0, 0.5)
+        check_number("display.skin_membrane_length_px", self.skin_membrane_length_px, 0.02, 20.0)
 
     @property
     def control_hz(self) -> float:

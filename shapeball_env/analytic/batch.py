@@ -31,7 +31,7 @@ from .camera import BatchCamera
 from .config import AnalyticConfig
 from .contacts import BallContacts, Edges
 from .dynamics import HOLLOW_FACTOR, MIN_CONTACT_DET, RollingBall
-from .surface import SurfaceSampler, padded_heights
+from .surface import SurfaceSampler, kernel_shape, padded_heights
 
 
 class AnalyticBatch(BatchDisplay):
@@ -64,7 +64,7 @@ class AnalyticBatch(BatchDisplay):
         self.n_balls, self._nd = n, nd
 
         self.ball = RollingBall(c, 1.0 / a.physics_hz, a.footprint_n)
-        self.sampler = SurfaceSampler(c.rows, c.cols, self._pitch_m, c.skin_interpolation)
+        self.sampler = SurfaceSampler(c.rows, c.cols, self._pitch_m, c.skin_interpolation, shape=kernel_shape(c))
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
         self.edges = Edges((c.rows * self._pitch_m, c.cols * self._pitch_m), self.ball.r, c.rim)
@@ -108,6 +108,7 @@ class AnalyticBatch(BatchDisplay):
                 HOLLOW_FACTOR,
                 MIN_CONTACT_DET,
                 a.footprint_n,
+                kernel_shape(c),
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():

@@ -42,12 +42,12 @@ RIM = 1.0 - 1e-6  # the contact point stays within RIM r of the centre (s > 0)
 
 
 @njit(cache=True)
-def skin_point(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w):
+def skin_point(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w, shape):
     """(h, hx, hy, hxx, hxy, hyy) at (px, py) m: ``surface.SurfaceSampler.evaluate`` for one point."""
     sx, sy = px * inv_pitch - 0.5, py * inv_pitch - 0.5
     ix, iy = min(max(math.floor(sx), -1.0), rows - 1.0), min(max(math.floor(sy), -1.0), cols - 1.0)
-    wx = _weights(sx - ix, mode, inv_w)
-    wy = _weights(sy - iy, mode, inv_w)
+    wx = _weights(sx - ix, mode, inv_w, shape)
+    wy = _weights(sy - iy, mode, inv_w, shape)
     start = offset + (int(ix) + 1) * width + (int(iy) + 1)
     h = hx = hy = hxx = hxy = hyy = 0.0
     for i in range(4):
@@ -115,7 +115,7 @@ def _slopes(dx, dy, hxx, hxy, hyy, r, min_det):
 
 
 @njit(cache=True)
-def contact(padded, offset, px, py, r, n, inv_pitch, width, rows, cols, mode, inv_w, min_det):
+def contact(padded, offset, px, py, r, n, inv_pitch, width, rows, cols, mode, inv_w, shape, min_det):
     """(grad Z x, y; Hess Z xx, xy, yy) of the ball centred above (px, py) m on the world at ``offset``."""
     step = r / n
     best, bx, by = -1e300, 0.0, 0.0
@@ -124,22 +124,22 @@ def contact(padded, offset, px, py, r, n, inv_pitch, width, rows, cols, mode, in
             if i * i + j * j >= n * n:
                 continue
             dx, dy = i * step, j * step
-            h = skin_point(padded, offset, px + dx, py + dy, inv_pitch, width, rows, cols, mode, inv_w)[0]
+            h = skin_point(padded, offset, px + dx, py + dy, inv_pitch, width, rows, cols, mode, inv_w, shape)[0]
             f = h + math.sqrt(r * r - dx * dx - dy * dy)
             if f > best:
                 best, bx, by = f, dx, dy
     for _ in range(NEWTON_STEPS):
-        _, hx, hy, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w)
+        _, hx, hy, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w, shape)
         ux, uy = _newton_step(bx, by, hx, hy, hxx, hxy, hyy, r, step)
         for _ in range(HALVINGS):  # accept the first of u, u / 2, ... that does not lower f
             cx, cy = _onto_disc(bx + ux, by + uy, r)
-            h = skin_point(padded, offset, px + cx, py + cy, inv_pitch, width, rows, cols, mode, inv_w)[0]
+            h = skin_point(padded, offset, px + cx, py + cy, inv_pitch, width, rows, cols, mode, inv_w, shape)[0]
             f = h + math.sqrt(max(r * r - cx * cx - cy * cy, 0.0))
             if f >= best:
                 best, bx, by = f, cx, cy
                 break
             ux, uy = 0.5 * ux, 0.5 * uy
-    _, _, _, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w)
+    _, _, _, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w, shape)
     return _slopes(bx, by, hxx, hxy, hyy, r, min_det)
 
 

@@ -14,14 +14,15 @@ import math
 import numpy as np
 from numba import njit
 
-MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
+MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2, "domed": 3, "membrane": 4}
 
 
 @njit(cache=True, inline="always")
-def _weights(t, mode, inv_w):
+def _weights(t, mode, inv_w, shape):
+    """w, dw/dt, d^2w/dt^2 on the 4 knots; ``shape``: the dome fraction (domed) or membrane length (pixel)."""
     if mode == 1:
         return 0.0, 1.0 - t, t, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    if mode == 2:  # models.skin.square_weights
+    if mode == 2 or mode == 3:  # models.skin.square_weights (times models.skin.dome_factor: domed)
         u = min(max((t - 0.5) * inv_w + 0.5, 0.0), 1.0)
         v = 1.0 - u
         sq, ds, dds = (
@@ -29,7 +30,48 @@ def _weights(t, mode, inv_w):
             30.0 * u * u * v * v * inv_w,
             60.0 * u * v * (v - u) * inv_w**2,
         )
-        return 0.0, 1.0 - sq, sq, 0.0, 0.0, -ds, ds, 0.0, 0.0, -dds, dds, 0.0
+        if mode == 2:
+            return 0.0, 1.0 - sq, sq, 0.0, 0.0, -ds, ds, 0.0, 0.0, -dds, dds, 0.0
+        q = 1.0 - shape * math.sin(math.pi * t) ** 2
+        dq = -shape * math.pi * math.sin(2.0 * math.pi * t)
+        ddq = -2.0 * shape * math.pi**2 * math.cos(2.0 * math.pi * t)
+        return (
+            0.0,
+            (1.0 - sq) * q,
+            sq * q,
+            0.0,
+            0.0,
+            -ds * q + (1.0 - sq) * dq,
+            ds * q + sq * dq,
+            0.0,
+            0.0,
+            -dds * q - 2.0 * ds * dq + (1.0 - sq) * ddq,
+            dds * q + 2.0 * ds * dq + sq * ddq,
+            0.0,
+        )
+    if mode == 4:  # models.skin.membrane_weights
+        lam = 1.0 / shape
+        tau = t - 0.5
+        ch, sh = math.cosh(0.5 * lam), math.sinh(0.5 * lam)
+        c_t, s_t = math.cosh(lam * tau), math.sinh(lam * tau)
+        den = 2.0 * sh - lam * ch
+        a, da, dda = (c_t - ch) / (2.0 * lam * sh), s_t / (2.0 * sh), lam * c_t / (2.0 * sh)
+        b, db, ddb = (s_t - lam * ch * tau) / den, lam * (c_t - ch) / den, lam * lam * s_t / den
+        c, dc, ddc = 0.25 * (tau - b), 0.25 * (1.0 - db), -0.25 * ddb
+        return (
+            0.5 * a - c,
+            0.5 - b - 0.5 * a - c,
+            0.5 + b - 0.5 * a + c,
+            0.5 * a + c,
+            0.5 * da - dc,
+            -db - 0.5 * da - dc,
+            db - 0.5 * da + dc,
+            0.5 * da + dc,
+            0.5 * dda - ddc,
+            -ddb - 0.5 * dda - ddc,
+            ddb - 0.5 * dda + ddc,
+            0.5 * dda + ddc,
+        )
     u = 1.0 - t
     tu = t * u
     w0, w1, w3 = -0.5 * tu * u, 1.0 + t * t * (1.5 * t - 2.5), -0.5 * t * tu
@@ -51,12 +93,12 @@ def _weights(t, mode, inv_w):
 
 
 @njit(cache=True)
-def _surface(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w):
+def _surface(padded, offset, px, py, inv_pitch, width, rows, cols, mode, inv_w, shape):
     """(hx, hy, hxx, hxy, hyy) at (px, py) m, as SurfaceSampler.evaluate."""
     sx, sy = px * inv_pitch - 0.5, py * inv_pitch - 0.5
     ix, iy = min(max(math.floor(sx), -1.0), rows - 1.0), min(max(math.floor(sy), -1.0), cols - 1.0)
-    wx = _weights(sx - ix, mode, inv_w)
-    wy = _weights(sy - iy, mode, inv_w)
+    wx = _weights(sx - ix, mode, inv_w, shape)
+    wy = _weights(sy - iy, mode, inv_w, shape)
     start = offset + (int(ix) + 1) * width + (int(iy) + 1)
     hx = hy = hxx = hxy = hyy = 0.0
     for i in range(4):
@@ -108,10 +150,12 @@ def roll(
     hollow,
     min_det,
     footprint_n,
+    shape,
 ):
     """``n_sub`` substeps of every world in place: p, v (2, M); moving, dt, damp (M,) updated when a ball leaves;
     k_roll (M,) the rolling-resistance factor and inv_w (M,) 1 / the square pads' edge width (pixel) per ball;
-    footprint_n > 0: the footprint contact with that search grid (``AnalyticConfig.footprint_n``)."""
+    footprint_n > 0: the footprint contact with that search grid (``AnalyticConfig.footprint_n``); shape: the
+    skin kernel's shape parameter (``surface.kernel_shape``)."""
     n_worlds = p.shape[1] // n_dyn
     n_static = static_p.shape[1]
     d2min, dmin = (2.0 * r) ** 2, 2.0 * r
@@ -124,11 +168,11 @@ def roll(
                 if footprint_n > 0:
                     gx, gy, kxx, kxy, kyy = footprint.contact(
                         padded, offsets[m], p[0, m], p[1, m], r, footprint_n, inv_pitch, width, rows, cols, mode,
-                        inv_w[m], min_det,
+                        inv_w[m], shape, min_det,
                     )
                 else:
                     hx, hy, hxx, hxy, hyy = _surface(
-                        padded, offsets[m], p[0, m], p[1, m], inv_pitch, width, rows, cols, mode, inv_w[m]
+                        padded, offsets[m], p[0, m], p[1, m], inv_pitch, width, rows, cols, mode, inv_w[m], shape
                     )
                     q = r / math.sqrt(1.0 + hx * hx + hy * hy)
                     gx = hx + q * (hxx * hx + hxy * hy)
@@ -221,4 +265,5 @@ def warm_up() -> None:
         0.6,
         0.25,
         0,
+        0.0,
     )

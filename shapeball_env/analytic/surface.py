@@ -7,6 +7,8 @@ i0-1 .. i0+2 (indices clamped to the grid, i.e. the edge heights held beyond the
   Catmull-Rom: w(t) = 0.5 [-t + 2t^2 - t^3, 2 - 5t^2 + 3t^3, t + 4t^2 - 3t^3, -t^2 + t^3]
   bilinear:    w(t) = [0, 1 - t, t, 0]
   square:      w(t) = [0, 1 - s, s, 0], s the C2 edge of width w pixel (``models.skin.square_weights``)
+  domed:       the square weights times q(t) = 1 - c sin^2(pi t) (``models.skin.dome_factor``)
+  membrane:    the tension Hermite weights of ``models.skin.membrane_weights``
 
 h(x, y) = sum_ab wx_a wy_b H[i0x - 1 + a, i0y - 1 + b]; derivatives use dw/dt, d^2w/dt^2 of the same
 polynomials divided by the pitch (per metre). The analytic surface is the continuous spline, where
@@ -21,13 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..models.skin import square_weights
+from ..models.skin import dome_factor, membrane_weights, square_weights
 
 PAD = 2  # heights padded by 2 edge copies per side: knots i0-1 .. i0+2 for i0 in [-1, n-1]
-METHODS = ("catmull-rom", "bilinear", "square")
+METHODS = ("catmull-rom", "bilinear", "square", "domed", "membrane")
 
 
-def weights(t: np.ndarray, method: str, transition_px=0.5) -> tuple[list, list, list]:
+def weights(t: np.ndarray, method: str, transition_px=0.5, shape: float = 0.0) -> tuple[list, list, list]:
     """Knot weights w, dw/dt, d^2w/dt^2 (4 knots each, arrays shaped like t) at offsets t in [0, 1].
 
     Catmull-Rom factored: w0 = -t (1-t)^2 / 2, w1 = 1 - 5t^2/2 + 3t^3/2, w3 = -t^2 (1-t) / 2 and
@@ -46,6 +48,16 @@ def weights(t: np.ndarray, method: str, transition_px=0.5) -> tuple[list, list, 
         z = np.zeros_like(t)
         sq, ds, dds = square_weights(t, transition_px)
         return [z, 1.0 - sq, sq, z], [z, -ds, ds, z], [z, -dds, dds, z]
+    if method == "domed":  # square pads times q (shape: the dome fraction)
+        z = np.zeros_like(t)
+        sq, ds, dds = square_weights(t, transition_px)
+        q, dq, ddq = dome_factor(t, shape)
+        w1, w2 = (1.0 - sq) * q, sq * q
+        d1, d2 = -ds * q + (1.0 - sq) * dq, ds * q + sq * dq
+        e1, e2 = -dds * q - 2.0 * ds * dq + (1.0 - sq) * ddq, dds * q + 2.0 * ds * dq + sq * ddq
+        return [z, w1, w2, z], [z, d1, d2, z], [z, e1, e2, z]
+    if method == "membrane":  # shape: the membrane length (pixel)
+        return membrane_weights(t, shape)
     raise ValueError(f"unknown interpolation {method!r}; choose one of {METHODS}")
 
 
@@ -63,12 +75,22 @@ def padded_heights(heights_mm: np.ndarray, out: np.ndarray | None = None) -> np.
     return out
 
 
+def kernel_shape(config) -> float:
+    """The kernel's shape parameter of a ``DisplayConfig``: the dome fraction (domed), the membrane
+    length (pixel, membrane), else 0."""
+    return {"domed": config.skin_dome_fraction, "membrane": config.skin_membrane_length_px}.get(
+        config.skin_interpolation, 0.0
+    )
+
+
 class SurfaceSampler:
     """Evaluates h, grad h, Hess h at M points, each on its own world's padded heights."""
 
-    def __init__(self, rows: int, cols: int, pitch_m: float, method: str, transition_px=0.5):
-        weights(np.zeros(1), method)  # validates the method
-        self.rows, self.cols, self.pitch_m, self.method = rows, cols, pitch_m, method
+    def __init__(self, rows: int, cols: int, pitch_m: float, method: str, transition_px=0.5, shape: float = 0.0):
+        """``shape``: the domed pads' dome fraction or the membrane's length (pixel) (``kernel_shape``)."""
+        if method not in METHODS:
+            raise ValueError(f"unknown interpolation {method!r}; choose one of {METHODS}")
+        self.rows, self.cols, self.pitch_m, self.method, self.shape = rows, cols, pitch_m, method, shape
         self.transition_px = transition_px  # square pads: a number, or one per point (M,) of ``evaluate``
         self._inv_pitch = 1.0 / pitch_m
         width = cols + 2 * PAD
@@ -88,7 +110,7 @@ class SurfaceSampler:
         s = p_m * self._inv_pitch - 0.5
         i0 = np.clip(np.floor(s), self._lo, self._hi)
         tp = self.transition_px if transition_px is None else transition_px
-        w, d, e = (np.stack(k) for k in weights(s - i0, self.method, tp))  # (4 knots, 2 axes, M) each
+        w, d, e = (np.stack(k) for k in weights(s - i0, self.method, tp, self.shape))  # (4 knots, 2 axes, M) each
         i = i0.astype(np.intp)
         start = offsets + (i[0] + 1) * self._width + (i[1] + 1)  # knot (i0x - 1, i0y - 1), padded
         g = padded_flat.take(start + self._stencil).reshape(4, 4, -1)  # (x knot, y knot, M)

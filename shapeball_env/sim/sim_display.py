@@ -281,14 +281,22 @@ class SimDisplay(Display):
 
     @staticmethod
     def _make_skin(c: SimConfig) -> Skin:
-        return Skin(c.rows, c.cols, c.skin_vertices_per_pixel, c.skin_interpolation, c.skin_transition_px)
+        return Skin(
+            c.rows,
+            c.cols,
+            c.skin_vertices_per_pixel,
+            c.skin_interpolation,
+            c.skin_transition_px,
+            c.skin_dome_fraction,
+            c.skin_membrane_length_px,
+        )
 
     def _randomize(self, seed: int | None) -> None:
         """This episode's physics from ``seed`` (``Randomization.sample``): actuators, skin, camera, balls."""
         c, sensing = Randomization.apply(self.config, self.sensing, self.config.randomization.sample(seed))
         self._episode = c
         self.actuators.set_world(0, c)
-        if c.skin_transition_px != self.skin.transition_px and c.skin_interpolation == "square":
+        if c.skin_transition_px != self.skin.transition_px and c.skin_interpolation in ("square", "domed"):
             self.skin = self._make_skin(c)
         if "latency_s" in self.config.randomization.as_dict():
             self._camera = CameraSensor(sensing) if sensing.enabled else None
