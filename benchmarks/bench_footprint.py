@@ -102,7 +102,9 @@ def validate() -> dict:
         row = {"pybullet_end_px": ref[-1].round(3).tolist(), "steps_on_surface": len(ref) - 1}
         for contact in ("offset", "footprint"):
             d = AnalyticDisplay(
-                display_config(physics_hz=2080.0, **base), [BallSpec()], analytic={"physics_hz": 2080.0, "contact": contact}
+                display_config(physics_hz=2080.0, **base),
+                [BallSpec()],
+                analytic={"physics_hz": 2080.0, "contact": contact},
             )
             p = path(d, heights, start, steps)[: len(ref)]
             k = min(len(p), len(ref))

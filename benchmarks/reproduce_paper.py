@@ -18,10 +18,10 @@ Each writes ``<out>/<experiment>.md`` and ``.json`` (the paper's numbers beside 
 and its figure; ``<out>/README.md`` collects every table found in ``<out>``; ``<out>/summary.json``
 holds under ``criteria`` each paper criterion's name, bound, simulated value and pass
 (``shapeball_env.evaluation.paper``; rise times from the sensed velocity, as the paper's camera
-measured them) and under ``rise_times_from_true_speed`` the Fig. 4a entries from the true speed. ``--physics paper`` runs the calibrated physical model
-(``config.PHYSICS_PRESETS``; results in ``results/reproduction/``), the default physics is in
-``results/reproduction_default/``. Every simulated number
-comes from this run; the paper's are quoted from its text (Sec. IV).
+measured them) and under ``rise_times_from_true_speed`` the Fig. 4a entries from the true speed.
+``--physics paper`` runs the calibrated physical model (``config.PHYSICS_PRESETS``; results in
+``results/reproduction/``), the default physics is in ``results/reproduction_default/``. Every
+simulated number comes from this run; the paper's are quoted from its text (Sec. IV).
 """
 
 from __future__ import annotations

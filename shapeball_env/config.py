@@ -167,6 +167,7 @@ class ActuatorResponse:
         check_number("display.actuator_response.dead_band_mm", self.dead_band_mm, 0)
         check_number("display.actuator_response.dead_band_spread", self.dead_band_spread, 0)
 
+
 # Named dissipation models, usable as SimConfig(dissipation="none") or {"display": {"dissipation": "none"}}.
 # "none" is the lossless contact model (benchmarks/results/calibration.md compares both with the paper).
 DISSIPATION_PRESETS: dict[str, Dissipation] = {"default": Dissipation(), "none": NO_DISSIPATION}

@@ -96,9 +96,7 @@ def test_both_backends_move_the_skin_alike():
     from shapeball_env.display import BallSpec
     from shapeball_env.sim.sim_display import SimDisplay
 
-    cfg = display_config(
-        actuator_response={"natural_frequency_hz": 4.0, "damping_ratio": 0.4, "dead_band_mm": 0.2}
-    )
+    cfg = display_config(actuator_response={"natural_frequency_hz": 4.0, "damping_ratio": 0.4, "dead_band_mm": 0.2})
     heights = []
     for d in (SimDisplay(cfg, [BallSpec()]), AnalyticDisplay(cfg, [BallSpec()])):
         d.reset(np.array([[5.0, 5.0]]), seed=1)

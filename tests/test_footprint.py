@@ -59,7 +59,8 @@ def test_compiled_contact_equals_the_numpy_reference(method):
     ref = F.contact_reference(s, flat, off, p, R, 4, MIN_CONTACT_DET)
     mode = {"catmull-rom": 0, "square": 2}[method]
     fast = np.array(
-        [F.contact(flat, off[i], p[0, i], p[1, i], R, 4, 1 / PITCH, 14, 10, 10, mode, 5.0, 0.0, MIN_CONTACT_DET)
+        [
+            F.contact(flat, off[i], p[0, i], p[1, i], R, 4, 1 / PITCH, 14, 10, 10, mode, 5.0, 0.0, MIN_CONTACT_DET)
             for i in range(60)
         ]
     ).T

@@ -29,7 +29,9 @@ def test_domed_pads_bulge_by_their_dome_fraction():
     out = sampler_at("domed", heights, pts, c)
     np.testing.assert_allclose(out[0] * 1e3, [h, (1 - c) * h, (1 - c) ** 2 * h, 0.0], atol=1e-12)
     # curvature at a pad's centre -2 pi^2 c H per pixel^2; in the pocket between four pads +2 pi^2 c (1 - c) H
-    np.testing.assert_allclose(out[3][[0, 2]] * 1e3 * PITCH**2, [-2 * math.pi**2 * c * h, 2 * math.pi**2 * c * (1 - c) * h])
+    np.testing.assert_allclose(
+        out[3][[0, 2]] * 1e3 * PITCH**2, [-2 * math.pi**2 * c * h, 2 * math.pi**2 * c * (1 - c) * h]
+    )
     skin = Skin(10, 10, 8, "domed", 0.5, c)  # PyBullet's skin: the same surface
     np.testing.assert_allclose([skin.height_at_mm(heights, *p) for p in pts], out[0] * 1e3, atol=1e-12)
     assert skin.vertices_mm(heights).min() >= 0.0
@@ -51,7 +53,9 @@ def test_membrane_obeys_the_tensioned_plate_equation_between_centres(length_px):
     np.testing.assert_allclose(sampler_at("membrane", heights, centres, length_px)[0] * 1e3, heights[:, 5], atol=1e-9)
     plane = np.repeat((2.0 + 1.5 * np.arange(10))[:, None], 10, 1)
     probe = rng.uniform(1.5, 8.5, (20, 2))  # (the edge heights are held beyond the outer centres)
-    np.testing.assert_allclose(sampler_at("membrane", plane, probe, length_px)[0] * 1e3, 2.0 + 1.5 * (probe[:, 0] - 0.5), atol=1e-9)
+    np.testing.assert_allclose(
+        sampler_at("membrane", plane, probe, length_px)[0] * 1e3, 2.0 + 1.5 * (probe[:, 0] - 0.5), atol=1e-9
+    )
 
 
 def test_membrane_spans_the_spline_and_straight_lines():
@@ -96,7 +100,11 @@ def test_a_ball_rocks_in_a_domed_pocket_at_the_closed_form_period(backend, conta
     heights = np.zeros((10, 10))
     heights[2:8, 2:8] = h
     cfg = display_config(
-        skin_interpolation="domed", skin_dome_fraction=c, dissipation=NO_DISSIPATION, actuator_tau_s=0.0, physics_hz=2080.0
+        skin_interpolation="domed",
+        skin_dome_fraction=c,
+        dissipation=NO_DISSIPATION,
+        actuator_tau_s=0.0,
+        physics_hz=2080.0,
     )
     d = AnalyticDisplay(cfg, [BallSpec()], analytic={"physics_hz": 2080.0, "backend": backend, "contact": contact})
     d.reset(np.array([[5.01, 5.0]]))

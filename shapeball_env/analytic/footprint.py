@@ -129,7 +129,9 @@ def contact(padded, offset, px, py, r, n, inv_pitch, width, rows, cols, mode, in
             if f > best:
                 best, bx, by = f, dx, dy
     for _ in range(NEWTON_STEPS):
-        _, hx, hy, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w, shape)
+        _, hx, hy, hxx, hxy, hyy = skin_point(
+            padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w, shape
+        )
         ux, uy = _newton_step(bx, by, hx, hy, hxx, hxy, hyy, r, step)
         for _ in range(HALVINGS):  # accept the first of u, u / 2, ... that does not lower f
             cx, cy = _onto_disc(bx + ux, by + uy, r)
@@ -139,7 +141,9 @@ def contact(padded, offset, px, py, r, n, inv_pitch, width, rows, cols, mode, in
                 best, bx, by = f, cx, cy
                 break
             ux, uy = 0.5 * ux, 0.5 * uy
-    _, _, _, hxx, hxy, hyy = skin_point(padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w, shape)
+    _, _, _, hxx, hxy, hyy = skin_point(
+        padded, offset, px + bx, py + by, inv_pitch, width, rows, cols, mode, inv_w, shape
+    )
     return _slopes(bx, by, hxx, hxy, hyy, r, min_det)
 
 

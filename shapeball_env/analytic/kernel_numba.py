@@ -167,8 +167,20 @@ def roll(
                 # -- contact: footprint (analytic.footprint) or the offset surface --
                 if footprint_n > 0:
                     gx, gy, kxx, kxy, kyy = footprint.contact(
-                        padded, offsets[m], p[0, m], p[1, m], r, footprint_n, inv_pitch, width, rows, cols, mode,
-                        inv_w[m], shape, min_det,
+                        padded,
+                        offsets[m],
+                        p[0, m],
+                        p[1, m],
+                        r,
+                        footprint_n,
+                        inv_pitch,
+                        width,
+                        rows,
+                        cols,
+                        mode,
+                        inv_w[m],
+                        shape,
+                        min_det,
                     )
                 else:
                     hx, hy, hxx, hxy, hyy = _surface(
