@@ -162,3 +162,40 @@ def test_config_knob_validates():
         AnalyticConfig(contact="sphere")
     with pytest.raises(ValueError, match="footprint_samples_per_radius"):
         AnalyticConfig(contact="footprint", footprint_samples_per_radius=1)
+
+
+def test_rolling_transfer_keeps_the_spin_when_the_contact_jumps():
+    """Rolling down a 45-degree wall at V onto a flat floor: the angular momentum about the new contact
+    point gives v' = (3/5) (V / sqrt 2 + (2/3) r omega), r omega = V (the offset surface's rule keeps
+    V / sqrt 2); kinetic energy is lost in the impact. numba = numpy; no change on a constant plane."""
+    speed = 0.2
+    vx = speed / math.sqrt(2)  # horizontal part of the velocity along the wall (slope -1 along x)
+    out = F.transfer(vx, 0.0, -1.0, 0.0, 0.0, 0.0)
+    assert out[0] == pytest.approx(0.6 * (vx + 2.0 / 3.0 * speed), rel=1e-12) and out[1] == 0.0
+    assert out[0] ** 2 < speed**2  # rolling energy (5/6) M |v|^2 lost, not gained
+    assert F.transfer(0.3, -0.1, 0.2, 0.05, 0.2, 0.05) == pytest.approx((0.3, -0.1), rel=1e-12)
+    assert F.transfer(0.3, -0.1, math.nan, 0.0, 0.2, 0.05) == (0.3, -0.1)  # first substep: no old plane
+    rng = np.random.default_rng(2)
+    v, g1, g2 = rng.normal(0, 0.2, (3, 2, 50))
+    ref = F.transfer_reference(v[0], v[1], g1[0], g1[1], g2[0], g2[1])
+    fast = np.array([F.transfer(*a) for a in zip(v[0], v[1], g1[0], g1[1], g2[0], g2[1])]).T
+    np.testing.assert_allclose(fast, np.stack(ref), rtol=1e-12, atol=1e-15)
+
+
+def test_an_apf_run_on_the_smooth_skin_is_the_offset_surfaces():
+    """The position run (2, 8) -> (8, 2), 10 s, Catmull-Rom skin: the footprint contact (with its rolling
+    transfer) stays within 0.02 pixel of the offset surface's path."""
+    from baselines.apf.batched import BatchedAPF
+
+    paths = []
+    for contact in ("offset", "footprint"):
+        b = AnalyticBatch(1, display_config(), [BallSpec()], analytic={"contact": contact, "backend": "numba"})
+        s = b.reset([0], np.array([[[2.0, 8.0]]]))
+        apf, path = BatchedAPF(), []
+        for _ in range(260):
+            desired = 1.5 * (np.array([8.0, 2.0]) - s.positions)  # Eq. 19's attractor (a_v = 1.5)
+            s = b.step(apf.surface(s.positions, s.velocities, desired))
+            path.append(s.positions[0, 0])
+        paths.append(np.array(path))
+    assert np.linalg.norm(paths[1][-1] - [8.0, 2.0]) < 0.5  # it got there
+    assert np.linalg.norm(paths[0] - paths[1], axis=1).max() < 0.02

@@ -80,6 +80,7 @@ class AnalyticBatch(BatchDisplay):
         self._damp_world = np.full(num_worlds, self.ball.damp)
         self.sampler.transition_px = 1.0 / self._inv_w  # per point: the balls' worlds' edges
         self._w_skin = np.zeros(num_worlds * nd)  # skin vertical velocity under each ball (push option)
+        self._g_prev = np.full((2, num_worlds * nd), np.nan)  # footprint contact: the last substep's slope
         self._static_p = np.zeros((num_worlds, ns, 2))
         # Skin heights (m, padded) now and at the previous update (for the skin push): flat views of two buffers.
         self._pad3, self._pad3_old = padded_heights(self.actuators.actual), padded_heights(self.actuators.actual)
@@ -146,6 +147,7 @@ class AnalyticBatch(BatchDisplay):
         self._dt[balls] = self.ball.dt
         self._damp[balls] = np.repeat(self._damp_world[worlds], self._nd)
         self._w_skin[balls] = 0.0
+        self._g_prev[:, balls] = np.nan
         self.steps[worlds] = 0
         self._pad3[worlds] = self._pad3_old[worlds] = padded_heights(self.actuators.actual[worlds])
         if self.camera is not None:
@@ -282,7 +284,9 @@ class AnalyticBatch(BatchDisplay):
         """``n_sub`` substeps of every world on the current skin: rolling, edges, contacts."""
         p, v = self._p, self._v
         for _ in range(n_sub):
-            self.ball.substep(p, v, self.sampler, self._padded, self._offsets, self._dt, self._damp, self._k_roll)
+            self.ball.substep(
+                p, v, self.sampler, self._padded, self._offsets, self._dt, self._damp, self._k_roll, self._g_prev
+            )
             left = self.edges.apply(p, v, self._moving)
             if left is not None:
                 self._moving[left] = False
@@ -310,6 +314,7 @@ class AnalyticBatch(BatchDisplay):
             self._k_roll,
             self._inv_w,
             *self._kernel_consts[2:],
+            self._g_prev,
         )
 
     def _balls3(self, a: np.ndarray) -> np.ndarray:

@@ -18,8 +18,10 @@ Dissipation (``config.Dissipation``), after the velocity update of each substep 
 Integration: semi-implicit Euler, v first, then x += v dt.
 
 Contact (``AnalyticConfig.contact``): the offset surface above, or the footprint contact
-(``footprint``), which gives grad H and Hess H of the exact sphere-on-skin contact for any skin; the
-equations of motion and losses above take either.
+(``footprint``), which gives grad H and Hess H of the exact sphere-on-skin contact for any skin; with
+it the velocity first goes through the rolling transfer from the last substep's contact plane to this
+one (``footprint.transfer``: the ball keeps its spin where the contact jumps), which takes the place of
+the centripetal term v^T Hess H v in a; the losses are as above.
 
 Optional skin push (``AnalyticConfig.skin_velocity_push``): the skin's vertical velocity under the
 ball over a skin update is w = (h_new - h_old) / dt_update; a change dw of it is a normal impulse
@@ -81,16 +83,28 @@ class RollingBall:
         _, hx, hy, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p)
         return self.offset_surface(hx, hy, hxx, hxy, hyy)
 
-    def substep(self, p, v, sampler: SurfaceSampler, padded_flat, offsets, dt_col, damp_col, k_roll_col) -> None:
+    def substep(
+        self, p, v, sampler: SurfaceSampler, padded_flat, offsets, dt_col, damp_col, k_roll_col, g_prev=None
+    ) -> None:
         """Advance positions p (2, M) m and velocities v (2, M) m/s in place by one substep.
 
         dt_col (M,) is dt for moving balls and 0 for frozen ones; damp_col (M,) exp(-c dt) or 1;
-        k_roll_col (M,) the rolling-resistance factor (3/5) b / r of each ball's world."""
+        k_roll_col (M,) the rolling-resistance factor (3/5) b / r of each ball's world; g_prev (2, M)
+        the footprint contact's slope at the last substep (NaN: none yet), updated in place."""
         gx, gy, kxx, kxy, kyy = self.contact_surface(p, sampler, padded_flat, offsets)
         vx, vy = v[0], v[1]
         vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
         s = 1.0 + gx * gx + gy * gy
-        f = (HOLLOW_FACTOR * self.g + vkv) / s * dt_col
+        if self.footprint_n:  # the rolling transfer carries the constraint's curvature (``footprint``)
+            from .footprint import transfer_reference
+
+            tx, ty = transfer_reference(vx, vy, g_prev[0], g_prev[1], gx, gy)
+            moving = dt_col > 0.0
+            vx[:], vy[:] = np.where(moving, tx, vx), np.where(moving, ty, vy)
+            g_prev[0], g_prev[1] = gx, gy
+            f = HOLLOW_FACTOR * self.g / s * dt_col
+        else:
+            f = (HOLLOW_FACTOR * self.g + vkv) / s * dt_col
         vx -= f * gx
         vy -= f * gy
         v *= damp_col

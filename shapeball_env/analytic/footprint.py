@@ -18,6 +18,18 @@ maximiser jumps to the feature and the ball rolls about it. det(A - K) is floore
 (the offset surface's ``MIN_CONTACT_DET`` floor at zero slope), where the skin curves up as tightly
 as the ball.
 
+Rolling transfer: a rigid ball that rolls keeps its spin. When the contact normal turns from n1 to n2
+(the contact point jumps from a wall to the floor, or moves along a curved skin), the angular momentum
+about the new contact point is conserved and the ball rolls on at once (impulses at the contact only):
+with v the centre's velocity (3-D, tangent to the old plane) and omega = n1 x v / r,
+
+  v' = (3/5) (v - n2 (v . n2)) + (2/5) (v (n1 . n2) - n1 (v . n2))      (I = (2/3) M r^2)
+
+(``transfer``), tangent to the new plane; for a small turn it is the projection onto the new plane, so
+on a smooth skin it carries the constraint's curvature (the offset surface's v^T Hess H v term, which
+the footprint contact leaves out), and at a jump it keeps the spin (a ball rolling off a 45-degree wall
+onto a floor keeps 0.82 of its speed, where keeping the horizontal velocity would give 0.71).
+
 Search: the maximum of f over a square grid of spacing r / n inside the disc (n =
 ``footprint_samples_per_radius``, (2n - 1)^2 points, those with |y - x| < r), then ``NEWTON_STEPS``
 Newton steps on f from the best point (steps of at most r / n, |y - x| kept below r (1 - 1e-6);
@@ -208,3 +220,37 @@ def _cap_np(d, r):
     s = np.sqrt(np.maximum(r * r - (d * d).sum(0), 0.0))
     s3 = s * s * s
     return s, 1.0 / s + d[0] * d[0] / s3, d[0] * d[1] / s3, 1.0 / s + d[1] * d[1] / s3
+
+
+@njit(cache=True, inline="always")
+def transfer(vx, vy, g1x, g1y, g2x, g2y):
+    """The horizontal velocity (m/s) after the contact plane of slope (g1x, g1y) turns to (g2x, g2y);
+    unchanged while the old slope is unknown (NaN: the first substep after a reset)."""
+    if g1x != g1x:
+        return vx, vy
+    vz = g1x * vx + g1y * vy
+    k1, k2 = 1.0 / math.sqrt(1.0 + g1x * g1x + g1y * g1y), 1.0 / math.sqrt(1.0 + g2x * g2x + g2y * g2y)
+    n1x, n1y, n1z = -g1x * k1, -g1y * k1, k1
+    n2x, n2y, n2z = -g2x * k2, -g2y * k2, k2
+    vn2 = vx * n2x + vy * n2y + vz * n2z
+    c12 = n1x * n2x + n1y * n2y + n1z * n2z
+    return (
+        0.6 * (vx - n2x * vn2) + 0.4 * (vx * c12 - n1x * vn2),
+        0.6 * (vy - n2y * vn2) + 0.4 * (vy * c12 - n1y * vn2),
+    )
+
+
+def transfer_reference(vx, vy, g1x, g1y, g2x, g2y):
+    """``transfer`` for arrays (M,)."""
+    known = np.isfinite(g1x)
+    g1x, g1y = np.where(known, g1x, 0.0), np.where(known, g1y, 0.0)
+    vz = g1x * vx + g1y * vy
+    k1, k2 = 1.0 / np.sqrt(1.0 + g1x * g1x + g1y * g1y), 1.0 / np.sqrt(1.0 + g2x * g2x + g2y * g2y)
+    n1x, n1y, n1z = -g1x * k1, -g1y * k1, k1
+    n2x, n2y, n2z = -g2x * k2, -g2y * k2, k2
+    vn2 = vx * n2x + vy * n2y + vz * n2z
+    c12 = n1x * n2x + n1y * n2y + n1z * n2z
+    return (
+        np.where(known, 0.6 * (vx - n2x * vn2) + 0.4 * (vx * c12 - n1x * vn2), vx),
+        np.where(known, 0.6 * (vy - n2y * vn2) + 0.4 * (vy * c12 - n1y * vn2), vy),
+    )

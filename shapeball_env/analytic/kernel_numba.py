@@ -151,11 +151,13 @@ def roll(
     min_det,
     footprint_n,
     shape,
+    g_prev,
 ):
     """``n_sub`` substeps of every world in place: p, v (2, M); moving, dt, damp (M,) updated when a ball leaves;
     k_roll (M,) the rolling-resistance factor and inv_w (M,) 1 / the square pads' edge width (pixel) per ball;
     footprint_n > 0: the footprint contact with that search grid (``AnalyticConfig.footprint_n``); shape: the
-    skin kernel's shape parameter (``surface.kernel_shape``)."""
+    skin kernel's shape parameter (``surface.kernel_shape``); g_prev (2, M) the footprint contact's slope at the
+    last substep (NaN: none yet), updated in place."""
     n_worlds = p.shape[1] // n_dyn
     n_static = static_p.shape[1]
     d2min, dmin = (2.0 * r) ** 2, 2.0 * r
@@ -196,7 +198,13 @@ def roll(
                 vx, vy, dtm = v[0, m], v[1, m], dt[m]
                 vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
                 s = 1.0 + gx * gx + gy * gy
-                f = (hollow * g + vkv) / s * dtm
+                if footprint_n > 0:  # -- the rolling transfer (analytic.footprint) --
+                    if dtm > 0.0:
+                        vx, vy = footprint.transfer(vx, vy, g_prev[0, m], g_prev[1, m], gx, gy)
+                    g_prev[0, m], g_prev[1, m] = gx, gy
+                    f = hollow * g / s * dtm
+                else:
+                    f = (hollow * g + vkv) / s * dtm
                 vx = (vx - f * gx) * damp[m]
                 vy = (vy - f * gy) * damp[m]
                 if k_roll[m] > 0.0:
@@ -278,4 +286,5 @@ def warm_up() -> None:
         0.25,
         0,
         0.0,
+        np.full((2, 1), np.nan),
     )
