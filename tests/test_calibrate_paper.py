@@ -1,0 +1,102 @@
+"""The calibration's search machinery (benchmarks/calibrate_paper.py) on a cheap stand-in objective:
+BIPOP/IPOP restarts, resuming from the pickled state, the mechanisms' search dimensions and configs."""
+
+import importlib.util
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cma")
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("calibrate_paper", ROOT / "benchmarks" / "calibrate_paper.py")
+C = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(C)
+
+
+def fake_evaluate(params, skin, args):
+    """A bowl inside the box: J = squared distance (in [0, 1] units) to 0.3 (first three) and 0.7 (the rest)."""
+    x = np.array([(v - C.PARAMS[n][2]) / (C.PARAMS[n][3] - C.PARAMS[n][2]) for n, v in params.items()])
+    rise, hold = float(((x[:3] - 0.3) ** 2).sum()), float(((x[3:] - 0.7) ** 2).sum())
+    return {
+        "params": params,
+        "skin": skin,
+        "contact": "offset",
+        "values": {},
+        "J": rise + hold,
+        "J_rise": rise,
+        "J_hold": hold,
+        "passed": 0,
+        "wall_s": 0.0,
+    }
+
+
+def args_for(tmp_path, **kw):
+    base = dict(
+        out=str(tmp_path),
+        skin="catmull-rom",
+        mechanisms="",
+        candidates=60,
+        popsize=4,
+        sigma=0.3,
+        restarts="bipop",
+        run_generations=3,
+        seed=0,
+        x0=None,
+        orbit_s=90.0,
+        trials=None,
+        contact="offset",
+    )
+    return SimpleNamespace(**{**base, **kw})
+
+
+def test_bipop_restarts_alternate_regimes_and_resume_exactly(tmp_path, monkeypatch):
+    monkeypatch.setattr(C, "evaluate_candidate", fake_evaluate)
+    a = args_for(tmp_path / "one", candidates=60)
+    C.search(a)
+    state = __import__("pickle").loads((tmp_path / "one" / "search.pkl").read_bytes())
+    regimes = [r["regime"] for r in state["runs"]]
+    assert "small" in regimes and regimes.count("large") >= 2  # restarts of both kinds
+    larges = [r["popsize"] for r in state["runs"] if r["regime"] == "large"]
+    assert larges == [4 * 2**k for k in range(len(larges))]  # IPOP doubling inside BIPOP
+    # stopped after 30 candidates and resumed to 60: the same history as in one go
+    b = args_for(tmp_path / "two", candidates=30)
+    C.search(b)
+    C.search(args_for(tmp_path / "two", candidates=60))
+    one = [json.loads(x)["J"] for x in (tmp_path / "one" / "history.jsonl").read_text().splitlines()]
+    two = [json.loads(x)["J"] for x in (tmp_path / "two" / "history.jsonl").read_text().splitlines()]
+    assert one == two and len(one) >= 60
+    assert min(one) < 0.3 * min(one[:4])  # it descends the bowl
+
+
+def test_ipop_only_grows_the_population(tmp_path, monkeypatch):
+    monkeypatch.setattr(C, "evaluate_candidate", fake_evaluate)
+    C.search(args_for(tmp_path, restarts="ipop", candidates=40))
+    state = __import__("pickle").loads((tmp_path / "search.pkl").read_bytes())
+    assert {r["regime"] for r in state["runs"]} == {"large"} and state["runs"][-1]["popsize"] > 4
+
+
+def test_mechanisms_add_their_dimensions_and_map_to_the_config():
+    names, skin = C.setup(["second_order", "domed"], "catmull-rom")
+    assert skin == "domed" and {"natural_frequency_hz", "damping_ratio", "skin_dome_fraction"} <= set(names)
+    cfg = C.config_of(C.decode(np.full(len(names), 0.5), names), skin, {"contact": "footprint"})
+    assert cfg["display"]["actuator_response"]["natural_frequency_hz"] == pytest.approx(10.5)
+    assert cfg["display"]["skin_interpolation"] == "domed" and cfg["analytic"] == {"contact": "footprint"}
+    from shapeball_env.envs.env_config import env_config
+
+    d = env_config(cfg).display_config()  # a valid EnvConfig
+    assert d.actuator_response.damping_ratio == pytest.approx(0.85)
+    x0 = C.start_point(names, "paper")
+    assert C.decode(x0, names)["latency_s"] == pytest.approx(0.254)
+
+
+def test_ablation_interleaves_one_search_per_mechanism_and_reports_fronts(tmp_path, monkeypatch):
+    monkeypatch.setattr(C, "evaluate_candidate", fake_evaluate)
+    a = args_for(tmp_path, ablation=True, ablate="none,second_order", candidates=8)
+    C.ablation(a)
+    C.report_ablation(a)
+    res = json.loads((tmp_path / "ablation.json").read_text())
+    assert set(res) == {"none", "second_order"} and all(r["candidates"] >= 8 for r in res.values())
+    assert "| second_order |" in (tmp_path / "ablation.md").read_text()
