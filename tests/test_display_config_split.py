@@ -33,6 +33,8 @@ SHARED = {
     "ball_diameter_mm",
     "skin_interpolation",
     "skin_transition_px",
+    "skin_dome_fraction",
+    "skin_membrane_length_px",
 }
 
 

@@ -4,7 +4,8 @@ safety, reset.
 ``load_hardware_config(path | dict)`` builds a ``HardwareConfig``; a missing or unreadable file,
 invalid JSON, an unknown key or a value of the wrong type raises ``ConfigError`` (a ValueError)
 naming the file and the field. ``display`` holds ``DisplayConfig`` fields of the physical display (rows,
-cols, pitch_mm, max_height_mm, control_period_s, ball_diameter_mm, skin_interpolation, skin_transition_px);
+cols, pitch_mm, max_height_mm, control_period_s, ball_diameter_mm, skin_interpolation, skin_transition_px,
+skin_dome_fraction, skin_membrane_length_px);
 the device's HELLO reply is checked against them. A simulator's setting there (``SimConfig``'s
 physics_hz, actuator model, ...) is refused: the device has its own dynamics and its slew limit is
 ``safety``'s. ``colours`` maps a ball colour name (``config.BALL_COLOURS``) to HSV boxes
