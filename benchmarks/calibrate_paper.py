@@ -12,8 +12,9 @@ the APF of Tables I/II unchanged and the paper's trial counts (6 per speed and d
 position, 10 obstacle, 4 x 90 s limit cycle, 7 formation), every trial of every criterion of
 ``shapeball_env.evaluation.paper`` in a few batches. Objective: the sum of the criteria's relative
 shortfalls (0 = every criterion passes), split into the step-response group (Fig. 4a rise times) and
-the holding group (everything else) for the Pareto view. Same seed for every candidate (common random
-numbers).
+the holding group (everything else) for the Pareto view; Fig. 4a from the sensed speed (the camera's
+estimate, as the paper measured it) or with ``--rise-from true`` from the true speed. Same seed for
+every candidate (common random numbers).
 
 Search: CMA-ES (``cma``) in [0, 1]^d with restarts, BIPOP (default) or IPOP (``--restarts``): IPOP
 doubles the population at each restart from a random start; BIPOP alternates those large-population
@@ -162,9 +163,12 @@ def decode(x: np.ndarray, names: list[str]) -> dict[str, float]:
     return {n: PARAMS[n][2] + xi * (PARAMS[n][3] - PARAMS[n][2]) for xi, n in zip(x, names)}
 
 
-def score(values: dict) -> tuple[float, float, float]:
+def score(values: dict, rise_from: str = "sensed") -> tuple[float, float, float]:
     """(J, J_rise, J_hold): summed relative shortfalls, all, Fig. 4a and the rest. A speed whose median
-    trial never reaches 90 % of v adds 10 (0.9 - median peak / v), so that the search sees how close it got."""
+    trial never reaches 90 % of v adds 10 (0.9 - median peak / v), so that the search sees how close it got.
+    ``rise_from="true"`` scores Fig. 4a on the true speed instead of the sensed one (the camera's estimate)."""
+    if rise_from == "true":
+        values = {**values, **{k.replace("_true_", "_"): v for k, v in values.items() if "_true_v" in k}}
     s = shortfall(values)
     rise = sum(s[n] + 10.0 * max(0.0, 0.9 - values[f"peak_ratio_v{n[11:]}"]) for n in RISE)
     hold = sum(v for n, v in s.items() if n not in RISE)
@@ -178,7 +182,7 @@ def evaluate_candidate(params: dict[str, float], skin: str, args) -> dict:
     values = batched_paper_values(
         config_of(params, skin, analytic), seed=args.seed, orbit_s=args.orbit_s, trials=trials
     )
-    j, jr, jh = score(values)
+    j, jr, jh = score(values, getattr(args, "rise_from", "sensed"))
     return {
         "params": params,
         "skin": skin,
@@ -501,6 +505,12 @@ def main(argv=None) -> int:
     ap.add_argument("--orbit-time", dest="orbit_s", type=float, default=90.0)
     ap.add_argument("--trials", default=None, help='JSON overrides of the trial counts, e.g. {"step": 2} (smoke)')
     ap.add_argument("--contact", default="offset", choices=["offset", "footprint"], help="the analytic contact")
+    ap.add_argument(
+        "--rise-from",
+        default="sensed",
+        choices=["sensed", "true"],
+        help="Fig. 4a from the camera estimate or true speed",
+    )
     ap.add_argument("--ablation", action="store_true", help="a search per mechanism of --ablate")
     ap.add_argument("--ablate", default=",".join(MECHANISMS), help="mechanisms of the ablation ('none': the base)")
     ap.add_argument("--report", action="store_true", help="only write the tables and the plot from the history")

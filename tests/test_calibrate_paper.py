@@ -100,3 +100,14 @@ def test_ablation_interleaves_one_search_per_mechanism_and_reports_fronts(tmp_pa
     res = json.loads((tmp_path / "ablation.json").read_text())
     assert set(res) == {"none", "second_order"} and all(r["candidates"] >= 8 for r in res.values())
     assert "| second_order |" in (tmp_path / "ablation.md").read_text()
+
+
+def test_rise_times_can_be_scored_on_the_true_speed():
+    values = {n: 0.0 for n in C.shortfall.__globals__["CRITERIA"]}
+    values.update({f"rise_time_v{v}": 0.3 for v in range(2, 9)} | {f"peak_ratio_v{v}": 1.0 for v in range(2, 9)})
+    values.update(
+        {f"rise_time_true_v{v}": 1.0 for v in range(2, 9)} | {f"peak_ratio_true_v{v}": 0.45 for v in range(2, 9)}
+    )
+    sensed, true = C.score(values, "sensed"), C.score(values, "true")
+    assert sensed[1] == 0.0 and true[1] > 7 * 4.5  # every speed 0.45 short of 90 %: 10 x 0.45 each, and late
+    assert sensed[2] == true[2]  # the holding group is the same
