@@ -384,6 +384,8 @@ def report_ablation(args) -> None:
             ],
             "best_J": best["J"],
             "best_passed": best["passed"],
+            "best_rise_sensed_s": [best["values"].get(n) for n in RISE],
+            "best_rise_true_s": [best["values"].get(n.replace("_v", "_true_v")) for n in RISE],
             "most_passed": max(r["passed"] for r in rows),
             "rise_at_hold_le_3": min((r["J_rise"] for r in rows if r["J_hold"] <= 3.0), default=None),
             "hold_at_rise_le_5": min((r["J_hold"] for r in rows if r["J_rise"] <= 5.0), default=None),
@@ -397,8 +399,12 @@ def report_ablation(args) -> None:
         "Best J = the front's least summed shortfall (0: every criterion passes); the columns after it read the",
         "front at a fixed holding (rise) shortfall. Compare rows at similar candidate counts only.",
         "",
-        "| mechanism | candidates | best J | vs none | most passed | J rise at J hold <= 3 | J hold at J rise <= 5 |",
-        "|---|---|---|---|---|---|---|",
+        "A folder name ending in `,rise_from_true` scored Fig. 4a on the true speed (`--rise-from true`); the",
+        "others on the sensed one. The last column: the best candidate's median rise v = 2..8 from the true speed.",
+        "",
+        "| mechanism | candidates | best J | vs none | most passed | J rise at J hold <= 3 | J hold at J rise <= 5 "
+        "| best: true-speed rise (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for m, r in res.items():
         delta = "" if base is None or m == "none" else f"{r['best_J'] - base:+.2f}"
@@ -408,7 +414,9 @@ def report_ablation(args) -> None:
 
         md.append(
             f"| {m} | {r['candidates']} | {r['best_J']:.2f} | {delta} | {r['most_passed']}/16 | "
-            f"{fmt(r['rise_at_hold_le_3'])} | {fmt(r['hold_at_rise_le_5'])} |"
+            f"{fmt(r['rise_at_hold_le_3'])} | {fmt(r['hold_at_rise_le_5'])} | "
+            + " / ".join(fmt(x) for x in r["best_rise_true_s"])
+            + " |"
         )
     (out / "ablation.md").write_text("\n".join(md + [""]))
     (out / "ablation.json").write_text(json.dumps(res, indent=1))
