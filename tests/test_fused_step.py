@@ -117,3 +117,43 @@ def test_sampled_points_are_the_draws_of_rng_uniform_and_norm():
                 pts.append(q)
         np.testing.assert_array_equal(got, np.array(pts))
         assert rng.integers(2**31) == ref.integers(2**31)  # the generators are in the same state
+
+
+def test_compiled_step_runs_the_footprint_contact_on_any_skin_as_the_numpy_path():
+    """The footprint contact and the rolling transfer inside the compiled step (``g_prev`` carried
+    between calls and reset with a world) match the numpy reference on a membrane skin."""
+    runs = []
+    for backend in ("numpy", "numba"):
+        env = ShapeBallVectorEnv(
+            4,
+            task="position",
+            config={"display": {"skin_interpolation": "membrane", "skin_membrane_length_px": 0.5}},
+            analytic={"backend": backend, "contact": "footprint"},
+            max_episode_steps=30,
+        )
+        assert (env.core._compiled is not None) == (backend == "numba")
+        env.reset(seed=[11, 12, 13, 14])
+        rng = np.random.default_rng(1)
+        out = []
+        for _ in range(45):
+            _, _, _, _, info = env.step(rng.uniform(0.0, 20.0, (4, 10, 10)).astype(np.float32))
+            out.append(info["ball_positions"].copy())
+        env.close()
+        runs.append(np.array(out))
+    moved = np.abs(runs[0] - runs[0][0]).max()
+    assert moved > 0.05  # the balls rolled (pixel)
+    # the footprint search's numpy and numba twins agree to rounding (1e-12 m per call), which grows along a path
+    np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-6)
+
+
+def test_actuators_beyond_the_first_order_keep_the_staged_path():
+    """The compiled step models the lag, delay and rate limit only: a second-order response or a dead
+    band (``display.actuator_response``) sends the core back to the staged path, whose actuators have them."""
+    env = ShapeBallVectorEnv(
+        2,
+        task="position",
+        config={"display": {"actuator_response": {"natural_frequency_hz": 8.0, "damping_ratio": 0.4}}},
+    )
+    assert env.core._compiled is None
+    env.close()
+    assert ShapeBallVectorEnv(2, task="position").core._compiled is not None

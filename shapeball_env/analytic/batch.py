@@ -31,7 +31,7 @@ from .camera import BatchCamera
 from .config import AnalyticConfig
 from .contacts import BallContacts, Edges
 from .dynamics import HOLLOW_FACTOR, MIN_CONTACT_DET, RollingBall
-from .surface import SurfaceSampler, padded_heights
+from .surface import SurfaceSampler, kernel_shape, padded_heights
 
 
 class AnalyticBatch(BatchDisplay):
@@ -63,8 +63,8 @@ class AnalyticBatch(BatchDisplay):
         n, nd, ns = len(self.balls), len(self._dyn), len(self._sta)
         self.n_balls, self._nd = n, nd
 
-        self.ball = RollingBall(c, 1.0 / a.physics_hz)
-        self.sampler = SurfaceSampler(c.rows, c.cols, self._pitch_m, c.skin_interpolation)
+        self.ball = RollingBall(c, 1.0 / a.physics_hz, a.footprint_n)
+        self.sampler = SurfaceSampler(c.rows, c.cols, self._pitch_m, c.skin_interpolation, shape=kernel_shape(c))
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
         self.edges = Edges((c.rows * self._pitch_m, c.cols * self._pitch_m), self.ball.r, c.rim)
@@ -80,6 +80,7 @@ class AnalyticBatch(BatchDisplay):
         self._damp_world = np.full(num_worlds, self.ball.damp)
         self.sampler.transition_px = 1.0 / self._inv_w  # per point: the balls' worlds' edges
         self._w_skin = np.zeros(num_worlds * nd)  # skin vertical velocity under each ball (push option)
+        self._g_prev = np.full((2, num_worlds * nd), np.nan)  # footprint contact: the last substep's slope
         self._static_p = np.zeros((num_worlds, ns, 2))
         # Skin heights (m, padded) now and at the previous update (for the skin push): flat views of two buffers.
         self._pad3, self._pad3_old = padded_heights(self.actuators.actual), padded_heights(self.actuators.actual)
@@ -107,6 +108,8 @@ class AnalyticBatch(BatchDisplay):
                 c.cols * self._pitch_m,
                 HOLLOW_FACTOR,
                 MIN_CONTACT_DET,
+                a.footprint_n,
+                kernel_shape(c),
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():
@@ -146,6 +149,7 @@ class AnalyticBatch(BatchDisplay):
         self._dt[balls] = self.ball.dt
         self._damp[balls] = np.repeat(self._damp_world[worlds], self._nd)
         self._w_skin[balls] = 0.0
+        self._g_prev[:, balls] = np.nan
         self.steps[worlds] = 0
         self._pad3[worlds] = self._pad3_old[worlds] = padded_heights(self.actuators.actual[worlds])
         if self.camera is not None and rngs is not None:
@@ -276,8 +280,10 @@ class AnalyticBatch(BatchDisplay):
     ):
         """The env's whole step compiled (``fused.CompiledTransition``) for a core of ``task`` observed
         by ``spec``, or None where it does not apply (numpy backend, ``fused=False``, camera sensing, the
-        skin push, no dynamic ball, a task ``task_kernels`` does not cover): the core then keeps its numpy path."""
+        skin push, the actuators' second order or dead band, no dynamic ball, a task ``task_kernels`` does not
+        cover): the core then keeps its numpy path."""
         staged = self.camera is not None or self.analytic.skin_velocity_push or not self._nd
+        staged = staged or not self.actuators.first_order
         if self.backend != "numba" or not self.analytic.fused or staged:
             return None
         from . import fused, task_kernels
@@ -310,7 +316,9 @@ class AnalyticBatch(BatchDisplay):
         """``n_sub`` substeps of every world on the current skin: rolling, edges, contacts."""
         p, v = self._p, self._v
         for _ in range(n_sub):
-            self.ball.substep(p, v, self.sampler, self._padded, self._offsets, self._dt, self._damp, self._k_roll)
+            self.ball.substep(
+                p, v, self.sampler, self._padded, self._offsets, self._dt, self._damp, self._k_roll, self._g_prev
+            )
             left = self.edges.apply(p, v, self._moving)
             if left is not None:
                 self._moving[left] = False
@@ -333,6 +341,7 @@ class AnalyticBatch(BatchDisplay):
             self._padded,
             self._offsets,
             self._static_p,
+            self._g_prev,
             self._nd,
             n_sub,
             self._physics,

@@ -18,6 +18,12 @@ Dissipation (``config.Dissipation``), after the velocity update of each substep 
   (m), N / M = max(G + v^T Hess H v, 0) / sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
 Integration: semi-implicit Euler, v first, then x += v dt.
 
+Contact (``AnalyticConfig.contact``): the offset surface above, or the footprint contact
+(``footprint``), which gives grad H and Hess H of the exact sphere-on-skin contact for any skin; with
+it the velocity first goes through the rolling transfer from the last substep's contact plane to this
+one (``footprint.transfer``: the ball keeps its spin where the contact jumps), which takes the place of
+the centripetal term v^T Hess H v in a; the losses are as above.
+
 Optional skin push (``AnalyticConfig.skin_velocity_push``): the skin's vertical velocity under the
 ball over a skin update is w = (h_new - h_old) / dt_update; a change dw of it is a normal impulse
 that keeps the ball on the skin and changes its horizontal velocity by -dw grad H / (1 + |grad H|^2)
@@ -44,9 +50,10 @@ MIN_CONTACT_DET = 0.25
 class RollingBall:
     """Constants and the substep for M balls at once (each on its own world's skin)."""
 
-    def __init__(self, config: SimConfig, dt_s: float):
+    def __init__(self, config: SimConfig, dt_s: float, footprint_n: int = 0):
         self.r = units.mm_to_m(config.ball_diameter_mm / 2)
         self.dt = dt_s
+        self.footprint_n = footprint_n  # > 0: the footprint contact's search grid (``footprint``)
         self.g = units.G_M_S2
         self.damp, self.k_roll = self.losses(config)
 
@@ -68,17 +75,37 @@ class RollingBall:
         inv_det = 1.0 / np.maximum(1.0 - r * (hxx + hyy) + r * r * det_k, MIN_CONTACT_DET)
         return gx, gy, (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
 
-    def substep(self, p, v, sampler: SurfaceSampler, padded_flat, offsets, dt_col, damp_col, k_roll_col) -> None:
+    def contact_surface(self, p, sampler: SurfaceSampler, padded_flat, offsets):
+        """(grad H x, y; Hess H xx, xy, yy) of the surface the centres at p (2, M) m ride."""
+        if self.footprint_n:
+            from .footprint import contact_reference  # needs numba (the compiled twin lives beside it)
+
+            return contact_reference(sampler, padded_flat, offsets, p, self.r, self.footprint_n, MIN_CONTACT_DET)
+        _, hx, hy, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p)
+        return self.offset_surface(hx, hy, hxx, hxy, hyy)
+
+    def substep(
+        self, p, v, sampler: SurfaceSampler, padded_flat, offsets, dt_col, damp_col, k_roll_col, g_prev=None
+    ) -> None:
         """Advance positions p (2, M) m and velocities v (2, M) m/s in place by one substep.
 
         dt_col (M,) is dt for moving balls and 0 for frozen ones; damp_col (M,) exp(-c dt) or 1;
-        k_roll_col (M,) the rolling-resistance factor (3/5) b / r of each ball's world."""
-        _, hx, hy, hxx, hxy, hyy = sampler.evaluate(padded_flat, offsets, p)
-        gx, gy, kxx, kxy, kyy = self.offset_surface(hx, hy, hxx, hxy, hyy)
+        k_roll_col (M,) the rolling-resistance factor (3/5) b / r of each ball's world; g_prev (2, M)
+        the footprint contact's slope at the last substep (NaN: none yet), updated in place."""
+        gx, gy, kxx, kxy, kyy = self.contact_surface(p, sampler, padded_flat, offsets)
         vx, vy = v[0], v[1]
         vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
         s = 1.0 + gx * gx + gy * gy
-        f = (HOLLOW_FACTOR * self.g + vkv) / s * dt_col
+        if self.footprint_n:  # the rolling transfer carries the constraint's curvature (``footprint``)
+            from .footprint import transfer_reference
+
+            tx, ty = transfer_reference(vx, vy, g_prev[0], g_prev[1], gx, gy)
+            moving = dt_col > 0.0
+            vx[:], vy[:] = np.where(moving, tx, vx), np.where(moving, ty, vy)
+            g_prev[0], g_prev[1] = gx, gy
+            f = HOLLOW_FACTOR * self.g / s * dt_col
+        else:
+            f = (HOLLOW_FACTOR * self.g + vkv) / s * dt_col
         vx -= f * gx
         vy -= f * gy
         v *= damp_col

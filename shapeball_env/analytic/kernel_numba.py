@@ -20,7 +20,7 @@ from numba import njit, prange
 
 from ..models.rolling_losses import speed_scale
 
-MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2}
+MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2, "domed": 3, "membrane": 4}
 _speed_scale = njit(cache=True, inline="always")(speed_scale)  # the rolling-resistance formula PyBullet applies too
 PARALLEL_MIN_WORLDS = 64  # smaller batches run on the calling thread: a parallel launch costs more than it saves
 
@@ -40,13 +40,16 @@ class Physics(NamedTuple):
     size_y: float
     hollow: float  # dynamics.HOLLOW_FACTOR
     min_det: float  # dynamics.MIN_CONTACT_DET
+    footprint_n: int  # > 0: the footprint contact's search grid (``AnalyticConfig.footprint_n``), 0: the offset surface
+    shape: float  # the skin kernel's shape parameter (``surface.kernel_shape``)
 
 
 @njit(cache=True, inline="always")
-def _weights(t, mode, inv_w):
+def _weights(t, mode, inv_w, shape):
+    """w, dw/dt, d^2w/dt^2 on the 4 knots; ``shape``: the dome fraction (domed) or membrane length (pixel)."""
     if mode == 1:
         return 0.0, 1.0 - t, t, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    if mode == 2:  # models.skin.square_weights
+    if mode == 2 or mode == 3:  # models.skin.square_weights (times models.skin.dome_factor: domed)
         u = min(max((t - 0.5) * inv_w + 0.5, 0.0), 1.0)
         v = 1.0 - u
         sq, ds, dds = (
@@ -54,7 +57,48 @@ def _weights(t, mode, inv_w):
             30.0 * u * u * v * v * inv_w,
             60.0 * u * v * (v - u) * inv_w**2,
         )
-        return 0.0, 1.0 - sq, sq, 0.0, 0.0, -ds, ds, 0.0, 0.0, -dds, dds, 0.0
+        if mode == 2:
+            return 0.0, 1.0 - sq, sq, 0.0, 0.0, -ds, ds, 0.0, 0.0, -dds, dds, 0.0
+        q = 1.0 - shape * math.sin(math.pi * t) ** 2
+        dq = -shape * math.pi * math.sin(2.0 * math.pi * t)
+        ddq = -2.0 * shape * math.pi**2 * math.cos(2.0 * math.pi * t)
+        return (
+            0.0,
+            (1.0 - sq) * q,
+            sq * q,
+            0.0,
+            0.0,
+            -ds * q + (1.0 - sq) * dq,
+            ds * q + sq * dq,
+            0.0,
+            0.0,
+            -dds * q - 2.0 * ds * dq + (1.0 - sq) * ddq,
+            dds * q + 2.0 * ds * dq + sq * ddq,
+            0.0,
+        )
+    if mode == 4:  # models.skin.membrane_weights
+        lam = 1.0 / shape
+        tau = t - 0.5
+        ch, sh = math.cosh(0.5 * lam), math.sinh(0.5 * lam)
+        c_t, s_t = math.cosh(lam * tau), math.sinh(lam * tau)
+        den = 2.0 * sh - lam * ch
+        a, da, dda = (c_t - ch) / (2.0 * lam * sh), s_t / (2.0 * sh), lam * c_t / (2.0 * sh)
+        b, db, ddb = (s_t - lam * ch * tau) / den, lam * (c_t - ch) / den, lam * lam * s_t / den
+        c, dc, ddc = 0.25 * (tau - b), 0.25 * (1.0 - db), -0.25 * ddb
+        return (
+            0.5 * a - c,
+            0.5 - b - 0.5 * a - c,
+            0.5 + b - 0.5 * a + c,
+            0.5 * a + c,
+            0.5 * da - dc,
+            -db - 0.5 * da - dc,
+            db - 0.5 * da + dc,
+            0.5 * da + dc,
+            0.5 * dda - ddc,
+            -ddb - 0.5 * dda - ddc,
+            ddb - 0.5 * dda + ddc,
+            0.5 * dda + ddc,
+        )
     u = 1.0 - t
     tu = t * u
     w0, w1, w3 = -0.5 * tu * u, 1.0 + t * t * (1.5 * t - 2.5), -0.5 * t * tu
@@ -75,14 +119,17 @@ def _weights(t, mode, inv_w):
     )
 
 
+from . import footprint  # noqa: E402  (imports _weights above: after it is defined)
+
+
 @njit(cache=True, inline="always")
 def surface_derivatives(padded, offset, px, py, c, inv_w):
     """(hx, hy, hxx, hxy, hyy) at (px, py) m on the padded heights from ``offset``, as SurfaceSampler.evaluate."""
     inv_pitch, width = c.inv_pitch, c.width
     sx, sy = px * inv_pitch - 0.5, py * inv_pitch - 0.5
     ix, iy = min(max(math.floor(sx), -1.0), c.rows - 1.0), min(max(math.floor(sy), -1.0), c.cols - 1.0)
-    wx = _weights(sx - ix, c.mode, inv_w)
-    wy = _weights(sy - iy, c.mode, inv_w)
+    wx = _weights(sx - ix, c.mode, inv_w, c.shape)
+    wy = _weights(sy - iy, c.mode, inv_w, c.shape)
     start = offset + (int(ix) + 1) * width + (int(iy) + 1)
     hx = hy = hxx = hxy = hyy = 0.0
     for i in range(4):
@@ -115,19 +162,38 @@ def dissipate(vx, vy, damp, k_roll, g, vkv, s, dt):
 
 
 @njit(cache=True, inline="always")
-def roll_velocity(vx, vy, hx, hy, hxx, hxy, hyy, dt, damp, k_roll, c):
-    """One substep's velocity on the offset surface (RollingBall.substep): gravity and the centripetal
-    term along grad H, then ``dissipate``."""
+def contact_surface(padded, offset, px, py, c, inv_w):
+    """(grad H x, y; Hess H xx, xy, yy) of the surface a centre at (px, py) m rides
+    (RollingBall.contact_surface): the footprint contact (``footprint.contact``) or the offset surface."""
+    if c.footprint_n > 0:
+        return footprint.contact(
+            padded, offset, px, py, c.r, c.footprint_n, c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w,
+            c.shape, c.min_det,
+        )  # fmt: skip
+    hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offset, px, py, c, inv_w)
     r = c.r
     q = r / math.sqrt(1.0 + hx * hx + hy * hy)
     gx = hx + q * (hxx * hx + hxy * hy)
     gy = hy + q * (hxy * hx + hyy * hy)
     det_k = hxx * hyy - hxy * hxy
     inv_det = 1.0 / max(1.0 - r * (hxx + hyy) + r * r * det_k, c.min_det)
-    kxx, kxy, kyy = (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
+    return gx, gy, (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
+
+
+@njit(cache=True, inline="always")
+def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, g_prev, m, c):
+    """One substep's velocity on the contact surface (RollingBall.substep): gravity and the centripetal
+    term along grad H (with the footprint contact, the rolling transfer from the last substep's plane
+    instead of the centripetal term; ``g_prev`` (2, M) updated), then ``dissipate``."""
     vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
     s = 1.0 + gx * gx + gy * gy
-    f = (c.hollow * c.g + vkv) / s * dt
+    if c.footprint_n > 0:
+        if dt > 0.0:
+            vx, vy = footprint.transfer(vx, vy, g_prev[0, m], g_prev[1, m], gx, gy)
+        g_prev[0, m], g_prev[1, m] = gx, gy
+        f = c.hollow * c.g / s * dt
+    else:
+        f = (c.hollow * c.g + vkv) / s * dt
     return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, c.g, vkv, s, dt)
 
 
@@ -186,23 +252,24 @@ def ball_contacts(p, v, moving, static_p, w, n_dyn, r):
 
 
 @njit(cache=True, inline="always")
-def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, w, n_dyn, c):
-    """One substep of world ``w``: each dynamic ball rolls (surface, velocity, edges), then the contacts."""
+def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, w, n_dyn, c):
+    """One substep of world ``w``: each dynamic ball rolls (contact, velocity, edges), then the contacts."""
     for j in range(n_dyn):
         m = w * n_dyn + j
-        hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
-        vx, vy = roll_velocity(v[0, m], v[1, m], hx, hy, hxx, hxy, hyy, dt[m], damp[m], k_roll[m], c)
+        gx, gy, kxx, kxy, kyy = contact_surface(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
+        vx, vy = roll_velocity(v[0, m], v[1, m], gx, gy, kxx, kxy, kyy, dt[m], damp[m], k_roll[m], g_prev, m, c)
         apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * dt[m], p[1, m] + vy * dt[m], vx, vy, c)
     ball_contacts(p, v, moving, static_p, w, n_dyn, c.r)
 
 
-def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, n_dyn, n_sub, c):
+def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, n_dyn, n_sub, c):
     """``n_sub`` substeps of every world in place: p, v (2, M) m, m/s (M = worlds x n_dyn, world-major);
     moving, dt, damp (M,) updated when a ball leaves; k_roll (M,) the rolling-resistance factor and
-    inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m."""
+    inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m; g_prev
+    (2, M) the footprint contact's slope at the last substep (NaN: none yet)."""
     for w in prange(p.shape[1] // n_dyn):
         for _ in range(n_sub):
-            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, w, n_dyn, c)
+            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, w, n_dyn, c)
 
 
 roll = njit(cache=True, parallel=True)(_roll)
