@@ -179,26 +179,34 @@ def spec_of(data: bytes, path: str | Path) -> RunSpec:
         raise ValueError(f"{path} is not a valid run config: {e}") from None
 
 
-def read_run(path: str | Path, allow_list: str | Path | AllowList | None = None) -> RunFiles:
+def read_run(
+    path: str | Path, allow_list: str | Path | AllowList | None = None, config: bytes | None = None
+) -> RunFiles:
     """Every file loading the run (folder or model zip) reads, each opened and read once and, with an
     ``allow_list`` (``sha256sum`` format), refused unless the SHA-256 of the bytes read is listed:
-    ``config.yml``, the model and, once the checked config says observations are normalised,
-    ``vecnormalize.pkl``. Anything that is not a regular file (a FIFO, a device) is refused."""
+    ``config.yml`` (or ``config``: its bytes, read and checked by the caller), the model and, once the
+    checked config says observations are normalised, ``vecnormalize.pkl``. Anything that is not a
+    regular file (a FIFO, a device) is refused."""
     run_dir, model_path = find_run(path)
     allowed = allow_list_of(allow_list)
     config_path = run_dir / CONFIG_FILE
-    spec = spec_of(read_checked(config_path, allowed, MAX_TEXT_BYTES), config_path)
+    if config is None:
+        config = read_checked(config_path, allowed, MAX_TEXT_BYTES)
+    spec = spec_of(config, config_path)
     model = read_checked(model_path, allowed)
     vecnormalize = read_checked(run_dir / VECNORMALIZE_FILE, allowed) if loads_vecnormalize(spec) else None
     return RunFiles(run_dir, model_path, spec, model, vecnormalize)
 
 
 def load_agent(
-    path: str | Path, env: gym.Env | None = None, allow_list: str | Path | AllowList | None = None
+    path: str | Path,
+    env: gym.Env | None = None,
+    allow_list: str | Path | AllowList | None = None,
+    config: bytes | None = None,
 ) -> TrainedPolicy:
     """A trained run (folder or model zip) as a ``TrainedPolicy`` for ``env`` (default: the run's
-    env), loaded from the bytes ``read_run(path, allow_list)`` read and checked."""
-    files = read_run(path, allow_list)
+    env), loaded from the bytes ``read_run(path, allow_list, config)`` read and checked."""
+    files = read_run(path, allow_list, config)
     spec = files.spec
     if env is None:
         env = gym.make(spec.env_id, **(spec.hyperparams.get("env_kwargs") or {}))

@@ -9,7 +9,7 @@ import gymnasium as gym
 import yaml
 
 from shapeball_env.evaluation.policies import zoo_run
-from shapeball_env.model_files import MAX_TEXT_BYTES, read_checked
+from shapeball_env.model_files import MAX_TEXT_BYTES, allow_list_of, read_checked
 from shapeball_env.plugins import RUN_CONFIG_FILE
 
 from .loader import TrainedPolicy, find_run, load_agent
@@ -24,20 +24,24 @@ def load_run(path: str | Path, env: gym.Env, allow_list: str | Path | None = Non
     file it loads (the model, the run config and, once the checked config says observations are
     normalised, the ``vecnormalize.pkl`` pickle) is read once, its SHA-256 checked against
     ``allow_list`` (a ``sha256sum``-format file; None checks nothing), and loaded from the bytes that
-    were checked."""
+    were checked; the run config's checked bytes also say which loader it takes."""
     if zoo_run(path) is not None:
         return load_zoo_run(path, env, allow_list)
-    if _is_shared_run(path):
-        return load_shared_run(path, env, allow_list)
-    return load_agent(path, env, allow_list)
-
-
-def _is_shared_run(path: str | Path) -> bool:
-    """Whether the run's ``config.yml`` marks a shared-agent run (read without the allow-list: the
-    loader it picks checks every file it loads, this one included)."""
+    allowed = allow_list_of(allow_list)
     try:
         run_dir, _ = find_run(path)
-        data = yaml.safe_load(read_checked(run_dir / RUN_CONFIG_FILE, None, MAX_TEXT_BYTES).decode("utf-8"))
-    except (FileNotFoundError, ValueError, yaml.YAMLError, UnicodeDecodeError):
+        config = read_checked(run_dir / RUN_CONFIG_FILE, allowed, MAX_TEXT_BYTES)
+    except FileNotFoundError:
+        return load_agent(path, env, allowed)  # its own error says what is missing
+    if _is_shared_config(config):
+        return load_shared_run(path, env, allowed, config)
+    return load_agent(path, env, allowed, config)
+
+
+def _is_shared_config(config: bytes) -> bool:
+    """Whether a run's ``config.yml`` bytes mark a shared-agent run (anything unreadable is left to
+    ``load_agent``, whose error names it)."""
+    try:
+        return is_marl_config(yaml.safe_load(config.decode("utf-8")))
+    except (yaml.YAMLError, UnicodeDecodeError):
         return False
-    return is_marl_config(data)

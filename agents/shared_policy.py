@@ -97,10 +97,11 @@ def _action_space(env):
     return space(env.possible_agents[0]) if callable(space) else space
 
 
-def load_shared_run(path, env, allow_list=None) -> SharedAgentPolicy:
+def load_shared_run(path, env, allow_list=None, config: bytes | None = None) -> SharedAgentPolicy:
     """A shared-agent run (folder, or a model zip with its ``config.yml`` beside it or one folder up)
     as a ``SharedAgentPolicy`` for ``env``; every file read once and, with an ``allow_list``
-    (``sha256sum`` format), refused unless its SHA-256 is listed."""
+    (``sha256sum`` format), refused unless its SHA-256 is listed (``config``: the bytes of
+    ``config.yml``, read and checked by the caller)."""
     import io
 
     import yaml
@@ -114,7 +115,8 @@ def load_shared_run(path, env, allow_list=None) -> SharedAgentPolicy:
 
     run_dir, model_path = find_run(path)
     allowed = allow_list_of(allow_list)
-    config = yaml.safe_load(read_checked(run_dir / RUN_CONFIG_FILE, allowed, MAX_TEXT_BYTES).decode("utf-8"))
-    run = spec_from(config)
+    if config is None:
+        config = read_checked(run_dir / RUN_CONFIG_FILE, allowed, MAX_TEXT_BYTES)
+    run = spec_from(yaml.safe_load(config.decode("utf-8")))
     model = PPO.load(io.BytesIO(read_checked(model_path, allowed)), device="cpu")
     return SharedAgentPolicy(model, run, env)

@@ -251,7 +251,7 @@ class Randomization:
         d: dict[str, Any] = {
             k: v for k, v in values.items() if k not in ("rolling_resistance_mm", "damping_per_s", "latency_s")
         }
-        diss = {k: values[k] for k in ("rolling_resistance_mm", "damping_per_s") if k in values}
+        diss: dict[str, Any] = {k: values[k] for k in ("rolling_resistance_mm", "damping_per_s") if k in values}
         if diss:
             d["dissipation"] = dataclasses.replace(display.dissipation, **diss)
         display = dataclasses.replace(display, randomization=Randomization(), **d)

@@ -150,7 +150,7 @@ def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
     import sweep_rl
 
     monkeypatch.setenv("PYTHONPATH", ":".join([str(ROOT), *sys.path[:1]]))
-    configs = [("ShapeBallVelocityField-v1", "ppo_repulsor")]
+    configs = [("ShapeBallVelocityField-v0", "ppo_repulsor")]  # train_rl.py's configurations (the v0 results)
     # a budget of 200 steps trains 2 whole rollouts of 128: Tune must report the 256 trained
     grid = sweep_rl.sweep(configs, [0, 1], tmp_path / "runs", num_cpus=1, steps_override=200, overrides=TINY)
     import ray
@@ -158,7 +158,7 @@ def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
     ray.shutdown()
     assert len(grid) == 2 and not any(r.error for r in grid)
     for r in grid:
-        run = tmp_path / "runs" / "ShapeBallVelocityField-v1" / f"ppo_repulsor_s{r.config['seed']}"
+        run = tmp_path / "runs" / "ShapeBallVelocityField-v0" / f"ppo_repulsor_s{r.config['seed']}"
         assert zip_timesteps(run / "model.zip") == 256
         assert r.metrics["steps"] == r.metrics["timesteps_total"] == 256
         assert np.isfinite(r.metrics["eval_return"])  # evaluated within the small budget
