@@ -165,17 +165,25 @@ def test_run_with_view_serves_while_running_and_stops_with_the_run(make_emulator
         _get(f"http://127.0.0.1:{port}/", timeout=1.0)
 
 
-def _chromium(tmp_path, *args, timeout=60):
-    base = [
-        "chromium",
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--hide-scrollbars",
-        "--virtual-time-budget=3000",
-        f"--user-data-dir={tmp_path / 'profile'}",
-    ]
-    return subprocess.run([*base, *args], capture_output=True, text=True, timeout=timeout)
+def _chromium(tmp_path, *args, timeout=60, tries=2):
+    """Headless Chromium on the page; a start that hangs (seen now and then on a busy machine, before
+    the page is even requested) is killed and tried once more with a fresh profile."""
+    for attempt in range(tries):
+        base = [
+            "chromium",
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--virtual-time-budget=3000",
+            f"--user-data-dir={tmp_path / f'profile{attempt}'}",
+        ]
+        try:
+            return subprocess.run([*base, *args], capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            if attempt == tries - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def _yellow(img) -> np.ndarray:
