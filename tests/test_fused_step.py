@@ -157,3 +157,19 @@ def test_actuators_beyond_the_first_order_keep_the_staged_path():
     assert env.core._compiled is None
     env.close()
     assert ShapeBallVectorEnv(2, task="position").core._compiled is not None
+
+
+def test_the_parallel_and_serial_kernels_are_cached_apart():
+    """numba names a cache file after the function, not its ``parallel`` flag: were the serial twin the same
+    function, whichever compiled first would be loaded for both and the parallel step would run on one thread."""
+    from numba.core.caching import FunctionCache
+
+    from shapeball_env.analytic import fused, kernel_numba
+
+    for parallel, serial in (
+        (fused.transition, fused.transition_serial),
+        (kernel_numba.roll, kernel_numba.roll_serial),
+    ):
+        assert parallel.targetoptions.get("parallel") and not serial.targetoptions.get("parallel")
+        names = {FunctionCache(d.py_func)._impl.filename_base for d in (parallel, serial)}
+        assert len(names) == 2, names

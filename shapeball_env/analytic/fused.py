@@ -26,7 +26,7 @@ from numba import njit, prange
 from ..observation import ObservationSpec
 from ..tasks import Task
 from . import task_kernels as tk
-from .kernel_numba import PARALLEL_MIN_WORLDS, substep_world
+from .kernel_numba import PARALLEL_MIN_WORLDS, serial_twin, substep_world
 from .surface import PAD
 
 
@@ -192,7 +192,9 @@ def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, 
 
 
 transition = njit(cache=True, parallel=True)(_transition)
-transition_serial = njit(cache=True)(_transition)  # the same steps on this thread (prange as range): small batches
+transition_serial = njit(cache=True)(
+    serial_twin(_transition)
+)  # the same steps on this thread (prange as range): small batches
 
 
 class CompiledTransition:

@@ -14,6 +14,7 @@ constants travel in one ``Physics`` tuple. Units as there: m, m/s, s.
 from __future__ import annotations
 
 import math
+import types
 from typing import NamedTuple
 
 from numba import njit, prange
@@ -272,5 +273,14 @@ def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_pr
             substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, w, n_dyn, c)
 
 
+def serial_twin(func):
+    """A copy of ``func`` named ``<name>_serial``, to compile without ``parallel``: numba's cache files are
+    named after the function (not its flags), so two compilations of one function share a cache entry
+    and the one compiled first (often the serial one) is then loaded for both."""
+    twin = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial", func.__defaults__)
+    twin.__qualname__ = func.__qualname__ + "_serial"
+    return twin
+
+
 roll = njit(cache=True, parallel=True)(_roll)
-roll_serial = njit(cache=True)(_roll)  # the same substeps on this thread (prange as range): small batches
+roll_serial = njit(cache=True)(serial_twin(_roll))  # the same substeps on this thread (prange as range): small batches
