@@ -29,7 +29,7 @@ def _run(cls, kwargs, backend, n_worlds=5, steps=70, seed=3, worlds=None):
     rng = np.random.default_rng(0)
     out = []
     for _ in range(steps):
-        actions = rng.uniform(-3.0, 25.0, (10, 10, 10))[np.asarray(worlds or range(n_worlds))]
+        actions = rng.uniform(-3.0, 25.0, (70, 10, 10))[np.asarray(worlds or range(n_worlds))]
         obs, reward, term, trunc, info = env.step(actions.astype(np.float32))
         vec = obs["observation"] if isinstance(obs, dict) else obs
         full = env.core.observations()  # every world rebuilt by ObservationSpec.build
@@ -63,11 +63,12 @@ def test_each_world_is_bit_identical_for_any_batch_size_and_thread_count():
     cls, kwargs = MultiBallVectorEnv, {"task": "position", "n_balls": 3}
     threads = numba.get_num_threads()
     try:
+        # 70 worlds take the parallel kernel, a part of 6 the serial twin (under PARALLEL_MIN_WORLDS = 64)
         numba.set_num_threads(1)
-        alone = _run(cls, kwargs, "numba", n_worlds=7, steps=40)
+        alone = _run(cls, kwargs, "numba", n_worlds=70, steps=40)
         numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
-        together = _run(cls, kwargs, "numba", n_worlds=7, steps=40)
-        parts = [_run(cls, kwargs, "numba", len(w), steps=40, worlds=w) for w in ([0, 1, 2], [3, 4, 5, 6])]
+        together = _run(cls, kwargs, "numba", n_worlds=70, steps=40)
+        parts = [_run(cls, kwargs, "numba", len(w), steps=40, worlds=w) for w in (list(range(64)), list(range(64, 70)))]
     finally:
         numba.set_num_threads(threads)
     for k, (a, b) in enumerate(zip(alone, together)):
