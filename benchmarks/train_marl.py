@@ -235,20 +235,14 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
     """The APF and every finished run of ``env_id`` on PyBullet: the centralised id through the
     harness (every run's best_model.zip) and, with ``pettingzoo``, the PettingZoo env (the APF agents
     and each configuration's runs)."""
+    from train_rl import finished_runs
+
     from agents.marl import final_steps, load_spec
     from agents.plugin import load_run
     from agents.train import zip_timesteps
     from baselines.apf.multi_policy import APFAgents
 
-    policies, groups = {"apf": "apf"}, {}
-    for eid, name in CONFIGS:
-        if eid != env_id:
-            continue
-        for seed in SEEDS:
-            out = run_dir(runs, env_id, name, seed)
-            if (out / "model.zip").exists() and (out / "best_model.zip").exists():
-                policies[f"{name}_s{seed}"] = str(out / "best_model.zip")
-                groups.setdefault(name, []).append((seed, out))
+    policies, groups = finished_runs(runs, env_id, CONFIGS)
     t = time.perf_counter()
     rows_of = {
         p: cached(runs, ("harness", env_id, episodes, spec), lambda spec=spec: _harness_rows(spec, env_id, episodes))

@@ -215,13 +215,11 @@ def _stats(values: list[float]) -> dict:
     }
 
 
-def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
-    """APF and every finished run of ``env_id`` on the PyBullet env, the same episodes for all."""
-    from agents.train import zip_timesteps
-    from shapeball_env.evaluation import evaluate
-
+def finished_runs(runs: Path, env_id: str, configs) -> tuple[dict[str, str], dict[str, list[tuple[int, Path]]]]:
+    """The policies to score on ``env_id`` ("apf" and each finished run's best model, by name_sSEED) and
+    the finished runs per configuration name ((seed, folder) each), of ``configs``' (env id, name) keys."""
     policies, groups = {"apf": "apf"}, {}
-    for eid, name in CONFIGS:
+    for eid, name in configs:
         if eid != env_id:
             continue
         for seed in SEEDS:
@@ -229,6 +227,15 @@ def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
             if (out / "best_model.zip").exists() and (out / "model.zip").exists():
                 policies[f"{name}_s{seed}"] = str(out / "best_model.zip")
                 groups.setdefault(name, []).append((seed, out))
+    return policies, groups
+
+
+def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
+    """APF and every finished run of ``env_id`` on the PyBullet env, the same episodes for all."""
+    from agents.train import zip_timesteps
+    from shapeball_env.evaluation import evaluate
+
+    policies, groups = finished_runs(runs, env_id, CONFIGS)
     t = time.perf_counter()
     result = evaluate(policies, env_id, episodes=episodes, seed=EVAL_SEED, progress=False)
     eval_wall = time.perf_counter() - t
