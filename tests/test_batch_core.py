@@ -116,6 +116,8 @@ def test_a_vector_env_of_pybullet_worlds_equals_the_single_pybullet_env(env_id):
         s_obs, s_reward, s_term, _, s_info = single.step(a[1])
         assert np.array_equal(obs[1], s_obs) and reward[1] == s_reward and term[1] == s_term
         assert np.array_equal(info["ball_positions"][1], s_info["ball_positions"])
+        if s_term:  # the vector env starts the next episode; the single one waits for reset()
+            break
     assert isinstance(vec.unwrapped.core.display, DisplayList)
     vec.close()
     single.close()

@@ -139,7 +139,8 @@ def test_the_transition_is_arrays_with_a_leading_b_and_validates_the_batch():
     from shapeball_env.envs.build import build_core
 
     core = build_core("position", 2, {"backend": "analytic", "preset": "fast"}, num_worlds=3, max_episode_steps=2).core
-    core.reset(range(3), [np.random.default_rng(s) for s in range(3)], None)
+    core.seed(range(3), [np.random.default_rng(s) for s in range(3)])
+    core.reset(range(3), None)
     actions = np.full((3, 10, 10), 5.0)
     actions[1, 0, :3] = 25.0  # mm, above the 20 mm range: clipped in world 1 only
     t = core.transition(actions)

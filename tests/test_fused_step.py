@@ -19,7 +19,7 @@ CASES = [
 ]
 
 
-def _run(cls, kwargs, backend, n_worlds=5, steps=70, seed=3, worlds=None):
+def _run(cls, kwargs, backend, n_worlds=5, steps=110, seed=3, worlds=None):
     """Observations, rewards, flags and info of ``steps`` random steps (heights beyond the range too,
     so some are clipped and balls fall off: losses and autoresets)."""
     env = cls(n_worlds, **kwargs, analytic={"backend": backend}, max_episode_steps=40)
@@ -98,26 +98,6 @@ def test_camera_sensing_keeps_the_staged_path():
     assert env.core._compiled is None
     env.reset(seed=0)
     env.step(np.zeros((2, 10, 10)))
-
-
-def test_sampled_points_are_the_draws_of_rng_uniform_and_norm():
-    """The scalar rejection sampling consumes the generator as ``rng.uniform`` per point did and keeps
-    the same points (``np.linalg.norm`` gaps): each world's episodes stay as they were drawn."""
-    from shapeball_env.tasks import make_task
-
-    task = make_task("obstacle", n_agents=2)
-    avoid, gap, margin = task.obstacles, 1.5, 1.0
-    for seed in range(50):
-        rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
-        got = task._sample_points(rng, 2, margin, avoid, gap)
-        pts: list = []
-        while len(pts) < 2:
-            q = ref.uniform([margin, margin], [task.rows - margin, task.cols - margin])
-            others = np.concatenate([avoid.reshape(-1, 2), np.array(pts).reshape(-1, 2)])
-            if np.min(np.linalg.norm(others - q, axis=1)) >= gap:
-                pts.append(q)
-        np.testing.assert_array_equal(got, np.array(pts))
-        assert rng.integers(2**31) == ref.integers(2**31)  # the generators are in the same state
 
 
 def test_compiled_step_runs_the_footprint_contact_on_any_skin_as_the_numpy_path():

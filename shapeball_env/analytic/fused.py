@@ -223,7 +223,7 @@ class CompiledTransition:
         self._no_speed, self._no_direction = np.zeros(b), np.zeros((b, 2))
 
     def __call__(self, actions: np.ndarray, episode: dict[str, np.ndarray], lost: np.ndarray) -> FusedStep | None:
-        """One control period of every world from ``actions`` (B, rows, cols) float32 or float64, C-ordered;
+        """One control period of every world from ``actions`` (B, rows, cols) float64, C-ordered;
         ``lost`` (B, n) updated in place. None (nothing moved) where an action is NaN or inf."""
         batch, spec = self.batch, self.spec
         b, n, nt = batch.num_worlds, self.task.n_agents, batch.n_balls

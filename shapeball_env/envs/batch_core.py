@@ -40,6 +40,7 @@ from ..display import Display, on_surface
 from ..observation import ObservationSpec
 from ..render import TopViewRenderer
 from ..tasks import Task
+from ..world_streams import WorldStreams
 from .episode import validate_batch, validate_heights
 
 
@@ -101,27 +102,41 @@ class BatchCore:
         self.world: Display | None = None  # the one world's Display, where the core drives one
         self._rebuild: Callable[[], Display] | None = None  # builds that world again after close()
         self._renderer: TopViewRenderer | None = None
+        self.streams = WorldStreams(b)  # one random stream per world (``seed`` keys them)
+        self._keyed_from: np.random.Generator | None = None  # the generator a one-world core was keyed from
         self._compiled = self._compile()
 
     # -- episodes ------------------------------------------------------------------------------
-    def reset(
-        self, worlds: Sequence[int] | np.ndarray, rngs: Sequence[np.random.Generator], options: Mapping | None
-    ) -> None:
-        """New episodes in ``worlds`` from their generators ``rngs`` (one each). Every world's draw
-        (options included) is validated before any display is reset; a failed reset leaves those
-        worlds not started (``step`` refuses until a reset succeeds)."""
+    def seed(self, worlds: Sequence[int] | np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Key the random streams of ``worlds`` from their generators (one each; ``world_streams``):
+        where an env is seeded. Every later reset of a world draws from its stream."""
+        self.streams.seed(worlds, rngs)
+
+    def seed_world(self, rng: np.random.Generator) -> None:
+        """A one-world env's ``seed``: key its stream from ``rng`` where it is a generator this core has
+        not keyed from (the env was seeded, or its ``np_random`` replaced); else the stream goes on."""
+        if rng is not self._keyed_from:
+            self.seed([0], [rng])
+            self._keyed_from = rng
+
+    def reset(self, worlds: Sequence[int] | np.ndarray, options: Mapping | None) -> None:
+        """New episodes in ``worlds`` (seeded), drawn for all of them at once (``Task.draw_batch``, each
+        world from its own stream). Every world's draw (options included) is validated before any
+        display is reset; a failed reset leaves those worlds not started (``step`` refuses until a
+        reset succeeds)."""
         self.check_open()
         worlds = np.asarray(worlds, dtype=np.intp)
         if not len(worlds):
             return
         self.started[worlds] = False
-        draws, seeds = [], []
-        for rng in rngs:
-            draws.append(self.task.draw(rng, options))
-            seeds.append(int(rng.integers(2**31)))
-        positions = np.stack([np.concatenate([start, self.task.obstacles]) for start, _ in draws])
+        draw = self.streams.draw(worlds)
+        starts, params = self.task.draw_batch(draw, options)
+        seeds = draw.integers(2**31)  # each episode's display seed (gains, randomised physics, camera noise)
+        k = len(worlds)
+        obstacles = np.broadcast_to(self.task.obstacles, (k, *self.task.obstacles.shape))
+        positions = np.concatenate([np.asarray(starts, dtype=float).reshape(k, self.n, 2), obstacles], axis=1)
         for key, values in self.episode.items():
-            values[worlds] = np.stack([params[key] for _, params in draws])
+            values[worlds] = params[key]
         self.state = self.display.reset(worlds, positions, seeds)
         self._step_cache.clear()
         self.lost[worlds] = False
@@ -201,7 +216,7 @@ class BatchCore:
             a = a[None]
         if a.shape != (self.num_worlds, *self.cfg.shape):
             return None
-        if a.dtype not in (np.float32, np.float64) or not a.flags.c_contiguous:
+        if a.dtype != np.float64 or not a.flags.c_contiguous:  # one compiled signature (float32 actions cast)
             a = np.ascontiguousarray(a, dtype=np.float64)
         fused = self._compiled(a, self.episode, self.lost)
         if fused is None:  # a NaN or inf: nothing moved; validate raises the error naming the worlds
@@ -357,32 +372,39 @@ class BatchCore:
             cut = cut | np.array([bool(r) for r in np.asarray(reasons, dtype=object).reshape(-1)], dtype=bool)
         return cut
 
-    def info(self) -> dict[str, Any]:
-        """The info arrays of every world (leading B): ball states, heights, time, losses, the task's
-        success, goals or desired velocities (pixel/s) and metrics, the ball clearance (several balls)
-        and the display's own entries."""
-        s, pos, vel = cast(BatchState, self.state), self.positions, self.velocities
+    def info(self, worlds: np.ndarray | None = None) -> dict[str, Any]:
+        """The info arrays of every world (leading B), or of ``worlds`` only (leading len(worlds)): ball
+        states, heights, time, losses, the task's success, goals or desired velocities (pixel/s) and
+        metrics, the ball clearance (several balls) and the display's own entries."""
+        w = slice(None) if worlds is None else np.asarray(worlds, dtype=np.intp)
+        s, pos, vel, lost = cast(BatchState, self.state), self.positions[w], self.velocities[w], self.lost[w]
+        episode = self.episode if worlds is None else {key: value[w] for key, value in self.episode.items()}
         info: dict[str, Any] = {
-            "ball_positions": s.positions.copy(),
-            "ball_velocities": s.velocities.copy(),
-            "ball_visible": s.visible.copy(),
-            "heights": self.heights_mm().copy(),
-            "time_s": np.asarray(s.timestamps, dtype=float).copy(),
-            "balls_lost": self.lost.copy(),
+            "ball_positions": s.positions[w].copy(),
+            "ball_velocities": s.velocities[w].copy(),
+            "ball_visible": s.visible[w].copy(),
+            "heights": self.heights_mm()[w].copy(),
+            "time_s": np.asarray(s.timestamps, dtype=float)[w].copy(),
+            "balls_lost": lost.copy(),
         }
-        success = self._once("success", lambda: self.task.success(self.episode, pos, vel))
+        if worlds is None:
+            success = self._once("success", lambda: self.task.success(episode, pos, vel))
+        else:
+            success = self.task.success(episode, pos, vel)
         if success is not None:
             info["success_per_ball"] = success
-            info["is_success"] = np.all(success & ~self.lost, axis=1)
-        if "goals" in self.episode:
-            info["goals"] = self.episode["goals"].copy()
+            info["is_success"] = np.all(success & ~lost, axis=1)
+        if "goals" in episode:
+            info["goals"] = episode["goals"].copy()
         desired = self.desired()
         if desired is not None:
-            info["desired_velocity"] = desired.copy()
-        info.update(self.task.metrics(self.episode, pos, vel))
+            info["desired_velocity"] = desired[w].copy()
+        info.update(self.task.metrics(episode, pos, vel))
         if self.clearance_px is not None:
-            info["ball_clearance"] = self.clearance().copy()
-        info.update(self.display.extra_info())
+            info["ball_clearance"] = self.clearance()[w].copy()
+        for key, value in self.display.extra_info().items():  # batched arrays per world; anything else as it is
+            batched = isinstance(value, np.ndarray) and value.shape[:1] == (self.num_worlds,)
+            info[key] = value[w].copy() if batched else value
         return info
 
     # -- images ------------------------------------------------------------------------------------

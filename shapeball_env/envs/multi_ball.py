@@ -142,7 +142,8 @@ class MultiBallEnv(gym.Env):
         self.core.reopen_if_closed()
         self.core.check_open()
         super().reset(seed=seed)
-        self.core.reset([0], [self.np_random], options)
+        self.core.seed_world(self.np_random)
+        self.core.reset([0], options)
         info = world_info(self.core.info(), 0)
         info["balls_lost_now"] = np.zeros(self.n_balls, dtype=bool)
         if self._viewer is not None:

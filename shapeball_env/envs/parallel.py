@@ -139,7 +139,8 @@ class ShapeBallParallelEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents):
                 self.action_spaces[a].seed(seed + i)
                 self.observation_spaces[a].seed(seed + i)
-        self.core.reset([0], [self._rng], options)
+        self.core.seed_world(self._rng)
+        self.core.reset([0], options)
         info = world_info(self.core.info(), 0)
         self.agents = list(self.possible_agents)
         zero = np.zeros(self.core.n)

@@ -79,7 +79,8 @@ class ShapeBallEnv(gym.Env):
         self.core.reopen_if_closed()
         self.core.check_open()
         super().reset(seed=seed)
-        self.core.reset([0], [self.np_random], options)
+        self.core.seed_world(self.np_random)
+        self.core.reset([0], options)
         info = world_info(self.core.info(), 0)
         info["ball_lost_now"] = False
         if self._viewer is not None:

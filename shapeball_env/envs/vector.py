@@ -145,7 +145,6 @@ class BatchVectorEnv(VectorEnv):
         self.single_action_space = spaces.Box(0.0, dcfg.max_height_mm, dcfg.shape, np.float32)
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
-        self._rngs: list[np.random.Generator | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._per_ball = np.zeros((n, n_balls))  # the last step's reward of each ball
         self._all_worlds = np.ones(n, dtype=bool)  # every info key's mask (read-only, shared)
@@ -175,9 +174,8 @@ class BatchVectorEnv(VectorEnv):
                 "or set it True for them)"
             )
         worlds = np.flatnonzero(mask)
-        for w in worlds:
-            if seeds[w] is not None or self._rngs[w] is None:
-                self._rngs[w] = seeding.np_random(seeds[w])[0]
+        new = [int(w) for w in worlds if seeds[w] is not None or not self.core.streams.keyed[w]]  # only where seeded
+        self.core.seed(new, [seeding.np_random(seeds[w])[0] for w in new])
         self._options = options or None
         self._reset_worlds(worlds)
         self._autoreset[worlds] = False
@@ -194,17 +192,18 @@ class BatchVectorEnv(VectorEnv):
         if len(again):
             self._reset_worlds(again)
             reward[again], terminated[again], truncated[again] = 0.0, False, False
-            newly_lost[again], n_clipped[again] = False, 0
-            obs, info = self.core.observations(again, into=obs), self._info(n_clipped, newly_lost)
+            obs = self.core.observations(again, into=obs)
+            self._restarted(info, again)
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            ended = np.flatnonzero(done)
             final_obs = np.empty(self.num_envs, dtype=object)
-            for w in np.flatnonzero(done):
+            for w in ended:
                 final_obs[w] = self._world_obs(obs, w)
-            final_info = info
-            self._reset_worlds(np.flatnonzero(done))
-            obs = self.core.observations(np.flatnonzero(done), into=obs)
-            info = self._info(np.where(done, 0, n_clipped), newly_lost & ~done[:, None])
+            final_info = {key: value.copy() if isinstance(value, np.ndarray) else value for key, value in info.items()}
+            self._reset_worlds(ended)
+            obs = self.core.observations(ended, into=obs)
+            self._restarted(info, ended)
             info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
         elif self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._autoreset = done
@@ -224,7 +223,7 @@ class BatchVectorEnv(VectorEnv):
     def _reset_worlds(self, worlds: np.ndarray) -> None:
         if not len(worlds):
             return
-        self.core.reset(worlds, [self._rngs[w] for w in worlds], self._options)
+        self.core.reset(worlds, self._options)
         self._per_ball[worlds] = 0.0
 
     def _rewards(self, per_ball: np.ndarray) -> np.ndarray:
@@ -248,6 +247,22 @@ class BatchVectorEnv(VectorEnv):
         for key in list(info):
             info["_" + key] = self._all_worlds
         return info
+
+    def _restarted(self, info: dict[str, Any], worlds: np.ndarray) -> None:
+        """``info``'s rows of ``worlds`` after their reset: their new episodes' entries, nothing clipped
+        or lost in this step, a zero reward per ball."""
+        for key, value in self.core.info(worlds).items():
+            rows = info.get(key)
+            if isinstance(rows, np.ndarray) and rows.shape[:1] == (self.num_envs,):
+                rows[worlds] = value
+            else:
+                info[key] = value
+        info["action_clipped"][worlds] = 0
+        if self.multi:
+            info["balls_lost_now"][worlds] = False
+            info["reward_per_ball"][worlds] = 0.0
+        else:
+            info["ball_lost_now"][worlds] = False
 
     def _world_obs(self, obs, w: int | np.integer):
         return {k: v[w].copy() for k, v in obs.items()} if isinstance(obs, dict) else obs[w].copy()

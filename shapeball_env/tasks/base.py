@@ -6,10 +6,9 @@ envs and the hardware. Positions in pixels, velocities in pixel/s, time in secon
 
 from __future__ import annotations
 
-import math
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -19,8 +18,10 @@ if TYPE_CHECKING:  # the evaluation package imports the envs, which import the t
 import numpy as np
 
 from ..config import check_number
+from ..world_streams import WorldDraw
 
 MAX_DRAWS = 10000  # random draws any sampling loop may take before it gives up with a clear error
+CANDIDATES = 16  # candidate points per world and round of rejection sampling
 
 Ring = tuple[Sequence[float], float]  # a circle the views draw: centre (x, y) pixel, radius pixel
 
@@ -28,14 +29,17 @@ Ring = tuple[Sequence[float], float]  # a circle the views draw: centre (x, y) p
 class Task(ABC):
     """A task over ``n_agents`` controlled balls and fixed ``obstacles`` (k, 2) pixel.
 
-    A task object holds only its fixed parameters. ``draw`` returns an episode's start positions and
-    its per-episode parameters (``episode``: arrays named in ``episode_shapes``, e.g. ``goals``
-    (n_agents, 2) pixel); the batch core keeps them for B worlds in arrays with a leading B, and
+    A task object holds only its fixed parameters. ``draw_batch`` returns the start positions and
+    per-episode parameters of the episodes of k worlds at once (``episode``: arrays named in
+    ``episode_shapes``, e.g. ``goals`` (k, n_agents, 2) pixel), each world's from its own random
+    stream (``world_streams``); ``draw`` is one episode from a generator. A task defines either (the
+    built-in ones ``draw_batch``; the other comes from it). The batch core keeps the parameters of B
+    worlds in arrays with a leading B, and
     every scoring method is a pure function of them and the balls' state (B, n_agents, 2).
     ``goal_conditioned`` tasks have ``goals``; field tasks a ``desired_velocity``. ``lost_is_failure``
     says whether a ball leaving the surface is a failure (penalised) or the natural end of the
     episode (a ball crossing a uniform field). ``option_keys`` are the ``draw`` options the task
-    accepts; ``draw`` validates every option before it draws anything.
+    accepts; a draw validates every option before it draws anything.
 
     A task also owns its episodes' meaning outside the env: ``metadata`` (the parameters a recorded
     trajectory stores), ``trajectory_metrics`` and ``bundle_metrics`` (the harness's numbers, computed
@@ -79,11 +83,23 @@ class Task(ABC):
         """Name -> shape (without the leading B) of each per-episode parameter ``draw`` returns."""
         return {}
 
-    @abstractmethod
     def draw(
         self, rng: np.random.Generator, options: Mapping[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """One episode: the agents' start positions (n_agents, 2) pixel and its parameters."""
+        if type(self).draw_batch is Task.draw_batch:
+            raise TypeError(f"task {type(self).__name__} must define draw(rng, options) or draw_batch(draw, options)")
+        starts, params = self.draw_batch(WorldDraw.of(rng), options)
+        return starts[0], {key: value[0] for key, value in params.items()}
+
+    def draw_batch(
+        self, draw: WorldDraw, options: Mapping[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The episodes of ``draw.k`` worlds: start positions (k, n_agents, 2) pixel and parameters
+        (each (k, *shape)). Here: ``draw`` once per world, from a generator seeded by its stream."""
+        episodes = [self.draw(rng, options) for rng in draw.generators()]
+        starts = np.stack([np.asarray(start, dtype=float) for start, _ in episodes])
+        return starts, {key: np.stack([params[key] for _, params in episodes]) for key in self.episode_shapes()}
 
     @abstractmethod
     def reward(self, episode: Mapping[str, np.ndarray], positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
@@ -249,25 +265,51 @@ class Task(ABC):
     def _sample_points(
         self, rng: np.random.Generator, n: int, margin: float, avoid: np.ndarray, min_gap: float
     ) -> np.ndarray:
-        """n points uniform in the surface less ``margin``, each >= min_gap from ``avoid`` and each other.
+        """n points uniform in the surface less ``margin``, each >= min_gap from ``avoid`` and each
+        other (one episode's ``_sample_points_batch``, keyed from ``rng``)."""
+        return self._sample_points_batch(WorldDraw.of(rng), n, margin, avoid, min_gap)[0]
 
-        Scalar arithmetic on the generator's doubles, the numbers ``rng.uniform(low, high)`` and
-        ``np.linalg.norm`` give (low + (high - low) u; sqrt(dx^2 + dy^2)), at a fraction of their cost."""
-        low, span_x, span_y = float(margin), (self.rows - margin) - margin, (self.cols - margin) - margin
-        others = [(float(x), float(y)) for x, y in np.asarray(avoid, dtype=float).reshape(-1, 2)]
-        pts: list[tuple[float, float]] = []
-        for _ in range(MAX_DRAWS):
-            u = rng.random(2)
-            qx, qy = low + span_x * float(u[0]), low + span_y * float(u[1])
-            if all(math.sqrt((x - qx) * (x - qx) + (y - qy) * (y - qy)) >= min_gap for x, y in others):
-                pts.append((qx, qy))
-                others.append((qx, qy))
-                if len(pts) == n:
-                    return np.array(pts)
-        raise ValueError(
-            f"could not place {n} point(s) {min_gap:g} pixel apart and from {len(avoid)} other(s) in "
-            f"{MAX_DRAWS} draws; lower task_params.obstacle_gap or margin"
-        )
+    def _sample_points_batch(
+        self,
+        draw: WorldDraw,
+        n: int,
+        margin: float,
+        avoid: np.ndarray,
+        min_gap: float,
+        accept: Callable[[int, np.ndarray, np.ndarray], np.ndarray] | None = None,
+        fix: str = "lower task_params.obstacle_gap or margin",
+    ) -> np.ndarray:
+        """(k, n, 2) points, per world n uniform in the surface less ``margin``, each >= min_gap from
+        that world's ``avoid`` ((a, 2) or (k, a, 2) pixel) and from its earlier points, and where given
+        ``accept(i, q, worlds)`` ((p, c) bool for the p pending worlds' c candidates q (p, c, 2) of
+        point i). Rejection in rounds of ``CANDIDATES`` per pending world, the first accepted one kept;
+        ValueError ending in ``fix`` after ``MAX_DRAWS`` candidates."""
+        k = draw.k
+        avoid = np.asarray(avoid, dtype=float)
+        avoid = np.broadcast_to(avoid.reshape(-1, 2) if avoid.ndim < 3 else avoid, (k, *avoid.shape[-2:]))
+        taken = np.concatenate([avoid, np.full((k, n, 2), np.inf)], axis=1)  # inf: not placed yet
+        low = np.array([margin, margin], dtype=float)
+        span = np.array([self.rows - 2 * margin, self.cols - 2 * margin], dtype=float)
+        for i in range(n):
+            pending = np.arange(k)
+            for _ in range(MAX_DRAWS // CANDIDATES):
+                q = low + span * draw.subset(pending).random((CANDIDATES, 2))  # (p, c, 2)
+                gaps = np.sqrt((np.square(q[:, :, None, :] - taken[pending, None, :, :])).sum(axis=-1))
+                ok = np.all(gaps >= min_gap, axis=2)
+                if accept is not None:
+                    ok &= accept(i, q, pending)
+                found = ok.any(axis=1)
+                first = np.argmax(ok, axis=1)
+                taken[pending[found], avoid.shape[1] + i] = q[found, first[found]]
+                pending = pending[~found]
+                if not len(pending):
+                    break
+            else:
+                raise ValueError(
+                    f"could not place {n} point(s) {min_gap:g} pixel apart and from {avoid.shape[1]} other(s) in "
+                    f"{MAX_DRAWS} draws; {fix}"
+                )
+        return taken[:, avoid.shape[1] :].copy()
 
     def _check_placeable(self, n: int, margin: float, avoid: np.ndarray, min_gap: float, what: str) -> None:
         """ValueError unless n points >= min_gap apart and from ``avoid`` fit in the surface less

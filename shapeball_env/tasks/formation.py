@@ -107,12 +107,13 @@ class FormationTask(Task):
         m = self.corner_margin_px
         return np.array([[m, m], [self.rows - m, m], [self.rows - m, self.cols - m], [m, self.cols - m]])
 
-    def draw(self, rng, options=None):
+    def draw_batch(self, draw, options=None):
         start = self._option_points(self._check_options(options), "start", self.start)
-        if start is None:
-            chosen = rng.permutation(4)[:3]
-            start = self.corners()[chosen] + rng.uniform(-self.jitter_px, self.jitter_px, (3, 2))
-        return start, {}
+        if start is not None:
+            return np.broadcast_to(start, (draw.k, *start.shape)).copy(), {}
+        chosen = np.argsort(draw.random((4,)), axis=1)[:, :3]  # three of the four corners, in random order
+        jitter = draw.uniform(-self.jitter_px, self.jitter_px, (3, 2))
+        return self.corners()[chosen] + jitter, {}
 
     def side_errors(self, positions) -> np.ndarray:
         """(..., 3) |s - target| per side (pixel), side k joining balls k and k+1 (mod 3)."""

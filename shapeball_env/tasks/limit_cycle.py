@@ -61,13 +61,13 @@ class LimitCycleTask(Task):
             "task_params.tangential_weight_s_per_px", tangential_weight_s_per_px, 0
         )
 
-    def draw(self, rng, options=None):
+    def draw_batch(self, draw, options=None):
         start = self._option_points(self._check_options(options), "start", None)
-        if start is None:
-            r = rng.uniform(self.r_inner, self.r_outer, self.n_agents)
-            a = rng.uniform(0, 2 * np.pi, self.n_agents)
-            start = self.centre + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-        return start, {}
+        if start is not None:
+            return np.broadcast_to(start, (draw.k, *start.shape)).copy(), {}
+        r = draw.uniform(self.r_inner, self.r_outer, (self.n_agents,))
+        a = draw.uniform(0, 2 * np.pi, (self.n_agents,))
+        return self.centre + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1), {}
 
     def field(self, positions) -> np.ndarray:
         """Eq. (18) at ``positions`` (..., 2) pixel: desired velocities (..., 2) pixel/s."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import check_number
-from .base import MAX_DRAWS, Task
+from .base import Task
 
 PAPER_START = (2.0, 8.0)
 PAPER_GOAL = (8.0, 2.0)
@@ -59,56 +59,48 @@ class PositionTask(Task):
     def episode_shapes(self):
         return {"goals": (self.n_agents, 2)}
 
-    def draw(self, rng, options=None):
+    def draw_batch(self, draw, options=None):
         options = self._check_options(options)
         start = self._option_points(options, "start", self.start)
         goal = self._option_points(options, "goal", self.goal)
         if start is not None and goal is None:
             for i, s in enumerate(start):
                 self._check_goal_reachable(s, f"start {s.tolist()} of ball {i}")
-        for _ in range(MAX_DRAWS):
-            s = (
-                start
-                if start is not None
-                else self._sample_points(rng, self.n_agents, self.margin, self.obstacles, self.obstacle_gap)
+        k, far = draw.k, self.min_start_goal_distance
+        if start is None:
+            # with no goal given, each start leaves room for a goal far enough from it
+            room = None if goal is not None else (lambda i, q, worlds: self._far_corners(q) >= far)
+            starts = self._sample_points_batch(
+                draw, self.n_agents, self.margin, self.obstacles, self.obstacle_gap, room
             )
-            if (
-                start is not None
-                or goal is not None
-                or all(self._far_corner(q) >= self.min_start_goal_distance for q in s)
-            ):
-                break
-        start = s
+        else:
+            starts = np.broadcast_to(start, (k, *start.shape)).copy()
         if goal is None:
-            avoid = np.concatenate([self.obstacles, start])
-            goal = self._sample_points(rng, self.n_agents, self.margin, avoid, max(self.obstacle_gap, 1.0))
-            # keep each goal far enough from its own start to make the episode a task
-            for i in range(self.n_agents):
-                for _ in range(MAX_DRAWS):
-                    if np.linalg.norm(goal[i] - start[i]) >= self.min_start_goal_distance:
-                        break
-                    goal[i] = self._sample_points(
-                        rng, 1, self.margin, np.concatenate([avoid, np.delete(goal, i, 0)]), max(self.obstacle_gap, 1.0)
-                    )[0]
-                else:
-                    raise ValueError(
-                        f"no goal at least task_params.min_start_goal_distance = "
-                        f"{self.min_start_goal_distance:g} pixel from start {start[i].tolist()} in "
-                        f"{MAX_DRAWS} draws; lower it"
-                    )
-        return start, {"goals": goal}
+            avoid = np.concatenate([np.broadcast_to(self.obstacles, (k, *self.obstacles.shape)), starts], axis=1)
 
-    def _far_corner(self, q: np.ndarray) -> float:
-        """Distance (pixel) from q to the farthest corner of the sampling area."""
+            def far_from_start(i, q, worlds):  # each goal far enough from its own start to make a task
+                return np.linalg.norm(q - starts[worlds, i, None, :], axis=-1) >= far
+
+            goals = self._sample_points_batch(
+                draw, self.n_agents, self.margin, avoid, max(self.obstacle_gap, 1.0), far_from_start,
+                "lower task_params.min_start_goal_distance, obstacle_gap or margin",
+            )  # fmt: skip
+        else:
+            goals = np.broadcast_to(goal, (k, *goal.shape)).copy()
+        return starts, {"goals": goals}
+
+    def _far_corners(self, q: np.ndarray) -> np.ndarray:
+        """Distance (pixel) from each point q (..., 2) to the farthest corner of the sampling area."""
         m = self.margin
-        xs, ys = (m, self.rows - m), (m, self.cols - m)
-        return max(float(np.hypot(x - q[0], y - q[1])) for x in xs for y in ys)
+        dx = np.maximum(np.abs(q[..., 0] - m), np.abs(q[..., 0] - (self.rows - m)))
+        dy = np.maximum(np.abs(q[..., 1] - m), np.abs(q[..., 1] - (self.cols - m)))
+        return np.hypot(dx, dy)
 
     def _check_goal_reachable(self, q: np.ndarray, what: str) -> None:
-        if self._far_corner(q) < self.min_start_goal_distance:
+        if float(self._far_corners(q)) < self.min_start_goal_distance:
             raise ValueError(
                 f"no goal can be drawn task_params.min_start_goal_distance = {self.min_start_goal_distance:g} "
-                f"pixel from {what} (the farthest is {self._far_corner(q):.3g}); give a goal or lower it"
+                f"pixel from {what} (the farthest is {float(self._far_corners(q)):.3g}); give a goal or lower it"
             )
 
     @staticmethod

@@ -60,7 +60,7 @@ class VelocityFieldTask(Task):
     def episode_shapes(self):
         return {"speed": (), "direction": (2,)}
 
-    def draw(self, rng, options=None):
+    def draw_batch(self, draw, options=None):
         options = self._check_options(options)
         v = None
         if "speed" in options:
@@ -73,19 +73,28 @@ class VelocityFieldTask(Task):
         if unit is None and n_theta is not None:
             unit = direction(check_number("options['n_theta']", n_theta))
         start = self._option_points(options, "start", None)
-        # every option is valid: draw the rest (in the order earlier versions drew it) and commit
-        drawn = self.speed if self.speed is not None else rng.uniform(*self.speed_range)
-        v = float(v if v is not None else drawn)
-        unit = unit if unit is not None else direction(rng.uniform(0, 16))
-        unit = unit / np.linalg.norm(unit)
+        # every option is valid: draw the rest and commit
+        k = draw.k
+        if v is not None:
+            speeds = np.full(k, float(v))
+        elif self.speed is not None:
+            speeds = np.full(k, float(self.speed))
+        else:
+            speeds = draw.uniform(*self.speed_range)
+        if unit is None:
+            angles = draw.uniform(0, 16) * (math.pi / 8.0)  # Eq. (30) with n_theta uniform in [0, 16)
+            units = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        else:
+            units = np.broadcast_to(unit / np.linalg.norm(unit), (k, 2)).copy()
         if start is None:
             centre = np.array([self.rows / 2, self.cols / 2])
-            normal = np.array([-unit[1], unit[0]])
-            base = centre - self.upstream_px * unit
-            start = np.stack(
-                [base + normal * rng.uniform(-self.jitter_px, self.jitter_px) for _ in range(self.n_agents)]
-            )
-        return start, {"speed": np.float64(v), "direction": unit}
+            normals = np.stack([-units[:, 1], units[:, 0]], axis=1)
+            base = centre - self.upstream_px * units
+            offsets = draw.uniform(-self.jitter_px, self.jitter_px, (self.n_agents,))
+            starts = base[:, None, :] + normals[:, None, :] * offsets[:, :, None]
+        else:
+            starts = np.broadcast_to(start, (k, *start.shape)).copy()
+        return starts, {"speed": speeds, "direction": units}
 
     def desired_velocity(self, episode, positions):
         """Eq. (29): v e at every ball."""
