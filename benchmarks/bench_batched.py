@@ -15,11 +15,15 @@
    thread. Each row's ratio to ``staged`` is measured in the same run, the paths interleaved, so the
    ratios hold on a shared machine where the absolute figures do not. Next to the PyBullet envs
    (``ShapeBall-v1``, ``ShapeBallMulti-v1``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
+5. What the whole compiled step saves the tools built on the analytic backend, staged against fused in
+   the same run (both with every thread): one calibration candidate of ``benchmarks/calibrate_paper.py``
+   (the paper's trial counts, the Table I/II APF) and the analytic runs of
+   ``benchmarks/validate_analytic.py`` (the paper's position run and the 20 random ones; single envs).
 4. SB3 PPO training steps/s on 1024 analytic worlds (``agents.vec_adapter.SB3VecAdapter``) next to
    the same PPO on a zero-cost ``VecEnv`` of the same spaces (the learner's own ceiling): the share
    of training time the env costs is 1 - (analytic / zero-cost); and against a PyBullet ``DummyVecEnv``.
 
-    python benchmarks/bench_batched.py [--seconds 1.0] [--only throughput ppo]
+    python benchmarks/bench_batched.py [--seconds 1.0] [--only throughput ppo costs]
 
 Writes benchmarks/results/batched.json and batched.md.
 """
@@ -323,7 +327,44 @@ def ppo(seconds: float) -> dict:
     return out
 
 
-SECTIONS = ("rate", "agreement", "throughput", "ppo")
+def costs() -> dict:
+    """Wall seconds of one calibration candidate and of the analytic validation runs, staged vs fused
+    (interleaved, best of two each)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import calibrate_paper
+    import validate_analytic
+
+    from shapeball_env.evaluation import evaluate
+    from shapeball_env.evaluation.paper import batched_paper_values
+
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    paths = {"staged": {"fused": False}, "fused": {}}
+
+    def candidate(analytic: dict) -> float:
+        t0 = time.perf_counter()
+        batched_paper_values(calibrate_paper.config_of({}, "catmull-rom", analytic or None), seed=0)
+        return time.perf_counter() - t0
+
+    def validation(analytic: dict) -> float:
+        t0 = time.perf_counter()
+        for name in (validate_analytic.PAPER_RUN, validate_analytic.RANDOM_RUNS):
+            env_id, episodes, seed, options, policy, _, _ = validate_analytic.EXPERIMENTS[name]
+            config = {"backend": "analytic", **({"analytic": analytic} if analytic else {})}
+            evaluate(policy, env_id, episodes, seed, options=options, env_kwargs={"config": config}, progress=False)
+        return time.perf_counter() - t0
+
+    out: dict = {}
+    for what, fn in (("calibration_candidate_s", candidate), ("validation_analytic_s", validation)):
+        fn(paths["fused"])  # compile and warm
+        best = {path: min(fn(cfg) for _ in range(2)) for path, cfg in paths.items()}
+        out[what] = best
+        print(what, best, flush=True)
+    return out
+
+
+SECTIONS = ("rate", "agreement", "throughput", "ppo", "costs")
 
 
 def main(argv=None):
@@ -361,6 +402,8 @@ def main(argv=None):
         results["throughput"] = throughput(sec, bullet, args.sizes)
     if "ppo" in args.only:
         results["ppo_steps_s"] = ppo(sec)
+    if "costs" in args.only:
+        results["costs_s"] = costs()
     results["load_average_end"] = os.getloadavg()
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "batched.json").write_text(json.dumps(results, indent=2))
@@ -443,6 +486,21 @@ def markdown(r: dict) -> str:
         f"- {p['settings']}",
         "",
     ]
+    if "costs_s" in r:
+        c = r["costs_s"]
+        lines += [
+            "## What the compiled step saves (wall s, same run)",
+            "",
+            "| job | staged | fused | x |",
+            "|---|---|---|---|",
+        ]
+        for key, label in (
+            ("calibration_candidate_s", "one calibration candidate (paper's trial counts)"),
+            ("validation_analytic_s", "validate_analytic.py, analytic: paper's run + 20 random runs"),
+        ):
+            staged, fused = c[key]["staged"], c[key]["fused"]
+            lines.append(f"| {label} | {staged:.2f} | {fused:.2f} | {staged / fused:.2f} |")
+        lines.append("")
     return "\n".join(lines)
 
 

@@ -383,7 +383,7 @@ class BatchCore:
             "ball_positions": s.positions[w].copy(),
             "ball_velocities": s.velocities[w].copy(),
             "ball_visible": s.visible[w].copy(),
-            "heights": self.heights_mm()[w].copy(),
+            "heights": self.heights_mm() if worlds is None else self.heights_mm()[w],  # a copy of the actuators
             "time_s": np.asarray(s.timestamps, dtype=float)[w].copy(),
             "balls_lost": lost.copy(),
         }
