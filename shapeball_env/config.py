@@ -333,7 +333,8 @@ class SimConfig(DisplayConfig):
     ``physics_hz`` (Hz, a multiple of the control rate). Ball of ``ball_mass_g`` (g), Coulomb
     ``lateral_friction`` on the skin, ``ball_ball_friction`` between two balls (PyBullet only; 0, the
     default, is the analytic backend's frictionless contact: a rolling ball's spin then cannot brake it
-    in a collision) and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
+    in a collision), ``ball_restitution`` (dimensionless, [0, 1]) of a ball-ball impact (both backends;
+    0, the default, is inelastic) and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
     surface; PyBullet's ``contact_breaking_threshold_m`` (m) and ``solver_iterations``.
     ``randomization``: ranges sampled per episode from the reset seed (``Randomization``; empty: off).
     ``actuator_response``: second-order response and dead band (``ActuatorResponse``; off by default).
@@ -350,6 +351,7 @@ class SimConfig(DisplayConfig):
     ball_mass_g: float = 2.7
     lateral_friction: float = 0.8
     ball_ball_friction: float = 0.0
+    ball_restitution: float = 0.0
     dissipation: Dissipation = field(default_factory=Dissipation)
     rim: bool = False
     rim_height_mm: float = 30.0
@@ -405,6 +407,7 @@ class SimConfig(DisplayConfig):
         check_number("display.ball_mass_g", self.ball_mass_g, 0, low_open=True)
         check_number("display.lateral_friction", self.lateral_friction, 0, low_open=True)
         check_number("display.ball_ball_friction", self.ball_ball_friction, 0, 10.0)
+        check_number("display.ball_restitution", self.ball_restitution, 0, 1.0)
         check_number("display.rim_height_mm", self.rim_height_mm, 0, low_open=True)
         check_number("display.contact_breaking_threshold_m", self.contact_breaking_threshold_m, 0, low_open=True)
         check_number("display.solver_iterations", self.solver_iterations, 1, MAX_SOLVER_ITERATIONS, integer=True)

@@ -169,13 +169,24 @@ def test_balls_leave_the_surface_frozen_and_the_rim_stops_them():
     assert s.positions[0, 0] == pytest.approx(20.0 / 60.0) and s.velocities[0, 0] == 0.0
 
 
-def test_ball_contacts_are_inelastic_and_static_balls_stop_balls():
+def centre_gap_px(positions_px: np.ndarray, heights_mm: np.ndarray) -> float:
+    """3-D distance (pixel) between two balls' centres from their positions and heights (mm) above the flat skin."""
+    dz = (heights_mm[0] - heights_mm[1]) / 60.0
+    return float(np.sqrt(((positions_px[0] - positions_px[1]) ** 2).sum() + dz * dz))
+
+
+def test_ball_contacts_are_inelastic_in_3d_and_static_balls_stop_balls():
+    """A ball rolling down a 2-degree plane into a static ball (on the flat skin's height, as PyBullet holds it)
+    stops with the centres 2r apart in 3-D: nearer than 2r horizontally, since it rides higher."""
     d = AnalyticDisplay(lossless(), [BallSpec(), BallSpec("white", static=True)])
     d.reset(np.array([[6.0, 5.0], [4.0, 5.0]]))
     d.set_actual_heights_mm(plane_mm(2.0))
     for _ in range(52):
         s = d.advance()
-    assert np.linalg.norm(s.positions[0] - s.positions[1]) == pytest.approx(40.0 / 60.0, abs=1e-9)
+    z = np.array([d.batch.ball_heights_mm()[0, 0], 0.0])
+    # 2r at the height before the last push (the push along the slope moves the height by < 1e-7 pixel)
+    assert z[0] > 5.0 and centre_gap_px(s.positions, z) == pytest.approx(40.0 / 60.0, abs=1e-6)
+    assert np.linalg.norm(s.positions[0] - s.positions[1]) < 40.0 / 60.0 - 0.01
     assert abs(s.velocities[0, 0]) < 1e-9 and np.array_equal(s.positions[1], [4.0, 5.0])
     valley = np.repeat((np.tan(np.radians(2.0)) * 60.0 * np.abs(CX - 5.0))[:, None], 10, axis=1)
     two = AnalyticBatch(1, lossless(), [BallSpec(), BallSpec("blue")])
@@ -184,11 +195,11 @@ def test_ball_contacts_are_inelastic_and_static_balls_stop_balls():
     met = False
     for _ in range(52):
         s = two.advance()
-        gap = np.linalg.norm(s.positions[0, 0] - s.positions[0, 1])
+        gap = centre_gap_px(s.positions[0], two.ball_heights_mm()[0])
         met |= gap < 40.0 / 60.0 + 1e-6
-        assert gap >= 40.0 / 60.0 - 1e-9
-        if met:  # restitution 0: they never separate faster than the valley pulls them apart
-            assert s.velocities[0, 0, 0] - s.velocities[0, 1, 0] <= 1e-9
+        assert gap >= 40.0 / 60.0 - 1e-5  # pushed apart to 2r at the heights before the push
+        if met:  # restitution 0: no bounce, the valley holds them together
+            assert gap < 40.0 / 60.0 + 1e-4
     assert met
 
 

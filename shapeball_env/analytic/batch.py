@@ -29,7 +29,7 @@ from ..display import BallSpec
 from ..models.actuators import Actuators
 from .camera import BatchCamera
 from .config import AnalyticConfig
-from .contacts import BallContacts, Edges
+from .contacts import BallContacts, Edges, centre_above, rolling_restitution
 from .dynamics import HOLLOW_FACTOR, MIN_CONTACT_DET, RollingBall
 from .surface import SurfaceSampler, kernel_shape, padded_heights
 
@@ -68,7 +68,7 @@ class AnalyticBatch(BatchDisplay):
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
         self.edges = Edges((c.rows * self._pitch_m, c.cols * self._pitch_m), self.ball.r, c.rim)
-        self.contacts = BallContacts(nd, ns, self.ball.r)
+        self.contacts = BallContacts(nd, ns, self.ball.r, c.ball_restitution)
         self._offsets = self.sampler.world_offsets(np.repeat(np.arange(num_worlds), nd))
         self._p = np.zeros((2, num_worlds * nd))  # dynamic balls (x, y; world-major), m
         self._v = np.zeros((2, num_worlds * nd))  # m/s
@@ -110,6 +110,7 @@ class AnalyticBatch(BatchDisplay):
                 MIN_CONTACT_DET,
                 a.footprint_n,
                 kernel_shape(c),
+                rolling_restitution(c.ball_restitution),
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():
@@ -326,8 +327,15 @@ class AnalyticBatch(BatchDisplay):
                 self._damp[left] = 1.0
             if self.contacts.any:
                 self.contacts.apply(
-                    self._balls3(p), self._balls3(v), self._moving.reshape(-1, self._nd), self._static_p
+                    self._balls3(p), self._balls3(v), self._moving.reshape(-1, self._nd), self._static_p, self._centres
                 )
+
+    def _centres(self, balls: np.ndarray, xy_m: np.ndarray):
+        """(Z m, dZ/dx, dZ/dy) of the dynamic balls ``balls`` (k,) at xy_m (k, 2) (``contacts.centre_above``)."""
+        tp = self.sampler.transition_px
+        tp = tp[balls] if np.ndim(tp) else tp
+        h, hx, hy, hxx, hxy, hyy = self.sampler.evaluate(self._padded, self._offsets[balls], xy_m.T, transition_px=tp)
+        return centre_above(h, hx, hy, hxx, hxy, hyy, self.ball.r)
 
     def _roll_numba(self, n_sub: int) -> None:
         self._kernel(

@@ -6,17 +6,55 @@ Positions in m, velocities in m/s, in place on the arrays (2, M), M = worlds x d
 - Rim (``SimConfig.rim``): walls whose inner faces are the surface's edges stop the ball where
   it touches them (centre a radius r inside), inelastically: the velocity component into the wall
   is removed.
-- Ball-ball: balls are discs of radius r in the horizontal plane (their height difference is
-  neglected). Touching balls are pushed apart to distance 2r and the approaching part of their
-  relative normal velocity removed (restitution 0, no friction between the balls: PyBullet's contact
-  with the default ``ball_ball_friction`` 0, whose rolling velocities end the same, tests/test_ball_contacts.py):
-  shared equally between two dynamic balls (equal masses), all on the dynamic ball against a static one
-  (``BallSpec(static=True)``).
+- Ball-ball, in 3-D: a dynamic ball's centre rides at Z = h + r sqrt(1 + |grad h|^2) above its horizontal
+  point (the offset surface of ``dynamics``, to second order in the slope; ``centre_above``), a static
+  ball's at Z = r (PyBullet holds it where it was placed, on the flat skin). Balls touch when their
+  centres are less than 2r apart in 3-D. They are then pushed apart horizontally, along their horizontal
+  offset, to 2r in 3-D, and an impulse along the 3-D normal n changes their in-plane velocities
+  (``pair_response``): with c = dD/dx of each ball (D the 3-D distance, c = n_xy + n_z grad Z: the
+  normal as seen by a ball tied to its surface) and the surface's inverse mass
+  I - grad Z grad Z^T / (1 + |grad Z|^2), the approach rate dD/dt < 0 becomes -e_r dD/dt, shared
+  between two dynamic balls (equal masses), all on the dynamic ball against a static one
+  (``BallSpec(static=True)``). On a level skin at equal heights: the discs' contact. No friction between
+  the balls (PyBullet's contact with the default ``ball_ball_friction`` 0).
+- Restitution (``SimConfig.ball_restitution`` e): the impact is over before the skin's friction acts, so
+  the balls part at e times their approach speed and keep their spin; the skin's friction then turns
+  spin and speed into rolling, keeping the angular momentum about the skin contact, which leaves the
+  rolling velocities' approach rate times -e_r, e_r = max((3/5)(1 + e) - 1, 0) (``rolling_restitution``;
+  I = (2/3) M r^2). Below e = 2/3 the balls meet again until they roll together (e_r = 0). A ball rolling
+  at u head-on into one at rest: u (1 - e_r) / 2 and u (1 + e_r) / 2.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ..models.rolling_losses import HOLLOW_FACTOR
+
+
+def rolling_restitution(restitution: float) -> float:
+    """The restitution e_r of the rolling velocities after an impact of restitution e (module docstring)."""
+    return max(HOLLOW_FACTOR * (1.0 + restitution) - 1.0, 0.0)
+
+
+def centre_above(h, hx, hy, hxx, hxy, hyy, r):
+    """(Z m, dZ/dx, dZ/dy) of a ball's centre above a horizontal point from the skin's h (m), grad h and
+    Hess h (1/m) there: the offset surface (``dynamics``), Z = h + r sqrt(1 + |grad h|^2). Numbers or arrays."""
+    s = (1.0 + hx * hx + hy * hy) ** 0.5
+    q = r / s
+    return h + r * s, hx + q * (hxx * hx + hxy * hy), hy + q * (hxy * hx + hyy * hy)
+
+
+def pair_response(nx, ny, nz, gax, gay, gbx, gby, dynamic_b):
+    """For the 3-D unit normal n from ball b to ball a and the balls' surface slopes grad Z: the in-plane
+    normals c_a, c_b (dD/dt = c_a . v_a - c_b . v_b), the velocity changes per unit impulse u_a, u_b (the
+    surface's inverse mass times c) and k = c_a . u_a + c_b . u_b (the second term only where b is dynamic:
+    ``dynamic_b`` 1, else 0). Numbers or arrays."""
+    cax, cay, cbx, cby = nx + nz * gax, ny + nz * gay, nx + nz * gbx, ny + nz * gby
+    ta = (gax * cax + gay * cay) / (1.0 + gax * gax + gay * gay)
+    tb = (gbx * cbx + gby * cby) / (1.0 + gbx * gbx + gby * gby)
+    uax, uay, ubx, uby = cax - ta * gax, cay - ta * gay, cbx - tb * gbx, cby - tb * gby
+    return cax, cay, cbx, cby, uax, uay, ubx, uby, cax * uax + cay * uay + dynamic_b * (cbx * ubx + cby * uby)
 
 
 class Edges:
@@ -45,43 +83,76 @@ class Edges:
 
 
 class BallContacts:
-    """Inelastic contacts between the balls of each world (pairs fixed by the ball specs)."""
+    """Contacts between the balls of each world (pairs fixed by the ball specs), in 3-D."""
 
-    def __init__(self, n_dynamic: int, n_static: int, radius_m: float):
+    def __init__(self, n_dynamic: int, n_static: int, radius_m: float, restitution: float = 0.0):
+        """``restitution``: the balls' ``ball_restitution`` e (the rolling one, e_r, acts)."""
         self.dyn_pairs = [(i, j) for i in range(n_dynamic) for j in range(i + 1, n_dynamic)]
         self.static_pairs = [(i, k) for i in range(n_dynamic) for k in range(n_static)]
+        self.r, self.n_dynamic = radius_m, n_dynamic
         self.d2 = (2.0 * radius_m) ** 2
-        self.dist = 2.0 * radius_m
+        self.e_r = rolling_restitution(restitution)
 
     @property
     def any(self) -> bool:
         return bool(self.dyn_pairs or self.static_pairs)
 
-    def apply(self, p3: np.ndarray, v3: np.ndarray, moving3: np.ndarray, static_p: np.ndarray) -> None:
-        """p3, v3 (N, n_dynamic, 2) views, written in place; moving3 (N, n_dynamic) bool;
-        static_p (N, n_static, 2)."""
+    def apply(self, p3: np.ndarray, v3: np.ndarray, moving3: np.ndarray, static_p: np.ndarray, centres) -> None:
+        """p3, v3 (N, n_dynamic, 2) views, written in place; moving3 (N, n_dynamic) bool; static_p
+        (N, n_static, 2); ``centres(balls, xy)``: (Z, dZ/dx, dZ/dy), each (k,), of the dynamic balls
+        ``balls`` (k,) (flat index world * n_dynamic + ball) at xy (k, 2) m (``centre_above``)."""
+        nd = self.n_dynamic
         for i, j in self.dyn_pairs:
             d = p3[:, i] - p3[:, j]
-            hit = ((d * d).sum(axis=1) < self.d2) & moving3[:, i] & moving3[:, j]
-            if hit.any():
-                w = np.flatnonzero(hit)
-                n, overlap = self._normal(d[w])
-                p3[w, i] += 0.5 * overlap * n
-                p3[w, j] -= 0.5 * overlap * n
-                vn = np.minimum(((v3[w, i] - v3[w, j]) * n).sum(axis=1, keepdims=True), 0.0)
-                v3[w, i] -= 0.5 * vn * n
-                v3[w, j] += 0.5 * vn * n
+            near = ((d * d).sum(axis=1) < self.d2) & moving3[:, i] & moving3[:, j]
+            if near.any():  # horizontally within 2r: maybe within 2r in 3-D
+                w = np.flatnonzero(near)
+                za, gax, gay = centres(w * nd + i, p3[w, i])
+                zb, gbx, gby = centres(w * nd + j, p3[w, j])
+                self._resolve(p3, v3, w, i, j, d[w], za - zb, (gax, gay, gbx, gby))
         for i, k in self.static_pairs:
             d = p3[:, i] - static_p[:, k]
-            hit = ((d * d).sum(axis=1) < self.d2) & moving3[:, i]
-            if hit.any():
-                w = np.flatnonzero(hit)
-                n, overlap = self._normal(d[w])
-                p3[w, i] += overlap * n
-                vn = np.minimum((v3[w, i] * n).sum(axis=1, keepdims=True), 0.0)
-                v3[w, i] -= vn * n
+            near = ((d * d).sum(axis=1) < self.d2) & moving3[:, i]
+            if near.any():
+                w = np.flatnonzero(near)
+                za, gax, gay = centres(w * nd + i, p3[w, i])
+                zero = np.zeros(len(w))
+                self._resolve(p3, v3, w, i, None, d[w], za - self.r, (gax, gay, zero, zero))
 
-    def _normal(self, d: np.ndarray):
-        dist = np.sqrt((d * d).sum(axis=1, keepdims=True))
-        n = np.where(dist > 0, d / np.where(dist > 0, dist, 1.0), np.array([1.0, 0.0]))
-        return n, self.dist - dist
+    def _resolve(self, p3, v3, w, i, j, d, dz, slopes) -> None:
+        """Ball i against ball j (None: a static ball) in the worlds w where their centres are nearer than 2r
+        in 3-D; d (k, 2) m and dz (k,) m from j to i; ``slopes`` (dZ/dx, dZ/dy of i, of j)."""
+        dist = np.sqrt((d * d).sum(axis=1) + dz * dz)
+        hit = dist < 2.0 * self.r
+        if not hit.any():
+            return
+        w, d, dz, dist = w[hit], d[hit], dz[hit], dist[hit]
+        gax, gay, gbx, gby = (g[hit] for g in slopes)
+        flat = np.sqrt((d * d).sum(axis=1))
+        ex, ey = _unit(d[:, 0], d[:, 1], flat)
+        nx, ny = _unit(d[:, 0], d[:, 1], dist)
+        nz = np.where(dist > 0, dz / np.where(dist > 0, dist, 1.0), 0.0)
+        ov = np.sqrt(np.maximum(self.d2 - dz * dz, 0.0)) - flat
+        dynamic = j is not None
+        cax, cay, cbx, cby, uax, uay, ubx, uby, k = pair_response(nx, ny, nz, gax, gay, gbx, gby, float(dynamic))
+        rate = cax * v3[w, i, 0] + cay * v3[w, i, 1]
+        share = 0.5 if dynamic else 1.0
+        p3[w, i, 0] += share * ov * ex
+        p3[w, i, 1] += share * ov * ey
+        if dynamic:
+            rate = rate - (cbx * v3[w, j, 0] + cby * v3[w, j, 1])
+            p3[w, j, 0] -= share * ov * ex
+            p3[w, j, 1] -= share * ov * ey
+        lam = np.where(k > 0, -(1.0 + self.e_r) * np.minimum(rate, 0.0) / np.where(k > 0, k, 1.0), 0.0)
+        v3[w, i, 0] += lam * uax
+        v3[w, i, 1] += lam * uay
+        if dynamic:
+            v3[w, j, 0] -= lam * ubx
+            v3[w, j, 1] -= lam * uby
+
+
+def _unit(x: np.ndarray, y: np.ndarray, norm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) / norm, (1, 0) where norm is 0 (coincident centres)."""
+    ok = norm > 0
+    safe = np.where(ok, norm, 1.0)
+    return np.where(ok, x / safe, 1.0), np.where(ok, y / safe, 0.0)

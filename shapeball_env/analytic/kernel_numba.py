@@ -3,7 +3,7 @@
 The same equations, in the same order, as the numpy path, one small function per step of it:
 ``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``roll_velocity`` and ``dissipate``
 (``dynamics.RollingBall.substep``), ``apply_edges`` (``contacts.Edges.apply``), ``ball_contacts``
-(``contacts.BallContacts.apply``); ``substep_world`` runs one substep of one world with them and
+(``contacts.BallContacts.apply``, in 3-D: ``ball_centre``, ``resolve_pair``); ``substep_world`` runs one substep of one world with them and
 ``roll`` runs ``n_sub`` substeps of every world, worlds in parallel (``prange``; ``roll_serial`` the
 same on the calling thread, for batches under ``PARALLEL_MIN_WORLDS``). Each world is
 computed alone, in the same order whatever the batch size or the number of threads, so its numbers
@@ -20,9 +20,12 @@ from typing import NamedTuple
 from numba import njit, prange
 
 from ..models.rolling_losses import speed_scale
+from .contacts import centre_above, pair_response
 
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2, "domed": 3, "membrane": 4}
 _speed_scale = njit(cache=True, inline="always")(speed_scale)  # the rolling-resistance formula PyBullet applies too
+_centre_above = njit(cache=True, inline="always")(centre_above)  # the numpy path's formulas, compiled
+_pair_response = njit(cache=True, inline="always")(pair_response)
 PARALLEL_MIN_WORLDS = 64  # smaller batches run on the calling thread: a parallel launch costs more than it saves
 
 
@@ -43,6 +46,7 @@ class Physics(NamedTuple):
     min_det: float  # dynamics.MIN_CONTACT_DET
     footprint_n: int  # > 0: the footprint contact's search grid (``AnalyticConfig.footprint_n``), 0: the offset surface
     shape: float  # the skin kernel's shape parameter (``surface.kernel_shape``)
+    restitution: float  # the balls' rolling restitution e_r (``contacts.rolling_restitution``)
 
 
 @njit(cache=True, inline="always")
@@ -215,41 +219,64 @@ def apply_edges(p, v, moving, dt, damp, m, x, y, vx, vy, c):
 
 
 @njit(cache=True, inline="always")
-def ball_contacts(p, v, moving, static_p, w, n_dyn, r):
-    """The inelastic contacts of world ``w``'s balls, in BallContacts.apply's order: dynamic pairs, then
-    each dynamic ball against the static ones."""
-    d2min, dmin = (2.0 * r) ** 2, 2.0 * r
+def ball_centre(padded, offsets, inv_w, p, m, c):
+    """(Z m, dZ/dx, dZ/dy) of dynamic ball ``m``'s centre (``contacts.centre_above``)."""
+    h, hx, hy, hxx, hxy, hyy = footprint.skin_point(
+        padded, offsets[m], p[0, m], p[1, m], c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w[m], c.shape
+    )
+    return _centre_above(h, hx, hy, hxx, hxy, hyy, c.r)
+
+
+@njit(cache=True, inline="always")
+def resolve_pair(p, v, a, b, dx, dy, dz, gax, gay, gbx, gby, c):
+    """Ball ``a`` against dynamic ball ``b`` (b < 0: a static one) if their centres, (dx, dy, dz)
+    m apart, are nearer than 2r in 3-D (``contacts.BallContacts._resolve``)."""
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist >= 2.0 * c.r:
+        return
+    flat = math.sqrt(dx * dx + dy * dy)
+    ex, ey = (dx / flat, dy / flat) if flat > 0 else (1.0, 0.0)
+    nx, ny, nz = (dx / dist, dy / dist, dz / dist) if dist > 0 else (1.0, 0.0, 0.0)
+    ov = math.sqrt(max(4.0 * c.r * c.r - dz * dz, 0.0)) - flat
+    dynamic = b >= 0
+    cax, cay, cbx, cby, uax, uay, ubx, uby, k = _pair_response(nx, ny, nz, gax, gay, gbx, gby, 1.0 if dynamic else 0.0)
+    rate = cax * v[0, a] + cay * v[1, a]
+    share = 0.5 if dynamic else 1.0
+    p[0, a] += share * ov * ex
+    p[1, a] += share * ov * ey
+    if dynamic:
+        rate = rate - (cbx * v[0, b] + cby * v[1, b])
+        p[0, b] -= share * ov * ex
+        p[1, b] -= share * ov * ey
+    lam = -(1.0 + c.restitution) * min(rate, 0.0) / k if k > 0 else 0.0
+    v[0, a] += lam * uax
+    v[1, a] += lam * uay
+    if dynamic:
+        v[0, b] -= lam * ubx
+        v[1, b] -= lam * uby
+
+
+@njit(cache=True, inline="always")
+def ball_contacts(p, v, moving, static_p, w, n_dyn, padded, offsets, inv_w, c):
+    """The contacts of world ``w``'s balls in 3-D, in BallContacts.apply's order: dynamic pairs, then each
+    dynamic ball against the static ones."""
+    d2min = (2.0 * c.r) ** 2
     for i in range(n_dyn):
         a = w * n_dyn + i
         for j in range(i + 1, n_dyn):
             b = w * n_dyn + j
             dx, dy = p[0, a] - p[0, b], p[1, a] - p[1, b]
             if dx * dx + dy * dy < d2min and moving[a] and moving[b]:
-                dist = math.sqrt(dx * dx + dy * dy)
-                nx, ny = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
-                ov = dmin - dist
-                p[0, a] += 0.5 * ov * nx
-                p[1, a] += 0.5 * ov * ny
-                p[0, b] -= 0.5 * ov * nx
-                p[1, b] -= 0.5 * ov * ny
-                vn = min((v[0, a] - v[0, b]) * nx + (v[1, a] - v[1, b]) * ny, 0.0)
-                v[0, a] -= 0.5 * vn * nx
-                v[1, a] -= 0.5 * vn * ny
-                v[0, b] += 0.5 * vn * nx
-                v[1, b] += 0.5 * vn * ny
+                za, gax, gay = ball_centre(padded, offsets, inv_w, p, a, c)
+                zb, gbx, gby = ball_centre(padded, offsets, inv_w, p, b, c)
+                resolve_pair(p, v, a, b, dx, dy, za - zb, gax, gay, gbx, gby, c)
     for i in range(n_dyn):
         a = w * n_dyn + i
         for k in range(static_p.shape[1]):
             dx, dy = p[0, a] - static_p[w, k, 0], p[1, a] - static_p[w, k, 1]
             if dx * dx + dy * dy < d2min and moving[a]:
-                dist = math.sqrt(dx * dx + dy * dy)
-                nx, ny = (dx / dist, dy / dist) if dist > 0 else (1.0, 0.0)
-                ov = dmin - dist
-                p[0, a] += ov * nx
-                p[1, a] += ov * ny
-                vn = min(v[0, a] * nx + v[1, a] * ny, 0.0)
-                v[0, a] -= vn * nx
-                v[1, a] -= vn * ny
+                za, gax, gay = ball_centre(padded, offsets, inv_w, p, a, c)
+                resolve_pair(p, v, a, -1, dx, dy, za - c.r, gax, gay, 0.0, 0.0, c)
 
 
 @njit(cache=True, inline="always")
@@ -260,7 +287,7 @@ def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static
         gx, gy, kxx, kxy, kyy = contact_surface(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
         vx, vy = roll_velocity(v[0, m], v[1, m], gx, gy, kxx, kxy, kyy, dt[m], damp[m], k_roll[m], g_prev, m, c)
         apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * dt[m], p[1, m] + vy * dt[m], vx, vy, c)
-    ball_contacts(p, v, moving, static_p, w, n_dyn, c.r)
+    ball_contacts(p, v, moving, static_p, w, n_dyn, padded, offsets, inv_w, c)
 
 
 def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, n_dyn, n_sub, c):

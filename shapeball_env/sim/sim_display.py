@@ -352,6 +352,7 @@ class SimDisplay(Display):
             splitImpulsePenetrationThreshold=0.0,
             contactERP=0.8,
             contactBreakingThreshold=c.contact_breaking_threshold_m,
+            restitutionVelocityThreshold=0.0,  # Bullet's default 0.2 m/s would make every impact here inelastic
             physicsClientId=cid,
         )
         _cbt_in_force[0] = c.contact_breaking_threshold_m
@@ -401,7 +402,7 @@ class SimDisplay(Display):
         ball_mu, skin_mu = self._friction()
         if spec.static:
             body = p.createMultiBody(0, shape, basePosition=pos, useMaximalCoordinates=True, physicsClientId=cid)
-            p.changeDynamics(body, -1, lateralFriction=ball_mu, restitution=0.0, physicsClientId=cid)
+            p.changeDynamics(body, -1, lateralFriction=ball_mu, restitution=self._restitution, physicsClientId=cid)
             return body
         self._mass_kg = c.ball_mass_g * 1e-3
         inertia = (2.0 / 3.0) * self._mass_kg * self._radius_m**2  # hollow sphere
@@ -416,7 +417,7 @@ class SimDisplay(Display):
             mass=self._mass_kg,
             localInertiaDiagonal=[inertia] * 3,
             lateralFriction=ball_mu,
-            restitution=0.0,
+            restitution=self._restitution,
             rollingFriction=units.mm_to_m(c.dissipation.rolling_resistance_mm) / skin_mu if native else 0.0,
             spinningFriction=0.0,
             linearDamping=damping,
@@ -424,6 +425,12 @@ class SimDisplay(Display):
             physicsClientId=cid,
         )
         return body
+
+    @property
+    def _restitution(self) -> float:
+        """Each ball's restitution: Bullet multiplies the two bodies', so two balls meet with ``ball_restitution``
+        and a ball meets the skin and the rim (restitution 0) inelastically."""
+        return math.sqrt(self.config.ball_restitution)
 
     def _friction(self) -> tuple[float, float]:
         """(the balls', the skin's and rim's) friction coefficients: their products are ``ball_ball_friction``
