@@ -1,16 +1,19 @@
-"""Two rolling hollow balls colliding: both backends against the closed form of an inelastic, frictionless contact.
+"""Two rolling hollow balls colliding: both backends against the closed form of a frictionless contact.
 
-A ball rolling at u into a ball at rest, restitution 0, no friction between the balls: the normal parts of
-their rolling velocities end equal (u.n / 2 each), the tangential parts unchanged. On PyBullet the first
-impulse leaves the striking ball's spin, which the skin's friction turns back into forward speed until the
-balls touch again: the rolling velocities (angular momentum about each ball's skin contact) end as in
-the one inelastic contact of the analytic model.
+A ball rolling at u into a ball at rest, no friction between the balls, restitution e: the impact parts
+them at e times the approach speed and leaves their spin; the skin's friction then turns spin and speed
+into rolling (angular momentum about each skin contact kept), so the normal parts of the rolling
+velocities end at (1 - e_r) u.n / 2 and (1 + e_r) u.n / 2, e_r = max((3/5)(1 + e) - 1, 0) (I = (2/3) M r^2;
+below e = 2/3 the balls touch again until they roll together), the tangential parts unchanged. On
+PyBullet the spin and the skin's friction act as they are; the analytic model applies e_r at once.
+Balls at different heights (one riding a slope) touch 2r apart in 3-D, nearer than 2r horizontally.
 """
 
 import numpy as np
 import pytest
 
-from shapeball_env.analytic import AnalyticDisplay
+from shapeball_env.analytic import AnalyticBatch, AnalyticDisplay
+from shapeball_env.analytic.contacts import rolling_restitution
 from shapeball_env.config import NO_DISSIPATION, display_config
 from shapeball_env.display import BallSpec
 from shapeball_env.sim.sim_display import SimDisplay
@@ -32,17 +35,72 @@ def collide(cls, offset_px: float, **fields) -> np.ndarray:
     return s.velocities
 
 
-def closed_form(offset_px: float) -> np.ndarray:
+def closed_form(offset_px: float, restitution: float = 0.0) -> np.ndarray:
     n = np.array([np.sqrt((2 * RADIUS_PX) ** 2 - offset_px**2), offset_px]) / (2 * RADIUS_PX)  # from ball 0 to 1
     u = np.array([SPEED_PX_S, 0.0])
-    shared = 0.5 * (u @ n) * n
-    return np.stack([u - shared, shared])
+    given = 0.5 * (1.0 + rolling_restitution(restitution)) * (u @ n) * n
+    return np.stack([u - given, given])
 
 
 @pytest.mark.parametrize("cls", [SimDisplay, AnalyticDisplay], ids=["pybullet", "analytic"])
 @pytest.mark.parametrize("offset_px", [0.0, 0.4], ids=["head-on", "glancing"])
-def test_a_collision_of_two_rolling_balls_ends_as_the_closed_form(cls, offset_px):
-    np.testing.assert_allclose(collide(cls, offset_px), closed_form(offset_px), atol=0.03)
+@pytest.mark.parametrize("restitution", [0.0, 1.0], ids=["inelastic", "elastic"])
+def test_a_collision_of_two_rolling_balls_ends_as_the_closed_form(cls, offset_px, restitution):
+    """Elastic: head-on 0.4 u and 0.6 u (e_r = 0.2; point masses would give 0 and u). PyBullet's elastic
+    impact passes 2 % more (0.038 pixel/s at u = 2 pixel/s head-on, 0.045 glancing)."""
+    v = collide(cls, offset_px, ball_restitution=restitution)
+    np.testing.assert_allclose(v, closed_form(offset_px, restitution), atol=0.03 if restitution == 0 else 0.05)
+    np.testing.assert_allclose(v.sum(axis=0), [SPEED_PX_S, 0.0], atol=0.03)  # rolling momentum kept
+
+
+def test_restitution_below_two_thirds_still_ends_rolling_together():
+    """e = 0.5: the balls part, the skin's friction brings the striker back, and they end as if inelastic."""
+    for cls in (SimDisplay, AnalyticDisplay):
+        np.testing.assert_allclose(collide(cls, 0.0, ball_restitution=0.5), closed_form(0.0), atol=0.03)
+
+
+def plane_mm(deg: float) -> np.ndarray:
+    """Actuator heights (mm) of a plane rising along x at ``deg``, 1 mm at the first actuator."""
+    return np.repeat((1.0 + np.tan(np.radians(deg)) * np.arange(10) * 60.0)[:, None], 10, axis=1)
+
+
+def closest_on_slope(cls, offset_px: float) -> float:
+    """Least horizontal centre distance (pixel) of a ball rolling 2 s down a 2-degree plane from (6, 5 + offset)
+    into a static ball at (4, 5) (held at the flat skin's height: the rolling ball rides ~9.6 mm higher)."""
+    d = cls(display_config("default", actuator_tau_s=0.0, dissipation=NO_DISSIPATION), [BallSpec(), BallSpec(static=True)])
+    d.reset(np.array([[6.0, 5.0 + offset_px], [4.0, 5.0]]), seed=0)
+    d.set_actual_heights_mm(plane_mm(2.0))
+    gap = min(np.linalg.norm(np.subtract(*d.advance().positions)) for _ in range(52))
+    d.close()
+    return gap
+
+
+@pytest.mark.parametrize("offset_px", [0.0, 0.25], ids=["head-on", "glancing"])
+def test_balls_at_different_heights_touch_in_3d_on_both_backends(offset_px):
+    """Touching 2r apart in 3-D, the balls come 0.019 pixel nearer than 2r horizontally, alike on both backends
+    (PyBullet 0.6473 / 0.6471, the analytic 0.6468 / 0.6473 pixel head-on / glancing; discs: 0.6667)."""
+    bullet, analytic = closest_on_slope(SimDisplay, offset_px), closest_on_slope(AnalyticDisplay, offset_px)
+    assert analytic < 2 * RADIUS_PX - 0.015
+    assert analytic == pytest.approx(bullet, abs=0.002)
+
+
+def test_numba_contacts_in_3d_with_restitution_agree_with_numpy():
+    pytest.importorskip("numba")
+    balls = [BallSpec(), BallSpec("blue"), BallSpec(static=True)]
+    cfg = display_config("default", ball_restitution=0.9)
+    paths = []
+    for backend in ("numpy", "numba"):
+        b = AnalyticBatch(4, cfg, balls, analytic={"backend": backend})
+        b.reset(np.arange(4), np.array([[4.0, 4.0], [5.6, 4.2], [4.8, 5.0]])[None] + 0.1 * np.arange(4)[:, None, None])
+        rng = np.random.default_rng(3)
+        paths.append(np.array([b.step(rng.uniform(0, 20, (4, 10, 10))).positions for _ in range(40)]))
+    np.testing.assert_allclose(paths[0], paths[1], rtol=0, atol=1e-9)
+    assert np.linalg.norm(paths[0][:, :, 0] - paths[0][:, :, 2], axis=-1).min() < 2 * RADIUS_PX  # they touched
+
+
+def test_ball_restitution_must_be_in_0_1():
+    with pytest.raises(ValueError, match=r"display.ball_restitution must be in \[0, 1\], got 1.5"):
+        display_config("default", ball_restitution=1.5)
 
 
 def test_friction_between_balls_brakes_a_head_on_collision_on_pybullet():
