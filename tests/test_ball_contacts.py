@@ -67,7 +67,9 @@ def plane_mm(deg: float) -> np.ndarray:
 def closest_on_slope(cls, offset_px: float) -> float:
     """Least horizontal centre distance (pixel) of a ball rolling 2 s down a 2-degree plane from (6, 5 + offset)
     into a static ball at (4, 5) (held at the flat skin's height: the rolling ball rides ~9.6 mm higher)."""
-    d = cls(display_config("default", actuator_tau_s=0.0, dissipation=NO_DISSIPATION), [BallSpec(), BallSpec(static=True)])
+    d = cls(
+        display_config("default", actuator_tau_s=0.0, dissipation=NO_DISSIPATION), [BallSpec(), BallSpec(static=True)]
+    )
     d.reset(np.array([[6.0, 5.0 + offset_px], [4.0, 5.0]]), seed=0)
     d.set_actual_heights_mm(plane_mm(2.0))
     gap = min(np.linalg.norm(np.subtract(*d.advance().positions)) for _ in range(52))
@@ -107,3 +109,34 @@ def test_friction_between_balls_brakes_a_head_on_collision_on_pybullet():
     """With the v0 ids' ball-ball friction (0.8^2) the spin rubs at the contact and both balls end slower."""
     v = collide(SimDisplay, 0.0, ball_ball_friction=0.64)
     assert v[0, 0] < 0.9 * 0.5 * SPEED_PX_S and abs(v[0, 0] - v[1, 0]) < 0.05
+
+
+def obstacle_pass(backend: str, start_px) -> tuple[float, float]:
+    """(least clearance pixel, side x + y - 10 there) of 60 APF steps from ``start_px`` to (8, 2) around the
+    static ball at (5, 5)."""
+    from shapeball_env.evaluation import evaluate
+
+    res = evaluate(
+        "apf",
+        "ShapeBallObstacle-v1",
+        1,
+        0,
+        options={"start": [start_px], "goal": [[8.0, 2.0]]},
+        env_kwargs={"config": {"backend": backend}},
+        max_steps=60,
+        progress=False,
+    )
+    path = res.trajectories[res.policies[0]][0].positions[:, 0]
+    gap = np.linalg.norm(path - 5.0, axis=1)
+    return float(gap.min()), float(path[gap.argmin()].sum() - 10.0)
+
+
+def test_an_obstacle_run_passes_the_obstacle_alike_on_both_backends():
+    """Started 0.1 pixel off the line through the obstacle, the ball passes on the same side within 0.05 pixel
+    of the same clearance on both backends (0.747 / 0.725 pixel; the balls never touch). On the line itself
+    (the paper's layout) the run balances on the obstacle's ridge: the analytic run keeps its symmetry and
+    stalls in front of the obstacle, while PyBullet's triangulated skin turns it aside (its drift off the line
+    shrinks 5-fold from 4 to 16 skin vertices per pixel, whatever the solver's rate or iterations)."""
+    analytic, bullet = obstacle_pass("analytic", [2.0, 8.1]), obstacle_pass("pybullet", [2.0, 8.1])
+    assert analytic[0] == pytest.approx(bullet[0], abs=0.05)
+    assert analytic[1] > 0.05 and bullet[1] > 0.05  # both on the start's side

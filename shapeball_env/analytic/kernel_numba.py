@@ -3,12 +3,12 @@
 The same equations, in the same order, as the numpy path, one small function per step of it:
 ``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``roll_velocity`` and ``dissipate``
 (``dynamics.RollingBall.substep``), ``apply_edges`` (``contacts.Edges.apply``), ``ball_contacts``
-(``contacts.BallContacts.apply``, in 3-D: ``ball_centre``, ``resolve_pair``); ``substep_world`` runs one substep of one world with them and
-``roll`` runs ``n_sub`` substeps of every world, worlds in parallel (``prange``; ``roll_serial`` the
-same on the calling thread, for batches under ``PARALLEL_MIN_WORLDS``). Each world is
-computed alone, in the same order whatever the batch size or the number of threads, so its numbers
-are bit for bit the same; it agrees with the numpy path to rounding (tests: 1e-9 pixel). The
-constants travel in one ``Physics`` tuple. Units as there: m, m/s, s.
+(``contacts.BallContacts.apply``, in 3-D: ``ball_centre``, ``resolve_pair``); ``substep_world`` runs
+one substep of one world with them and ``roll`` runs ``n_sub`` substeps of every world, worlds in
+parallel (``prange``; ``roll_serial`` the same on the calling thread, for batches under
+``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same order whatever the batch size or
+the number of threads, so its numbers are bit for bit the same; it agrees with the numpy path to
+rounding (tests: 1e-9 pixel). The constants travel in one ``Physics`` tuple. Units as there: m, m/s, s.
 """
 
 from __future__ import annotations
