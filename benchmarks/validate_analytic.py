@@ -9,7 +9,9 @@ reference's run of each episode (max and mean over its steps, pixel) and the exp
   position      the paper's run (2, 8) -> (8, 2) and 20 random ones, 10 s: time to goal (s)
   field         uniform field v = 2..8 pixel/s (n_theta = 0), 4 s: steady speed u_ss / v
   limit_cycle   20 s about (5, 5): time in the band 2.5-3.5 pixel
-  obstacle      (2, 8) -> (8, 2) around the static ball at (5, 5): clearance (pixel), time to goal
+  obstacle      (2, 8) -> (8, 2) around the static ball at (5, 5): clearance (pixel), time to goal;
+                the obstacle is on the straight line, where the symmetric field lets a ball stall
+                (benchmarks/obstacle_ridge.py), so also from (2, 8.1), 0.1 pixel off it
   formation     three balls from three corners, Table II, 10 s: time to formation (s)
 
 Target: every backend within 0.1 pixel of the reference on the paper's runs and the 20 random position
@@ -47,6 +49,7 @@ BACKENDS: dict[str, dict] = {
     "analytic": {"backend": "analytic"},
 }
 PAPER_RUN, RANDOM_RUNS, OBSTACLE = "position, paper's run", "position, 20 random runs", "obstacle, paper's layout"
+OFF_LINE = "obstacle, 0.1 pixel off the line"
 # name -> (env id, episodes, seed, options, policy, figure, counts toward the target)
 EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
     PAPER_RUN: ("ShapeBall-v1", 1, 0, PAPER, "apf", "time_to_goal", True),
@@ -65,6 +68,7 @@ EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
     },
     "limit cycle, 20 s": ("ShapeBallLimitCycle-v1", 2, 0, None, "apf", "time_in_band", False),
     OBSTACLE: ("ShapeBallObstacle-v1", 1, 0, PAPER, "apf", "min_clearance", True),
+    OFF_LINE: ("ShapeBallObstacle-v1", 1, 0, {**PAPER, "start": [[2.0, 8.1]]}, "apf", "min_clearance", False),
     "formation, Table II": ("ShapeBallFormation-v1", 2, 0, None, "apf:table2", "time_to_formation", True),
 }
 
@@ -171,21 +175,22 @@ def main(argv=None) -> int:
         "",
         "| backend | paper's position run (pixel) | 20 random runs: worst (pixel), within target | obstacle: path "
         "(pixel), clearance (reference: "
-        f"{found[(REFERENCE, OBSTACLE)]['figure'][0]:.3f}) | formation (pixel) "
-        "| steps/s (shared machine) |",
-        "|---|---|---|---|---|---|",
+        f"{found[(REFERENCE, OBSTACLE)]['figure'][0]:.3f}) | 0.1 pixel off the line: path, clearance (reference: "
+        f"{found[(REFERENCE, OFF_LINE)]['figure'][0]:.3f}) | formation (pixel) | steps/s (shared machine) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for b in backends[1:]:
         by = {r["experiment"]: r for r in rows if r["backend"] == b}
-        rand, obst = by[RANDOM_RUNS], by[OBSTACLE]
+        rand, obst, off = by[RANDOM_RUNS], by[OBSTACLE], by[OFF_LINE]
         within = sum(x <= TARGET_PX for x in rand["episode_max_px"])
         md.append(
             f"| {b} | {by[PAPER_RUN]['max_path_px']:.3f} "
             f"| {rand['max_path_px']:.3f}, {within} of {rand['episodes']} | {obst['max_path_px']:.2f}, "
-            f"{obst['value'][0]:.3f} | {by['formation, Table II']['max_path_px']:.3f} | {speed[b]:.0f} |"
+            f"{obst['value'][0]:.3f} | {off['max_path_px']:.2f}, {off['value'][0]:.3f} "
+            f"| {by['formation, Table II']['max_path_px']:.3f} | {speed[b]:.0f} |"
         )
     md += [
-        f"| {REFERENCE} | – | – | – | – | {speed[REFERENCE]:.1f} |",
+        f"| {REFERENCE} | – | – | – | – | – | {speed[REFERENCE]:.1f} |",
         "",
         "| experiment | backend | episodes | max path distance (pixel) | mean (pixel) | figure | reference "
         "| backend's |",
