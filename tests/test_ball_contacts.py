@@ -64,12 +64,11 @@ def plane_mm(deg: float) -> np.ndarray:
     return np.repeat((1.0 + np.tan(np.radians(deg)) * np.arange(10) * 60.0)[:, None], 10, axis=1)
 
 
-def closest_on_slope(cls, offset_px: float) -> float:
+def closest_on_slope(cls, offset_px: float, **kwargs) -> float:
     """Least horizontal centre distance (pixel) of a ball rolling 2 s down a 2-degree plane from (6, 5 + offset)
     into a static ball at (4, 5) (held at the flat skin's height: the rolling ball rides ~9.6 mm higher)."""
-    d = cls(
-        display_config("default", actuator_tau_s=0.0, dissipation=NO_DISSIPATION), [BallSpec(), BallSpec(static=True)]
-    )
+    cfg = display_config("default", actuator_tau_s=0.0, dissipation=NO_DISSIPATION)
+    d = cls(cfg, [BallSpec(), BallSpec(static=True)], **kwargs)
     d.reset(np.array([[6.0, 5.0 + offset_px], [4.0, 5.0]]), seed=0)
     d.set_actual_heights_mm(plane_mm(2.0))
     gap = min(np.linalg.norm(np.subtract(*d.advance().positions)) for _ in range(52))
@@ -84,6 +83,18 @@ def test_balls_at_different_heights_touch_in_3d_on_both_backends(offset_px):
     bullet, analytic = closest_on_slope(SimDisplay, offset_px), closest_on_slope(AnalyticDisplay, offset_px)
     assert analytic < 2 * RADIUS_PX - 0.015
     assert analytic == pytest.approx(bullet, abs=0.002)
+
+
+def test_the_v0_ids_keep_the_disc_contact_on_the_analytic_backend():
+    """``ball_contact="discs"``: 2r apart horizontally whatever the heights (the v0 ids' analytic contact)."""
+    from shapeball_env.envs.v0 import pybullet_losses
+
+    discs = closest_on_slope(AnalyticDisplay, 0.0, analytic={"ball_contact": "discs"})
+    assert discs == pytest.approx(2 * RADIUS_PX, abs=1e-9)
+    assert pybullet_losses({"backend": "analytic"}).analytic_config().ball_contact == "discs"
+    assert pybullet_losses({"analytic": {"ball_contact": "3d"}}).analytic_config().ball_contact == "3d"
+    with pytest.raises(ValueError, match="analytic.ball_contact must be one of"):
+        AnalyticDisplay(display_config("default"), [BallSpec()], analytic={"ball_contact": "spheres"})
 
 
 def test_numba_contacts_in_3d_with_restitution_agree_with_numpy():

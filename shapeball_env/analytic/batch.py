@@ -68,7 +68,7 @@ class AnalyticBatch(BatchDisplay):
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
         self.edges = Edges((c.rows * self._pitch_m, c.cols * self._pitch_m), self.ball.r, c.rim)
-        self.contacts = BallContacts(nd, ns, self.ball.r, c.ball_restitution)
+        self.contacts = BallContacts(nd, ns, self.ball.r, c.ball_restitution, a.ball_contact == "3d")
         self._offsets = self.sampler.world_offsets(np.repeat(np.arange(num_worlds), nd))
         self._p = np.zeros((2, num_worlds * nd))  # dynamic balls (x, y; world-major), m
         self._v = np.zeros((2, num_worlds * nd))  # m/s
@@ -111,6 +111,7 @@ class AnalyticBatch(BatchDisplay):
                 a.footprint_n,
                 kernel_shape(c),
                 rolling_restitution(c.ball_restitution),
+                a.ball_contact == "3d",
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():

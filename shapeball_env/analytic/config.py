@@ -13,6 +13,9 @@ fused: with the numba backend, the vector env's whole step (validation, actuator
     losses, rewards, observations) in one compiled call over the worlds in parallel (``fused``;
     default). False: the staged path, numpy around the compiled substeps (the same numbers; camera
     sensing and the skin push always take it).
+ball_contact: "3d" (default): balls touch in 3-D, each centre at its height on the skin (``contacts``);
+    "discs": as discs at one height, 2r apart horizontally (the ``-v0`` ids keep it, so their
+    analytic results reproduce).
 skin_velocity_push: off by default, as the PyBullet display (a moving skin carries the ball
     vertically and leaves its horizontal velocity alone). On: a change of the skin's vertical
     velocity under the ball acts as a normal impulse (``dynamics.RollingBall.skin_push``).
@@ -29,6 +32,7 @@ from ..config import SensingConfig, SimConfig, _is_whole, rates_for_period
 
 BACKENDS = ("auto", "numpy", "numba")
 CONTACTS = ("offset", "footprint")
+BALL_CONTACTS = ("3d", "discs")
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,7 @@ class AnalyticConfig:
     # the contact model (``footprint``)
     contact: str = "offset"
     footprint_samples_per_radius: int = 4
+    ball_contact: str = "3d"
 
     def __post_init__(self):
         if not self.physics_hz > 0:
@@ -48,6 +53,8 @@ class AnalyticConfig:
             raise ValueError(f"analytic.backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.contact not in CONTACTS:
             raise ValueError(f"analytic.contact must be one of {CONTACTS}, got {self.contact!r}")
+        if self.ball_contact not in BALL_CONTACTS:
+            raise ValueError(f"analytic.ball_contact must be one of {BALL_CONTACTS}, got {self.ball_contact!r}")
         n = self.footprint_samples_per_radius
         if not (isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= 16):
             raise ValueError(f"analytic.footprint_samples_per_radius must be an integer in [2, 16], got {n!r}")

@@ -15,8 +15,9 @@ Positions in m, velocities in m/s, in place on the arrays (2, M), M = worlds x d
   normal as seen by a ball tied to its surface) and the surface's inverse mass
   I - grad Z grad Z^T / (1 + |grad Z|^2), the approach rate dD/dt < 0 becomes -e_r dD/dt, shared
   between two dynamic balls (equal masses), all on the dynamic ball against a static one
-  (``BallSpec(static=True)``). On a level skin at equal heights: the discs' contact. No friction between
-  the balls (PyBullet's contact with the default ``ball_ball_friction`` 0).
+  (``BallSpec(static=True)``). On a level skin at equal heights: the discs' contact, which
+  ``AnalyticConfig(ball_contact="discs")`` keeps everywhere (every centre level at Z = r; the ``-v0``
+  ids). No friction between the balls (PyBullet's contact with the default ``ball_ball_friction`` 0).
 - Restitution (``SimConfig.ball_restitution`` e): the impact is over before the skin's friction acts, so
   the balls part at e times their approach speed and keep their spin; the skin's friction then turns
   spin and speed into rolling, keeping the angular momentum about the skin contact, which leaves the
@@ -85,13 +86,15 @@ class Edges:
 class BallContacts:
     """Contacts between the balls of each world (pairs fixed by the ball specs), in 3-D."""
 
-    def __init__(self, n_dynamic: int, n_static: int, radius_m: float, restitution: float = 0.0):
-        """``restitution``: the balls' ``ball_restitution`` e (the rolling one, e_r, acts)."""
+    def __init__(self, n_dynamic: int, n_static: int, radius_m: float, restitution: float = 0.0, in_3d: bool = True):
+        """``restitution``: the balls' ``ball_restitution`` e (the rolling one, e_r, acts); ``in_3d`` False:
+        discs at one height (``AnalyticConfig.ball_contact = "discs"``)."""
         self.dyn_pairs = [(i, j) for i in range(n_dynamic) for j in range(i + 1, n_dynamic)]
         self.static_pairs = [(i, k) for i in range(n_dynamic) for k in range(n_static)]
         self.r, self.n_dynamic = radius_m, n_dynamic
         self.d2 = (2.0 * radius_m) ** 2
         self.e_r = rolling_restitution(restitution)
+        self.in_3d = in_3d
 
     @property
     def any(self) -> bool:
@@ -102,6 +105,8 @@ class BallContacts:
         (N, n_static, 2); ``centres(balls, xy)``: (Z, dZ/dx, dZ/dy), each (k,), of the dynamic balls
         ``balls`` (k,) (flat index world * n_dynamic + ball) at xy (k, 2) m (``centre_above``)."""
         nd = self.n_dynamic
+        if not self.in_3d:
+            centres = self._level
         for i, j in self.dyn_pairs:
             d = p3[:, i] - p3[:, j]
             near = ((d * d).sum(axis=1) < self.d2) & moving3[:, i] & moving3[:, j]
@@ -118,6 +123,11 @@ class BallContacts:
                 za, gax, gay = centres(w * nd + i, p3[w, i])
                 zero = np.zeros(len(w))
                 self._resolve(p3, v3, w, i, None, d[w], za - self.r, (gax, gay, zero, zero))
+
+    def _level(self, balls: np.ndarray, xy_m: np.ndarray):
+        """Discs: every centre at a static ball's height, level."""
+        zero = np.zeros(len(balls))
+        return zero + self.r, zero, zero
 
     def _resolve(self, p3, v3, w, i, j, d, dz, slopes) -> None:
         """Ball i against ball j (None: a static ball) in the worlds w where their centres are nearer than 2r

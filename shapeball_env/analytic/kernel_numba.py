@@ -47,6 +47,7 @@ class Physics(NamedTuple):
     footprint_n: int  # > 0: the footprint contact's search grid (``AnalyticConfig.footprint_n``), 0: the offset surface
     shape: float  # the skin kernel's shape parameter (``surface.kernel_shape``)
     restitution: float  # the balls' rolling restitution e_r (``contacts.rolling_restitution``)
+    contact_3d: bool  # False: ball-ball contacts as discs at one height (``AnalyticConfig.ball_contact``)
 
 
 @njit(cache=True, inline="always")
@@ -220,7 +221,9 @@ def apply_edges(p, v, moving, dt, damp, m, x, y, vx, vy, c):
 
 @njit(cache=True, inline="always")
 def ball_centre(padded, offsets, inv_w, p, m, c):
-    """(Z m, dZ/dx, dZ/dy) of dynamic ball ``m``'s centre (``contacts.centre_above``)."""
+    """(Z m, dZ/dx, dZ/dy) of dynamic ball ``m``'s centre (``contacts.centre_above``; discs: (r, 0, 0))."""
+    if not c.contact_3d:
+        return c.r, 0.0, 0.0
     h, hx, hy, hxx, hxy, hyy = footprint.skin_point(
         padded, offsets[m], p[0, m], p[1, m], c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w[m], c.shape
     )

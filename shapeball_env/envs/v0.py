@@ -7,8 +7,8 @@ at ``fast`` on a 1 degree plane: benchmarks/results/coast_losses.md), and two ba
 friction lateral_friction^2 where v1's contact is frictionless, like the analytic backend's (a head-on
 collision on PyBullet left both balls at 0.42 of the first one's speed, not the closed form's 0.5). The
 classes here build the v1 envs with ``display.dissipation.model = "pybullet"`` and
-``display.ball_ball_friction = lateral_friction ** 2`` (unless the config names them), so results of the
-v0 ids reproduce. The analytic backend is the same under both.
+``display.ball_ball_friction = lateral_friction ** 2`` (unless the config names them), and on the analytic
+backend ``analytic.ball_contact = "discs"`` (v1: balls touch in 3-D), so results of the v0 ids reproduce.
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ from .vector import MultiBallVectorEnv, ShapeBallVectorEnv
 
 
 def pybullet_losses(config: EnvConfig | dict | None) -> EnvConfig:
-    """``config`` with its dissipation's model set to ``"pybullet"`` (kept where its dict names one) and the
-    balls' friction lateral_friction^2 (kept where the config names it)."""
+    """``config`` with its dissipation's model set to ``"pybullet"`` (kept where its dict names one), the
+    balls' friction lateral_friction^2 and the analytic backend's disc contact (each kept where the config
+    names it)."""
     cfg = env_config(config)
     diss: Any = cfg.display.get("dissipation", physics_preset(cfg.physics)["display"].get("dissipation", {}))
     if isinstance(diss, str) and diss in DISSIPATION_PRESETS:
@@ -37,7 +38,7 @@ def pybullet_losses(config: EnvConfig | dict | None) -> EnvConfig:
     display = {**cfg.display, "dissipation": diss}
     if "ball_ball_friction" not in display:  # v0: Bullet's product of the balls' lateral friction
         display["ball_ball_friction"] = cfg.display_config().lateral_friction ** 2
-    return dataclasses.replace(cfg, display=display)
+    return dataclasses.replace(cfg, display=display, analytic={"ball_contact": "discs", **cfg.analytic})
 
 
 class ShapeBallEnvV0(ShapeBallEnv):
