@@ -9,7 +9,7 @@ obstacle (pixel; the balls touch at 2r = 0.667 pixel on a level skin, nearer in 
 ball rides higher) and the time to goal; then the same from starts 0.1-0.3 pixel off the line, where
 the runs of both backends pass on the same side.
 
-    python benchmarks/obstacle_ridge.py      # about 4 minutes on one core
+    python benchmarks/obstacle_ridge.py      # about 8 minutes on one core
 
 Writes benchmarks/results/obstacle_ridge.md and .json.
 """
@@ -38,8 +38,12 @@ BACKENDS = {
         "display": {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16},
     },
 }
-STARTS = ([2.0, 8.0], [2.0, 8.1], [2.1, 8.0], [2.0, 8.3])
-OFF_LINE_BACKENDS = ("analytic", "pybullet default (4 skin vertices/pixel)")
+STARTS = ([2.0, 8.0], [2.0, 8.1], [2.1, 8.0], [2.0, 8.2], [2.0, 8.3])
+OFF_LINE_BACKENDS = (
+    "analytic",
+    "pybullet default (4 skin vertices/pixel)",
+    "pybullet reference (16 vertices/pixel, 8320 Hz)",
+)
 
 
 def obstacle_run(config: dict, start: list[float]) -> dict:
