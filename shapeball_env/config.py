@@ -334,8 +334,10 @@ class SimConfig(DisplayConfig):
     ``lateral_friction`` on the skin, ``ball_ball_friction`` between two balls (PyBullet only; 0, the
     default, is the analytic backend's frictionless contact: a rolling ball's spin then cannot brake it
     in a collision), ``ball_restitution`` (dimensionless, [0, 1]) of a ball-ball impact (both backends;
-    0, the default, is inelastic) and ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the
-    surface; PyBullet's ``contact_breaking_threshold_m`` (m) and ``solver_iterations``.
+    0, the default, is inelastic; PyBullet's elastic impacts match the closed form at the default
+    2080 Hz only: they end inelastic at 8320 Hz and grow with the skin's friction) and
+    ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the surface; PyBullet's
+    ``contact_breaking_threshold_m`` (m) and ``solver_iterations``.
     ``randomization``: ranges sampled per episode from the reset seed (``Randomization``; empty: off).
     ``actuator_response``: second-order response and dead band (``ActuatorResponse``; off by default).
     Build one with ``display_config(preset, **fields)``.

@@ -47,7 +47,8 @@ def closed_form(offset_px: float, restitution: float = 0.0) -> np.ndarray:
 @pytest.mark.parametrize("restitution", [0.0, 1.0], ids=["inelastic", "elastic"])
 def test_a_collision_of_two_rolling_balls_ends_as_the_closed_form(cls, offset_px, restitution):
     """Elastic: head-on 0.4 u and 0.6 u (e_r = 0.2; point masses would give 0 and u). PyBullet's elastic
-    impact passes 2 % more (0.038 pixel/s at u = 2 pixel/s head-on, 0.045 glancing)."""
+    impact passes 2 % more (0.038 pixel/s at u = 2 pixel/s head-on, 0.045 glancing) at the default 2080 Hz; its
+    restitution is not converged (inelastic at 8320 Hz), so this holds at the default preset."""
     v = collide(cls, offset_px, ball_restitution=restitution)
     np.testing.assert_allclose(v, closed_form(offset_px, restitution), atol=0.03 if restitution == 0 else 0.05)
     np.testing.assert_allclose(v.sum(axis=0), [SPEED_PX_S, 0.0], atol=0.03)  # rolling momentum kept
