@@ -8,10 +8,15 @@ again on the backend it names, the same seeded episodes, for the path error. Per
 value, its 1-sigma and (value - hidden) / sigma. Targets: delays exact; lag, rolling resistance and
 damping within 15 %; the hidden value within 3 sigma in at least 90 % of the cases.
 
+With ``--converged`` the recordings come from PyBullet at its converged settings instead (8320 Hz,
+16 skin vertices per pixel: the reference of ``validate_analytic.py``), which tells the fit's own bias
+from the ``default`` preset's discretisation (``sysid_backend_gap.py``).
+
     python benchmarks/sysid_grid.py                  # resumable: each grid point cached in --cache
     python benchmarks/sysid_grid.py --points 0 1
+    python benchmarks/sysid_grid.py --converged      # cached in --cache + "_converged"
 
-Writes benchmarks/results/sysid_grid.md and .json.
+Writes benchmarks/results/sysid_grid.md and .json (sysid_grid_converged.* with ``--converged``).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ GRID = [
 NOISE_PX = 0.01
 EPISODES = (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))
 SEED = 17
+CONVERGED = {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}  # validate_analytic.py's reference
 FITTED = ("rolling_resistance_mm", "damping_per_s", "actuator_tau_s")
 REL_TARGET = 0.15
 
@@ -74,10 +80,12 @@ def path_error_px(a: list, b: list) -> float:
     )
 
 
-def run_point(k: int, backend: str = "pybullet", preset: str = "default") -> dict:
+def run_point(k: int, backend: str = "pybullet", preset: str = "default", converged: bool = False) -> dict:
     point = GRID[k]
     t0 = time.perf_counter()
     hidden = hidden_config(point)
+    if converged:
+        hidden["display"].update(CONVERGED)
     trajs = record({"backend": backend, "preset": preset, **hidden})
     r = fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64)
     cfg = r.config()
@@ -103,21 +111,22 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default="runs/sysid_grid")
     ap.add_argument("--record-backend", default="pybullet", help="where the recordings are made (pybullet)")
     ap.add_argument("--preset", default="default", help="the recordings' fidelity preset (default)")
+    ap.add_argument("--converged", action="store_true", help="record on PyBullet at 8320 Hz, 16 vertices per pixel")
     args = ap.parse_args(argv)
-    cache = Path(args.cache)
+    cache = Path(args.cache + ("_converged" if args.converged else ""))
     cache.mkdir(parents=True, exist_ok=True)
     rows = []
     for k in args.points:
         f = cache / f"point{k}.json"
         if not f.exists():
-            f.write_text(json.dumps(run_point(k, args.record_backend, args.preset), indent=1))
+            f.write_text(json.dumps(run_point(k, args.record_backend, args.preset, args.converged), indent=1))
         rows.append(json.loads(f.read_text()))
         print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)
-    write(rows)
+    write(rows, args.converged)
     return 0
 
 
-def write(rows: list) -> None:
+def write(rows: list, converged: bool = False) -> None:
     cases, within, lines = 0, 0, []
     for r in rows:
         h, v, s = r["hidden"], r["values"], r["sigma"]
@@ -137,25 +146,38 @@ def write(rows: list) -> None:
             f"| {'yes' if delays_ok else 'no'} | {r['path_error_px']:.3f} |"
         )
     rel_ok = sum(abs(r["values"][n] - r["hidden"][n]) <= REL_TARGET * r["hidden"][n] for r in rows for n in FITTED)
-    out = {"rows": rows, "within_3_sigma": within / max(cases, 1), "within_15_percent": rel_ok / max(cases, 1)}
+    rel_sigma = {
+        n: float(np.median([r["sigma"][n] / r["values"][n] for r in rows if r["values"][n] > 0])) for n in FITTED
+    }
+    out = {
+        "rows": rows,
+        "within_3_sigma": within / max(cases, 1),
+        "within_15_percent": rel_ok / max(cases, 1),
+        "median_sigma_relative": rel_sigma,
+    }
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "sysid_grid.json").write_text(json.dumps(out, indent=1))
+    name = "sysid_grid_converged" if converged else "sysid_grid"
+    where = "converged: 8320 Hz, 16 skin vertices per pixel" if converged else "default preset"
+    (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=1))
     md = [
-        "# System identification over a grid of hidden physics (PyBullet recordings, camera noise)",
+        f"# System identification over a grid of hidden physics (PyBullet {where.split(':')[0]}, camera noise)",
         "",
-        f"`python benchmarks/sysid_grid.py`: per grid point 3 APF episodes on PyBullet (default preset, camera "
+        f"`python benchmarks/sysid_grid.py{' --converged' if converged else ''}`: per grid point 3 APF episodes on "
+        f"PyBullet ({where}, camera "
         f"noise {NOISE_PX} pixel), fitted by `shapeball sysid`'s `fit`; the fitted config run again (same seeds) "
         "for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma (error, error in sigma).",
         "",
         f"Fitted within 15 %: {rel_ok} of {cases}; hidden within 3 sigma: {within} of {cases} "
-        f"({100 * within / max(cases, 1):.0f} %).",
+        f"({100 * within / max(cases, 1):.0f} %). Median 1-sigma relative to the fitted value: "
+        + ", ".join(f"{n} {100 * v:.0f} %" for n, v in rel_sigma.items())
+        + ".",
         "",
         "| point | delay (periods) | camera latency (periods) | rolling resistance (mm) | damping (1/s) | lag (s) "
         "| delays exact | path error of a rerun (pixel) |",
         "|---|---|---|---|---|---|---|---|",
         *lines,
     ]
-    (RESULTS / "sysid_grid.md").write_text("\n".join(md) + "\n")
+    (RESULTS / f"{name}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
 
 

@@ -26,7 +26,11 @@ MAX_TAU_S, MAX_INV_RATE = 0.5, 0.05  # search bounds: lag (s); 1 / top speed (s/
 MAX_ROLLING_MM, MAX_DAMPING = 2.0, 10.0
 CHUNK_STEPS = 256  # control steps an actuator replay runs at most (longer episodes are cut into chunks)
 WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to settle the lag
-MAX_WINDOWS = 256  # ball windows per fit at most (evenly spread over the recordings)
+# Ball windows per fit at most (evenly spread over the recordings). The windows start at every step: on PyBullet
+# recordings, windows every half window (a third as many) put rolling resistance 0.3 mm at 0.377 +- 0.020 against
+# 0.319 +- 0.022 from every step (b and damping correlate at -0.99 in a 0.5 s window, and the backends' paths part
+# most on a fast-moving skin: a few windows move the fit along that valley).
+MAX_WINDOWS = 512
 
 
 @dataclass
@@ -324,7 +328,7 @@ def fit_ball(
     best, left_out = None, 0
     for L in range(max_shift_steps + 1):
         tick()
-        data = _BallData(trajs, base, window_steps, L, stride=max(window_steps // 2, 1), max_windows=max_windows)
+        data = _BallData(trajs, base, window_steps, L, stride=1, max_windows=max_windows)
         left_out = max(left_out, data.hidden_windows)
         if not data.starts:
             break
