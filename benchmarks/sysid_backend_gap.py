@@ -94,7 +94,7 @@ def path_gap(display: dict | None = None) -> tuple:
     recordings (``display`` overrides) against the analytic ball stage."""
     cfg = config(0.0, 0.0)
     cfg["display"].update(display or {})
-    b, c, sb, sc, nw, data = ball_fit(record(cfg), 0, 1)
+    b, c, sb, sc, nw, _, data = ball_fit(record(cfg), 0, 1)
     gap = -data.residual([0.0, 0.0])
     end = gap.reshape(13, nw, 2)[-1]
     motion = np.abs(np.diff(data.heights, axis=0)).mean(axis=(0, 2, 3))
@@ -104,11 +104,16 @@ def path_gap(display: dict | None = None) -> tuple:
 
 
 def ball_fit(trajs, shift: int, stride: int) -> tuple:
-    """(b, c, sigma b, sigma c, windows, data) of the ball stage at a known camera shift."""
+    """(b, c, sigma b, sigma c, windows, correlation of b and c, data) of the ball stage at a known camera
+    shift; the correlation from the Gauss-Newton covariance (J^T J)^-1 at the fit."""
     data = _BallData(trajs, SimConfig(), 13, shift, stride, 512)
     x, _, res = _minimise(lambda y: float(np.mean(data.residual(y) ** 2)), [0.05, 0.2], [0, 0], [2.0, 10.0], 64)
     sig = np.hypot(_sigma(data.residual, np.asarray(x, float), [0.01, 0.02], data.groups), res)
-    return float(x[0]), float(x[1]), float(sig[0]), float(sig[1]), len(data.starts), data
+    at = np.maximum(x, [0.01, 0.02])  # central differences inside the bounds
+    J = np.stack([data.residual(at + e) - data.residual(at - e) for e in np.diag([0.01, 0.02])], axis=1)
+    cov = np.linalg.inv(J.T @ J)
+    corr = float(cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1]))
+    return float(x[0]), float(x[1]), float(sig[0]), float(sig[1]), len(data.starts), corr, data
 
 
 def main() -> int:
@@ -141,7 +146,7 @@ def main() -> int:
         )
     }
     noisy = record(config(0.3, 0.6, tau_s=0.02, delay_steps=3, noise_px=0.01), fields=2, positions=1)
-    out["stride"] = {str(s): ball_fit(noisy, 0, s)[:5] for s in (6, 1)}
+    out["stride"] = {str(s): ball_fit(noisy, 0, s)[:6] for s in (6, 1)}
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "sysid_backend_gap.json").write_text(json.dumps(out, indent=1))
     nf, lo, st = out["normal_force"], out["lossless"], out["stride"]
@@ -160,10 +165,10 @@ def main() -> int:
         "its vertex lines.",
         f"3. PyBullet without losses, fitted by the analytic ball stage ({lo['windows']} windows, no camera noise): "
         f"b = {lo['b_mm']:.4f} +- {lo['sigma'][0]:.4f} mm, c = {lo['c_per_s']:.4f} +- {lo['sigma'][1]:.4f} /s: "
-        "PyBullet's numerics add no loss the fit would see. The windows' path gap after 13 steps (pixel, rms) "
-        f"by the skin's motion under them, slowest to fastest third: "
-        f"{', '.join(f'{v:.4f}' for v in lo['gap_px_by_skin_motion'])}: the backends part on a fast-moving skin, "
-        "mostly across the ball's path, not along it.",
+        "PyBullet's numerics add no net loss: the fit lands on zero (its sigma here is the search's resolution "
+        "at the bound). The windows' path gap after 13 steps (pixel, rms) by the skin's motion under them, "
+        "slowest to fastest third: "
+        f"{', '.join(f'{v:.4f}' for v in lo['gap_px_by_skin_motion'])}: the backends part on a fast-moving skin.",
         "4. Skin resolution (the same lossless episodes; path gap after 13 steps by skin motion, and rms over "
         "all steps, pixel): "
         + "; ".join(
@@ -175,8 +180,9 @@ def main() -> int:
         "5. Window selection (0.3 mm, 0.6 /s hidden, camera noise 0.01 pixel, right camera shift): windows every "
         f"6 steps ({st['6'][4]}) give b = {st['6'][0]:.3f} +- {st['6'][2]:.3f} mm, c = {st['6'][1]:.3f} +- "
         f"{st['6'][3]:.3f} /s; every step ({st['1'][4]}) b = {st['1'][0]:.3f} +- {st['1'][2]:.3f}, c = "
-        f"{st['1'][1]:.3f} +- {st['1'][3]:.3f}. b and c correlate at about -0.99 in a 0.5 s window, so the "
-        "few windows where the backends part move the fit along that valley; every window averages them.",
+        f"{st['1'][1]:.3f} +- {st['1'][3]:.3f}. b and c correlate at "
+        f"{st['1'][5]:.3f} in a 0.5 s window, so the few windows where the backends part move the fit along "
+        "that valley; every window averages them.",
     ]
     (RESULTS / "sysid_backend_gap.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))

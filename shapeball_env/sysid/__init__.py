@@ -11,8 +11,9 @@
    in one ``AnalyticBatch`` from the recorded state at their start, under the recorded heights; the
    rolling-resistance arm (mm) and damping rate (1/s) are fitted by least squares of the predicted
    positions, for each camera latency L (whole control periods, scanned: a delayed camera shifts the
-   positions against the heights that moved the ball), keeping the best. A window that reads a sample
-   where the ball was not visible (the tracker held its last position) or lost is left out.
+   positions against the heights that moved the ball), keeping the best, on windows every half window;
+   the losses are then fitted again at that shift on windows starting at every step. A window that
+   reads a sample where the ball was not visible (the tracker held its last position) or lost is left out.
 
 Recordings are checked first (``recordings.check_recordings``: one geometry, at least one step,
 finite values). Long recordings cost a bounded time per objective evaluation: stage 1 replays episodes
@@ -25,7 +26,10 @@ the ball the larger of that and the cluster-robust (sandwich) covariance over gr
 windows, since residuals within a window are correlated (benchmarks/results/sysid_grid.md checks it
 over a grid of hidden values). The ball's mass cancels out of rolling and is not identifiable from
 kinematics. The fitted config names the backend whose model it was fitted with and the losses it
-applies (``Dissipation.model = "applied"``, the same on PyBullet).
+applies (``Dissipation.model = "applied"``, the same on PyBullet). Converged PyBullet (8320 Hz, 16 skin
+vertices per pixel) and that model agree window by window; PyBullet ``default``'s coarser skin parts
+from both on a fast-moving skin, which the fit of its recordings puts partly into the losses
+(benchmarks/results/sysid_backend_gap.md).
 """
 
 from .fit import SysIdResult, fit

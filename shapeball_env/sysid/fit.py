@@ -24,12 +24,14 @@ DEFAULT_PERIOD_S = SimConfig().control_period_s  # 1/26 s, the paper's display
 
 MAX_TAU_S, MAX_INV_RATE = 0.5, 0.05  # search bounds: lag (s); 1 / top speed (s/mm; 0 = no limit)
 MAX_ROLLING_MM, MAX_DAMPING = 2.0, 10.0
+BALL_BOX = ([0.0, 0.0], [MAX_ROLLING_MM, MAX_DAMPING])  # the ball fit's search box (mm, 1/s)
 CHUNK_STEPS = 256  # control steps an actuator replay runs at most (longer episodes are cut into chunks)
 WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to settle the lag
-# Ball windows per fit at most (evenly spread over the recordings). The windows start at every step: on PyBullet
-# recordings, windows every half window (a third as many) put rolling resistance 0.3 mm at 0.377 +- 0.020 against
-# 0.319 +- 0.022 from every step (b and damping correlate at -0.99 in a 0.5 s window, and the backends' paths part
-# most on a fast-moving skin: a few windows move the fit along that valley).
+# Ball windows per fit at most (evenly spread over the recordings). The camera shift is scanned on windows every
+# half window; the losses are then fitted on windows at every step: on PyBullet default recordings a third as many
+# windows put rolling resistance 0.3 mm at 0.377 +- 0.020 against 0.328 +- 0.017 from every step (b and damping
+# correlate at -0.95 in a 0.5 s window, and PyBullet default's skin facets part its paths from the model's most on
+# a fast-moving skin: a few windows move the fit along that valley; benchmarks/results/sysid_backend_gap.md).
 MAX_WINDOWS = 512
 
 
@@ -326,21 +328,15 @@ def fit_ball(
         raise ValueError(f"window_steps must be a whole number of control steps >= 1, got {window_steps!r}")
     hidden = sum(int((~np.asarray(t.visible[:, 0], bool)).sum()) for t in trajs)
     best, left_out = None, 0
-    for L in range(max_shift_steps + 1):
+    for L in range(max_shift_steps + 1):  # the camera shift, from windows every half window
         tick()
-        data = _BallData(trajs, base, window_steps, L, stride=1, max_windows=max_windows)
+        data = _BallData(trajs, base, window_steps, L, stride=max(window_steps // 2, 1), max_windows=max_windows)
         left_out = max(left_out, data.hidden_windows)
         if not data.starts:
             break
-        x, f, res = _minimise(
-            lambda x, data=data: float(np.mean(data.residual(x) ** 2)),
-            [0.05, 0.2],
-            [0, 0],
-            [MAX_ROLLING_MM, MAX_DAMPING],
-            evals,
-        )
+        x, f, res = _minimise(lambda x, data=data: float(np.mean(data.residual(x) ** 2)), [0.05, 0.2], *BALL_BOX, evals)
         if best is None or f < best[2]:
-            best = (L, x, f, data, res)
+            best = (L, x, f)
     if hidden:
         warnings.warn(
             f"the ball was not visible in {hidden} recorded sample(s); the {left_out} window(s) that read them "
@@ -352,7 +348,9 @@ def fit_ball(
             f"no window of {window_steps} steps with the ball on the surface and visible in the recordings "
             "(record longer episodes or pass a smaller --window-steps)"
         )
-    L, x, f, data, res = best
+    L, x0, _ = best  # the losses at that shift, from windows at every step
+    data = _BallData(trajs, base, window_steps, L, stride=1, max_windows=max_windows)
+    x, f, res = _minimise(lambda x: float(np.mean(data.residual(x) ** 2)), x0, *BALL_BOX, evals)
     sig = np.hypot(_sigma(data.residual, np.asarray(x, float), [0.01, 0.02], data.groups), res)  # + the search's
     T = base.control_period_s
     return SysIdResult(
