@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from shapeball_env.evaluation import evaluate
+from shapeball_env.evaluation.trajectory import load_all, save_all
 from shapeball_env.sysid import fit
 
 RESULTS = Path(__file__).parent / "results"
@@ -80,13 +81,24 @@ def path_error_px(a: list, b: list) -> float:
     )
 
 
-def run_point(k: int, backend: str = "pybullet", preset: str = "default", converged: bool = False) -> dict:
+def run_point(
+    k: int, backend: str = "pybullet", preset: str = "default", converged: bool = False, cache: Path | None = None
+) -> dict:
+    """One grid point: record (kept under ``cache``/point<k>_recordings when given), fit, rerun."""
     point = GRID[k]
     t0 = time.perf_counter()
     hidden = hidden_config(point)
     if converged:
         hidden["display"].update(CONVERGED)
-    trajs = record({"backend": backend, "preset": preset, **hidden})
+    kept = cache / f"point{k}_recordings" if cache is not None else None
+    if kept is not None and (kept / "done").exists():
+        trajs = load_all(kept)
+    else:
+        trajs = record({"backend": backend, "preset": preset, **hidden})
+        if kept is not None:
+            kept.mkdir(parents=True, exist_ok=True)
+            save_all(trajs, kept, "episode")
+            (kept / "done").write_text("")
     r = fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64)
     cfg = r.config()
     cfg["sensing"]["noise_px"] = NOISE_PX  # the same camera, to replay the same seeded episodes
@@ -119,7 +131,7 @@ def main(argv=None) -> int:
     for k in args.points:
         f = cache / f"point{k}.json"
         if not f.exists():
-            f.write_text(json.dumps(run_point(k, args.record_backend, args.preset, args.converged), indent=1))
+            f.write_text(json.dumps(run_point(k, args.record_backend, args.preset, args.converged, cache), indent=1))
         rows.append(json.loads(f.read_text()))
         print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)
     write(rows, args.converged)

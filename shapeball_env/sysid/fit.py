@@ -104,6 +104,31 @@ def _minimise(f, x0, lo, hi, evals: int = 120, seed: int = 1):
     return lo + best_u * (hi - lo), best_f, stds * (hi - lo)
 
 
+def _polish(residual_fn, x, lo, hi, scale, steps: int = 4) -> tuple[np.ndarray, float]:
+    """(x, mean square residual) after up to ``steps`` bounded Gauss-Newton steps from x (central
+    differences of ``scale``), each kept only where it lowers the mean square. The ball's two losses
+    trade off along a narrow valley (correlation about -0.95) that CMA-ES's evaluations do not always
+    reach the bottom of (0.338 where 0.328 was lower); the residuals are smooth in them."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    x = np.asarray(x, float)
+    r = residual_fn(x)
+    f = float(np.mean(r**2))
+    for _ in range(steps):
+        cols = []
+        for i, h in enumerate(scale):
+            up, down = x.copy(), x.copy()
+            up[i], down[i] = min(x[i] + h, hi[i]), max(x[i] - h, lo[i])
+            cols.append((residual_fn(up) - residual_fn(down)) / (up[i] - down[i]))
+        J = np.stack(cols, axis=1)
+        trial = np.clip(x + np.linalg.lstsq(J, -r, rcond=None)[0], lo, hi)
+        r_trial = residual_fn(trial)
+        f_trial = float(np.mean(r_trial**2))
+        if not f_trial < f:
+            break
+        x, r, f = trial, r_trial, f_trial
+    return x, f
+
+
 def _sigma(residual_fn, x, scale, groups: np.ndarray | None = None) -> np.ndarray:
     """1-sigma of x from the Gauss-Newton covariance s^2 (J^T J)^-1 of residual_fn at x (central
     differences); with ``groups`` (a cluster id per residual) the larger of that and the cluster-robust
@@ -351,6 +376,7 @@ def fit_ball(
     L, x0, _ = best  # the losses at that shift, from windows at every step
     data = _BallData(trajs, base, window_steps, L, stride=1, max_windows=max_windows)
     x, f, res = _minimise(lambda x: float(np.mean(data.residual(x) ** 2)), x0, *BALL_BOX, evals)
+    x, f = _polish(data.residual, x, *BALL_BOX, [0.01, 0.02])
     sig = np.hypot(_sigma(data.residual, np.asarray(x, float), [0.01, 0.02], data.groups), res)  # + the search's
     T = base.control_period_s
     return SysIdResult(
