@@ -15,6 +15,9 @@ resistance high and the damping low. Measured here, each on APF episodes (a v = 
    with 16 vertex intervals, and at the converged settings (16 and 8320 Hz).
 5. Window selection: grid point 5 of ``sysid_grid.py`` (0.3 mm, 0.6 /s, camera noise 0.01 pixel)
    fitted from windows every 6 steps (the earlier fit) and from windows every step.
+6. Filtered velocities: analytic recordings with almost no losses (0.003 mm,
+   0.011 /s, the sim-to-real benchmark's low_losses model) whose velocities are the true ones, and the
+   same with the paper's velocity filter (Eqs. 26-28, what a tracker reports), fitted by the ball stage.
 
     python benchmarks/sysid_backend_gap.py      # about 2 min; writes benchmarks/results/sysid_backend_gap.md
 """
@@ -34,7 +37,7 @@ from shapeball_env.config import Dissipation, SimConfig
 from shapeball_env.display import BallSpec
 from shapeball_env.evaluation import evaluate
 from shapeball_env.sim import sim_display
-from shapeball_env.sysid.fit import _BallData, _minimise, _sigma
+from shapeball_env.sysid.fit import _BallData, _minimise, _sigma, fit_ball
 
 RESULTS = Path(__file__).parent / "results"
 T = 1 / 26
@@ -147,6 +150,18 @@ def main() -> int:
     }
     noisy = record(config(0.3, 0.6, tau_s=0.02, delay_steps=3, noise_px=0.01), fields=2, positions=1)
     out["stride"] = {str(s): ball_fit(noisy, 0, s)[:6] for s in (6, 1)}
+    out["velocity_filter"] = {}
+    for filtered in (False, True):
+        cfg = {
+            "backend": "analytic",
+            "display": {
+                "actuator_tau_s": 0.0053,
+                "dissipation": {"rolling_resistance_mm": 0.003, "damping_per_s": 0.011},
+            },
+            "sensing": {"noise_px": 0.01, "velocity_filter": filtered},
+        }
+        r = fit_ball(record(cfg, fields=2, positions=1), SimConfig(), max_shift_steps=3, evals=48)
+        out["velocity_filter"][str(filtered)] = {"values": r.values, "sigma": r.sigma}
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "sysid_backend_gap.json").write_text(json.dumps(out, indent=1))
     nf, lo, st = out["normal_force"], out["lossless"], out["stride"]
@@ -183,6 +198,15 @@ def main() -> int:
         f"{st['1'][1]:.3f} +- {st['1'][3]:.3f}. b and c correlate at "
         f"{st['1'][5]:.3f} in a 0.5 s window, so the few windows where the backends part move the fit along "
         "that valley; every window averages them.",
+        "6. Filtered velocities (analytic recordings, 0.003 mm and 0.011 /s hidden, no camera latency): "
+        + "; ".join(
+            f"{'the paper velocity filter' if k == 'True' else 'true velocities'}: b = "
+            f"{v['values']['rolling_resistance_mm']:.3f} +- {v['sigma']['rolling_resistance_mm']:.3f} mm, c = "
+            f"{v['values']['damping_per_s']:.3f} +- {v['sigma']['damping_per_s']:.3f} /s, latency "
+            f"{round(v['values']['latency_s'] / T)} periods"
+            for k, v in out["velocity_filter"].items()
+        )
+        + ". Each window starts from the recorded velocity; a filter's lagging estimate biases the fit.",
     ]
     (RESULTS / "sysid_backend_gap.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
