@@ -63,7 +63,7 @@ GRID = {
 @pytest.mark.slow
 @pytest.mark.parametrize("point,within", list(GRID.values()), ids=list(GRID))
 def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point, within):
-    """PyBullet default with camera noise (3 episodes, 1-2 min a point): delays exact, the lag and the
+    """PyBullet default with camera noise (3 episodes, about a minute a point): delays exact, the lag and the
     losses named within 15 %, every hidden value within 3 sigma."""
     b, c, tau, d, lat = point
     r = fit(_record(point), max_delay_steps=d + 1, max_shift_steps=lat + 1, evals=48)
