@@ -24,7 +24,10 @@ HIDDEN = {
 
 @pytest.fixture(scope="module")
 def recorded():
+    # the skin resolved (16 vertices per pixel): PyBullet default's 15 mm facets bias the losses by up
+    # to 25 % (benchmarks/results/sysid_backend_gap.md), which this test's tolerance cannot absorb
     display = {
+        "skin_vertices_per_pixel": 16,
         "actuator_delay_s": HIDDEN["actuator_delay_s"],
         "actuator_tau_s": HIDDEN["actuator_tau_s"],
         "dissipation": {"rolling_resistance_mm": HIDDEN["rolling_resistance_mm"], "damping_per_s": 0.8},
