@@ -129,6 +129,16 @@ class Dissipation:
         linear/angular damping (the v0 env ids; their deceleration grows with the step: 1.16x the
         model at 2080 Hz). The analytic backend always applies the formula.
 
+    Speed-dependent losses (``models.rolling_losses``; off by default, both backends, ``"applied"`` only):
+    low_speed_resistance_mm: extra rolling arm at rest b_slow (mm), fading with the speed u as
+        b(u) = rolling_resistance_mm + b_slow exp(-u / low_speed_scale_px_s): large losses at low speed,
+        small at high speed. Plausible 0-1 mm.
+    low_speed_scale_px_s: the speed u_slow (pixel/s) over which that extra arm fades. Plausible 0.1-5.
+    breakaway_slope_deg: static sinkage: a ball slower than ``breakaway_speed_px_s`` must climb out of its
+        dip in the skin, so it stays on a slope below theta_b and rolls off above (an arm r tan(theta_b)
+        while at rest). 0 = off; plausible 0-5 deg (a ball sunk delta into the skin: sin ~ sqrt(2 delta / r)).
+    breakaway_speed_px_s: below this speed (pixel/s) the ball counts as at rest. Plausible 0.01-0.5.
+
     Default (README, "Dissipation"): b = 0.05 mm, the hysteresis rolling friction of a 40 mm, 2.7 g ball on
     soft silicone (Tabor: b ~ (3/16) alpha a, Hertz contact radius a ~ 1.4 mm at E ~ 0.1 MPa, loss fraction
     alpha ~ 0.2); c = 0.05 /s, air drag on a table-tennis ball linearised at 5 pixel/s (C_d ~ 0.5).
@@ -137,6 +147,10 @@ class Dissipation:
     rolling_resistance_mm: float = 0.05
     damping_per_s: float = 0.05
     model: str = "applied"
+    low_speed_resistance_mm: float = 0.0
+    low_speed_scale_px_s: float = 1.0
+    breakaway_slope_deg: float = 0.0
+    breakaway_speed_px_s: float = 0.05
 
     def __post_init__(self):
         check_fields(self, "display.dissipation.")
@@ -146,6 +160,32 @@ class Dissipation:
         )
         _check(self.rolling_resistance_mm >= 0, "display.dissipation.rolling_resistance_mm must be >= 0")
         _check(self.damping_per_s >= 0, "display.dissipation.damping_per_s must be >= 0")
+        _check(
+            self.low_speed_resistance_mm >= 0,
+            "display.dissipation.low_speed_resistance_mm must be >= 0 (0 = off; plausible 0-1 mm), "
+            f"got {self.low_speed_resistance_mm:g}",
+        )
+        _check(
+            self.low_speed_scale_px_s > 0,
+            "display.dissipation.low_speed_scale_px_s must be > 0 (the speed over which the low-speed arm "
+            f"fades; plausible 0.1-5 pixel/s), got {self.low_speed_scale_px_s:g}",
+        )
+        _check(
+            0 <= self.breakaway_slope_deg < 45,
+            "display.dissipation.breakaway_slope_deg must be in [0, 45) (0 = off; plausible 0-5 deg), "
+            f"got {self.breakaway_slope_deg:g}",
+        )
+        _check(
+            self.breakaway_speed_px_s > 0,
+            "display.dissipation.breakaway_speed_px_s must be > 0 (the speed below which a ball counts as "
+            f"at rest; plausible 0.01-0.5 pixel/s), got {self.breakaway_speed_px_s:g}",
+        )
+        speed_law = self.low_speed_resistance_mm > 0 or self.breakaway_slope_deg > 0
+        _check(
+            not (speed_law and self.model == "pybullet"),
+            "display.dissipation: low_speed_resistance_mm and breakaway_slope_deg need model='applied' "
+            "(PyBullet's own rolling friction has no speed law); set model='applied' or switch them off",
+        )
 
 
 NO_DISSIPATION = Dissipation(0.0, 0.0)

@@ -12,6 +12,13 @@ CASES = [
     (ShapeBallVectorEnv, {"task": "position"}),
     (ShapeBallVectorEnv, {"task": "position", "config": {"task_params": {"reward_type": "sparse"}}}),
     (ShapeBallVectorEnv, {"task": "obstacle"}),
+    (
+        ShapeBallVectorEnv,
+        {
+            "task": "obstacle",
+            "config": {"display": {"dissipation": {"low_speed_resistance_mm": 0.3, "breakaway_slope_deg": 2.0}}},
+        },
+    ),
     (ShapeBallVectorEnv, {"task": "velocity_field"}),
     (ShapeBallVectorEnv, {"task": "limit_cycle"}),
     (MultiBallVectorEnv, {"task": "position", "n_balls": 3}),

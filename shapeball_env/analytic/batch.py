@@ -110,6 +110,7 @@ class AnalyticBatch(BatchDisplay):
                 MIN_CONTACT_DET,
                 a.footprint_n,
                 kernel_shape(c),
+                *self.ball.law,
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():

@@ -15,7 +15,7 @@ Dissipation (``config.Dissipation``), after the velocity update of each substep 
 ``models.rolling_losses`` that PyBullet applies too:
   damping: v *= exp(-c dt) (c in 1/s);
   rolling resistance: |v| -= (3/5) (b / r) (N / M) dt, clamped at 0, b the rolling-resistance arm
-  (m), N / M = max(G + v^T Hess H v, 0) / sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
+  (m; it may vary with the speed: ``rolling_losses.SpeedLaw``), N / M = max(G + v^T Hess H v, 0) / sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
 Integration: semi-implicit Euler, v first, then x += v dt.
 
 Contact (``AnalyticConfig.contact``): the offset surface above, or the footprint contact
@@ -56,6 +56,7 @@ class RollingBall:
         self.footprint_n = footprint_n  # > 0: the footprint contact's search grid (``footprint``)
         self.g = units.G_M_S2
         self.damp, self.k_roll = self.losses(config)
+        self.law = rolling_losses.speed_law(config.dissipation, config.ball_diameter_mm / 2, config.pitch_mm)
 
     def losses(self, config: SimConfig) -> tuple[float, float]:
         """(exp(-c dt), (3/5) b / r) of ``config``'s dissipation: the per-substep damping factor and the
@@ -109,11 +110,12 @@ class RollingBall:
         vx -= f * gx
         vy -= f * gy
         v *= damp_col
-        rolling = k_roll_col > 0.0
+        law = self.law
+        rolling = (k_roll_col > 0.0) | rolling_losses.has_losses(0.0, law)
         if rolling.any():
             speed = np.sqrt(vx * vx + vy * vy)
             normal = np.maximum(self.g + vkv, 0.0) / np.sqrt(s)
-            v *= np.where(rolling, rolling_losses.speed_scale_array(speed, normal, k_roll_col, dt_col), 1.0)
+            v *= np.where(rolling, rolling_losses.speed_scale_array(speed, normal, k_roll_col, dt_col, law), 1.0)
         p += v * dt_col
 
     def skin_push(self, p, v, sampler, padded_old, padded_new, offsets, dt_update, w_prev, moving) -> np.ndarray:

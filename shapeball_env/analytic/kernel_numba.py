@@ -43,6 +43,11 @@ class Physics(NamedTuple):
     min_det: float  # dynamics.MIN_CONTACT_DET
     footprint_n: int  # > 0: the footprint contact's search grid (``AnalyticConfig.footprint_n``), 0: the offset surface
     shape: float  # the skin kernel's shape parameter (``surface.kernel_shape``)
+    # the rolling arm's speed law (``rolling_losses.SpeedLaw``; zeros: off)
+    k_slow: float = 0.0
+    inv_u_slow: float = 0.0
+    k_rest: float = 0.0
+    u_rest: float = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -153,11 +158,13 @@ def surface_derivatives(padded, offset, px, py, c, inv_w):
 
 
 @njit(cache=True, inline="always")
-def dissipate(vx, vy, damp, k_roll, g, vkv, s, dt):
-    """Damping, then rolling resistance (``dynamics`` module docstring): the velocity after the losses."""
+def dissipate(vx, vy, damp, k_roll, vkv, s, dt, c):
+    """Damping, then rolling resistance (``dynamics`` module docstring, the speed law of ``c``): the velocity
+    after the losses."""
     vx, vy = vx * damp, vy * damp
-    if k_roll > 0.0:
-        scale = _speed_scale(math.sqrt(vx * vx + vy * vy), max(g + vkv, 0.0) / math.sqrt(s), k_roll, dt)
+    if k_roll > 0.0 or c.k_slow > 0.0 or c.u_rest > 0.0:
+        speed, normal = math.sqrt(vx * vx + vy * vy), max(c.g + vkv, 0.0) / math.sqrt(s)
+        scale = _speed_scale(speed, normal, k_roll, dt, c.k_slow, c.inv_u_slow, c.k_rest, c.u_rest)
         vx, vy = vx * scale, vy * scale
     return vx, vy
 
@@ -195,7 +202,7 @@ def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, g_prev, m, c)
         f = c.hollow * c.g / s * dt
     else:
         f = (c.hollow * c.g + vkv) / s * dt
-    return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, c.g, vkv, s, dt)
+    return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, vkv, s, dt, c)
 
 
 @njit(cache=True, inline="always")

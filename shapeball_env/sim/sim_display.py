@@ -433,18 +433,12 @@ class SimDisplay(Display):
         return ball, self.config.lateral_friction / ball
 
     def _set_losses(self) -> None:
-        """This episode's applied losses per substep: (damping factor, rolling factor, dt s), or None."""
-        d, dt = self._episode.dissipation, 1.0 / self.config.physics_hz
-        applied = d.model == "applied" and (d.damping_per_s > 0 or d.rolling_resistance_mm > 0)
-        self._losses = (
-            (
-                rolling_losses.damping_factor(d.damping_per_s, dt),
-                rolling_losses.rolling_factor(d.rolling_resistance_mm, self._episode.ball_diameter_mm / 2),
-                dt,
-            )
-            if applied
-            else None
-        )
+        """This episode's applied losses per substep: (damping factor, rolling factor, dt s, speed law), or None."""
+        d, dt, radius_mm = self._episode.dissipation, 1.0 / self.config.physics_hz, self._episode.ball_diameter_mm / 2
+        k_roll = rolling_losses.rolling_factor(d.rolling_resistance_mm, radius_mm)
+        law = rolling_losses.speed_law(d, radius_mm, self.config.pitch_mm)
+        applied = d.model == "applied" and (d.damping_per_s > 0 or rolling_losses.has_losses(k_roll, law))
+        self._losses = (rolling_losses.damping_factor(d.damping_per_s, dt), k_roll, dt, law) if applied else None
 
     def _apply_losses(self) -> None:
         """One substep of ``models.rolling_losses`` on every dynamic ball (after PyBullet's step).
@@ -452,12 +446,13 @@ class SimDisplay(Display):
         On the skin (contact normal n from the skin to the ball, N the solver's normal force): the
         velocity and spin along the skin are scaled by the rolling-resistance factor, then everything
         by the damping factor; off the skin only the damping acts."""
-        damp, k_roll, dt = cast(tuple, self._losses)
+        damp, k_roll, dt, law = cast(tuple, self._losses)
+        rolling = rolling_losses.has_losses(k_roll, law)
         cid, skin, mass = self._cid, self._skin_body, self._mass_kg
         for b in self._dynamic_ids:
             (vx, vy, vz), (wx, wy, wz) = p.getBaseVelocity(b, physicsClientId=cid)
             scale = 1.0
-            if k_roll > 0.0:
+            if rolling:
                 force = nx = ny = nz = 0.0
                 for c in p.getContactPoints(bodyA=b, bodyB=skin, physicsClientId=cid):
                     f, (cx, cy, cz) = c[9], c[7]
@@ -468,7 +463,8 @@ class SimDisplay(Display):
                     nx, ny, nz = nx / norm, ny / norm, nz / norm
                     vn, wn = vx * nx + vy * ny + vz * nz, wx * nx + wy * ny + wz * nz
                     tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz  # velocity along the skin
-                    scale = rolling_losses.speed_scale(math.sqrt(tx * tx + ty * ty + tz * tz), force / mass, k_roll, dt)
+                    speed = math.sqrt(tx * tx + ty * ty + tz * tz)
+                    scale = rolling_losses.speed_scale(speed, force / mass, k_roll, dt, *law)
                     vx, vy, vz = vn * nx + scale * tx, vn * ny + scale * ty, vn * nz + scale * tz
                     wx, wy, wz = (
                         wn * nx + scale * (wx - wn * nx),
