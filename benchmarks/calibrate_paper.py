@@ -25,7 +25,7 @@ restart schedule and its random state are pickled (``<out>/search.pkl``) and the
 candidates appended to ``<out>/history.jsonl``: a killed search resumes where it stopped.
 
 Ablation (``--ablation``): one such search per entry of ``--ablate`` ("none": the base parameters
-only; otherwise the base plus one mechanism), interleaved one generation at a time, each in
+only; otherwise the base plus one mechanism, or several joined by "+"), interleaved one generation at a time, each in
 ``<out>/<mechanism>/``; ``--report`` then writes, per mechanism, the Pareto front of (rise, hold)
 shortfalls and how far it moved toward zero against "none" (``ablation.md`` / ``.json`` in ``<out>``).
 
@@ -70,6 +70,10 @@ PARAMS = {
     "noise_px": ("sensing", "noise_px", 0.0, 0.05, "camera position noise (pixel)"),
     "skin_dome_fraction": ("display", "skin_dome_fraction", 0.0, 0.5, "domed pads' dip between pads"),
     "skin_membrane_length_px": ("display", "skin_membrane_length_px", 0.02, 2.0, "membrane sqrt(D/T) (pixel)"),
+    "low_speed_resistance_mm": ("dissipation", "low_speed_resistance_mm", 0.0, 1.0, "extra rolling arm at rest (mm)"),
+    "low_speed_scale_px_s": ("dissipation", "low_speed_scale_px_s", 0.05, 3.0, "its fading speed (pixel/s)"),
+    "breakaway_slope_deg": ("dissipation", "breakaway_slope_deg", 0.0, 5.0, "breakaway slope at rest (deg)"),
+    "breakaway_speed_px_s": ("dissipation", "breakaway_speed_px_s", 0.01, 0.5, "at rest below (pixel/s)"),
 }
 BASE = [
     "latency_s",
@@ -89,6 +93,8 @@ MECHANISMS: dict[str, tuple[list[str], str | None]] = {
     "square": (["skin_transition_px"], "square"),
     "domed": (["skin_transition_px", "skin_dome_fraction"], "domed"),
     "membrane": (["skin_membrane_length_px"], "membrane"),
+    "low_speed_arm": (["low_speed_resistance_mm", "low_speed_scale_px_s"], None),
+    "breakaway": (["breakaway_slope_deg", "breakaway_speed_px_s"], None),
 }
 # one-at-a-time probes at the paper preset (``--probe``): mechanism -> (its values, skin kernel, analytic contact)
 PROBES: dict[str, tuple[dict[str, float], str, str]] = {
@@ -98,6 +104,8 @@ PROBES: dict[str, tuple[dict[str, float], str, str]] = {
     "gain_spread": ({"gain_spread": 0.1}, "catmull-rom", "offset"),
     "camera_noise": ({"noise_px": 0.02}, "catmull-rom", "offset"),
     "membrane": ({"skin_membrane_length_px": 0.1}, "membrane", "offset"),
+    "low_speed_arm": ({"low_speed_resistance_mm": 0.3, "low_speed_scale_px_s": 0.5}, "catmull-rom", "offset"),
+    "breakaway": ({"breakaway_slope_deg": 1.0, "breakaway_speed_px_s": 0.1}, "catmull-rom", "offset"),
     "footprint": ({}, "catmull-rom", "footprint"),
     "square": ({"skin_transition_px": 0.5}, "square", "footprint"),
     "domed": ({"skin_transition_px": 0.5, "skin_dome_fraction": 0.2}, "domed", "footprint"),
@@ -299,7 +307,7 @@ def ablation(args) -> None:
     out = Path(args.out)
     searches = {}
     for m in args.ablate.split(","):
-        mechs = [] if m == "none" else [m]
+        mechs = [] if m == "none" else m.split("+")
         names, skin = setup(mechs, args.skin)
         searches[m] = Search(out / m, names, skin, mechs, args)
     while True:

@@ -90,15 +90,20 @@ def test_mechanisms_add_their_dimensions_and_map_to_the_config():
     assert d.actuator_response.damping_ratio == pytest.approx(0.85)
     x0 = C.start_point(names, "paper")
     assert C.decode(x0, names)["latency_s"] == pytest.approx(0.254)
+    names, skin = C.setup(["breakaway", "low_speed_arm"], "catmull-rom")
+    diss = env_config(C.config_of(C.decode(np.full(len(names), 0.5), names), skin)).display_config().dissipation
+    assert diss.breakaway_slope_deg == pytest.approx(2.5) and diss.low_speed_resistance_mm == pytest.approx(0.5)
 
 
 def test_ablation_interleaves_one_search_per_mechanism_and_reports_fronts(tmp_path, monkeypatch):
     monkeypatch.setattr(C, "evaluate_candidate", fake_evaluate)
-    a = args_for(tmp_path, ablation=True, ablate="none,second_order", candidates=8)
+    a = args_for(tmp_path, ablation=True, ablate="none,second_order,breakaway+low_speed_arm", candidates=8)
     C.ablation(a)
     C.report_ablation(a)
     res = json.loads((tmp_path / "ablation.json").read_text())
-    assert set(res) == {"none", "second_order"} and all(r["candidates"] >= 8 for r in res.values())
+    assert set(res) == {"none", "second_order", "breakaway+low_speed_arm"}
+    assert all(r["candidates"] >= 8 for r in res.values())
+    assert {"breakaway_slope_deg", "low_speed_scale_px_s"} <= set(res["breakaway+low_speed_arm"]["front"][0]["params"])
     assert "| second_order |" in (tmp_path / "ablation.md").read_text()
 
 
