@@ -92,7 +92,8 @@ def test_a_coasting_ball_slows_as_the_speed_dependent_arm_says_at_a_fast_and_a_s
         ts, us = coast(backend, cfg, (8.0, 5.0), -u0, 0.0, steps, analytic)
         want = _coasting_speed(u0, ts, SLOW)
         lost, lost_model = u0 - np.abs(us[1:]), u0 - want[1:]
-        assert lost @ lost_model / (lost_model @ lost_model) == pytest.approx(1.0, abs=0.02 if backend == "pybullet" else 0.005)
+        tolerance = 0.02 if backend == "pybullet" else 0.005
+        assert lost @ lost_model / (lost_model @ lost_model) == pytest.approx(1.0, abs=tolerance)
         decel[u0] = lost[-1] / ts[-1]
     # the deceleration is 2.4x larger at 0.8 pixel/s than at 3 (a constant arm: the same at both)
     assert decel[0.8] / decel[3.0] == pytest.approx(

@@ -15,7 +15,8 @@ Dissipation (``config.Dissipation``), after the velocity update of each substep 
 ``models.rolling_losses`` that PyBullet applies too:
   damping: v *= exp(-c dt) (c in 1/s);
   rolling resistance: |v| -= (3/5) (b / r) (N / M) dt, clamped at 0, b the rolling-resistance arm
-  (m; it may vary with the speed: ``rolling_losses.SpeedLaw``), N / M = max(G + v^T Hess H v, 0) / sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
+  (m; it may vary with the speed: ``rolling_losses.SpeedLaw``), N / M = max(G + v^T Hess H v, 0) /
+  sqrt(1 + |grad H|^2) the normal force per mass (m/s^2).
 Integration: semi-implicit Euler, v first, then x += v dt.
 
 Contact (``AnalyticConfig.contact``): the offset surface above, or the footprint contact

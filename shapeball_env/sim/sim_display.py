@@ -117,7 +117,7 @@ class SimDisplay(Display):
         self._actual = self.actuators.actual[0]
         self._step_count = 0
         self._state: BallState | None = None
-        self._losses: tuple[float, float, float] | None = None  # applied losses (_set_losses)
+        self._losses: tuple[float, float, float, rolling_losses.SpeedLaw] | None = None  # applied losses (_set_losses)
         self._episode_log: list[list] | None = []  # what a copy replays: the reset, commands (with counts), set heights
         diagonal = np.linspace(1.5, min(c.rows, c.cols) - 1.5, len(self.balls))
         self.reset(np.stack([diagonal, diagonal], axis=1))
