@@ -426,9 +426,33 @@ def report_ablation(args) -> None:
             + " / ".join(fmt(x) for x in r["best_rise_true_s"])
             + " |"
         )
+    plot_fronts(res, out / "ablation.png")
+    md += ["", "![Pareto fronts](ablation.png)"]
     (out / "ablation.md").write_text("\n".join(md + [""]))
     (out / "ablation.json").write_text(json.dumps(res, indent=1))
     print("\n".join(md))
+
+
+def plot_fronts(res: dict, path: Path) -> None:
+    """Each mechanism's Pareto front of (J_rise, J_hold), one line each, to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for m, r in res.items():
+        front = r["front"]
+        ax.plot([f["J_rise"] for f in front], [f["J_hold"] for f in front], ".-", label=f"{m} ({r['candidates']})")
+    ax.set_xlabel("Fig. 4a shortfall (J rise)")
+    ax.set_ylabel("holding shortfall (J hold, Figs. 4b, 5a-c, 6)")
+    ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.legend(fontsize=8, title="mechanism (candidates)")
+    ax.set_title("Pareto fronts per mechanism (analytic backend)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def report(args) -> None:

@@ -105,6 +105,7 @@ def test_ablation_interleaves_one_search_per_mechanism_and_reports_fronts(tmp_pa
     assert all(r["candidates"] >= 8 for r in res.values())
     assert {"breakaway_slope_deg", "low_speed_scale_px_s"} <= set(res["breakaway+low_speed_arm"]["front"][0]["params"])
     assert "| second_order |" in (tmp_path / "ablation.md").read_text()
+    assert (tmp_path / "ablation.png").stat().st_size > 1000, "the fronts' plot"
 
 
 def test_rise_times_can_be_scored_on_the_true_speed():
