@@ -112,6 +112,7 @@ class AnalyticBatch(BatchDisplay):
                 kernel_shape(c),
                 rolling_restitution(c.ball_restitution),
                 a.ball_contact == "3d",
+                *self.ball.law,
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():

@@ -48,6 +48,11 @@ class Physics(NamedTuple):
     shape: float  # the skin kernel's shape parameter (``surface.kernel_shape``)
     restitution: float  # the balls' rolling restitution e_r (``contacts.rolling_restitution``)
     contact_3d: bool  # False: ball-ball contacts as discs at one height (``AnalyticConfig.ball_contact``)
+    # the rolling arm's speed law (``rolling_losses.SpeedLaw``; zeros: off)
+    k_slow: float = 0.0
+    inv_u_slow: float = 0.0
+    k_rest: float = 0.0
+    u_rest: float = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -158,11 +163,13 @@ def surface_derivatives(padded, offset, px, py, c, inv_w):
 
 
 @njit(cache=True, inline="always")
-def dissipate(vx, vy, damp, k_roll, g, vkv, s, dt):
-    """Damping, then rolling resistance (``dynamics`` module docstring): the velocity after the losses."""
+def dissipate(vx, vy, damp, k_roll, vkv, s, dt, c):
+    """Damping, then rolling resistance (``dynamics`` module docstring, the speed law of ``c``): the velocity
+    after the losses."""
     vx, vy = vx * damp, vy * damp
-    if k_roll > 0.0:
-        scale = _speed_scale(math.sqrt(vx * vx + vy * vy), max(g + vkv, 0.0) / math.sqrt(s), k_roll, dt)
+    if k_roll > 0.0 or c.k_slow > 0.0 or c.u_rest > 0.0:
+        speed, normal = math.sqrt(vx * vx + vy * vy), max(c.g + vkv, 0.0) / math.sqrt(s)
+        scale = _speed_scale(speed, normal, k_roll, dt, c.k_slow, c.inv_u_slow, c.k_rest, c.u_rest)
         vx, vy = vx * scale, vy * scale
     return vx, vy
 
@@ -200,7 +207,7 @@ def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, g_prev, m, c)
         f = c.hollow * c.g / s * dt
     else:
         f = (c.hollow * c.g + vkv) / s * dt
-    return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, c.g, vkv, s, dt)
+    return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, vkv, s, dt, c)
 
 
 @njit(cache=True, inline="always")
