@@ -110,7 +110,7 @@ def test_a_ball_rocks_in_a_domed_pocket_at_the_closed_form_period(backend, conta
     d.reset(np.array([[5.01, 5.0]]))
     d.set_actual_heights_mm(heights)
     xs = []
-    for _ in range(104):  # 4 s
+    for _ in range(70):  # 2.7 s, three periods
         d.command(heights)
         xs.append(d.advance().positions[0] - 5.0)
     x = np.array(xs)

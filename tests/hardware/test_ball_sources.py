@@ -146,6 +146,7 @@ def test_datagrams_give_positions_velocities_and_visibility():
         tracker.close()
 
 
+@pytest.mark.realtime
 def test_silence_stalls_and_an_unseen_ball_truncates():
     tracker = _tracker(read_timeout_s=0.1, max_age_s=0.3)
     try:

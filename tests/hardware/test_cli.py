@@ -61,6 +61,7 @@ def _status(info):
         return json.loads(r.read())
 
 
+@pytest.mark.realtime
 def test_emulate_calibrate_run(emulator_process, tmp_path, capsys):
     proc, info, true_cfg = emulator_process
     out = tmp_path / "calibrated.json"

@@ -165,7 +165,7 @@ def test_run_with_view_serves_while_running_and_stops_with_the_run(make_emulator
         _get(f"http://127.0.0.1:{port}/", timeout=1.0)
 
 
-def _chromium(tmp_path, *args, timeout=60, tries=2):
+def _chromium(tmp_path, *args, timeout=25, tries=3):
     """Headless Chromium on the page; a start that hangs (seen now and then on a busy machine, before
     the page is even requested) is killed and tried once more with a fresh profile."""
     for attempt in range(tries):

@@ -66,6 +66,7 @@ def _get(url, host=None, timeout=3.0):
         return e.code, e.read()
 
 
+@pytest.mark.realtime
 def test_a_client_flood_does_not_delay_the_control_loop(viewed):
     emu, d, view = viewed
     period = d.config.control_period_s
@@ -99,6 +100,7 @@ def test_a_client_flood_does_not_delay_the_control_loop(viewed):
     assert out["dropped"] > 0 and out["requests"] > 0, out  # the flood was served, and bounded
 
 
+@pytest.mark.realtime
 def test_connections_beyond_the_cap_wait_without_a_thread_until_idle_ones_run_out_of_time(server):
     base = threading.active_count()
     socks = [socket.create_connection(server, timeout=3.0) for _ in range(MAX_CONNECTIONS + 60)]  # silent
