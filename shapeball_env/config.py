@@ -515,11 +515,14 @@ class SensingConfig:
         return self.noise_px > 0 or self.latency_s > 0 or self.velocity_filter
 
 
-# Named fidelity presets (SimConfig fields): skin resolution and physics rate. Figures in README (benchmarks/results).
+# Named fidelity presets (SimConfig fields): skin resolution and physics rate. Their distance to the converged
+# PyBullet reference (8320 Hz, 16 vertices per pixel) and cost: benchmarks/results/preset_sweep.md. "precise"
+# is that skin at half the rate (within 0.04 pixel of it on the validation runs); the skin's facets, not the
+# rate, set the others' error, and 0.1 pixel on every run takes 12 vertices per pixel.
 PRESETS: dict[str, dict[str, Any]] = {
     "fast": dict(skin_vertices_per_pixel=3, physics_hz=2080.0),
     "default": dict(skin_vertices_per_pixel=4, physics_hz=2080.0),
-    "precise": dict(skin_vertices_per_pixel=8, physics_hz=4160.0, skin_updates_per_step=2),
+    "precise": dict(skin_vertices_per_pixel=16, physics_hz=4160.0),
 }
 
 

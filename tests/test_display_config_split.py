@@ -50,7 +50,8 @@ def test_a_sim_config_is_a_display_config_with_every_simulator_field():
     s = display_config("precise")
     assert isinstance(s, SimConfig) and isinstance(s, DisplayConfig)
     assert {f.name for f in dataclasses.fields(s)} == SHARED | SIMULATOR_FIELDS
-    assert (s.physics_hz, s.substeps, s.skin_updates_per_step, s.actuator_delay_steps) == (4160.0, 160, 2, 0)
+    assert (s.physics_hz, s.substeps, s.skin_updates_per_step, s.skin_vertices_per_pixel) == (4160.0, 160, 1, 16)
+    assert s.actuator_delay_steps == 0
     assert Geometry.of(DisplayConfig(rows=12, pitch_mm=50.0)) == Geometry(12, 10, 50.0, 20.0)
 
 

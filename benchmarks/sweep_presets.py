@@ -1,0 +1,159 @@
+"""PyBullet fidelity settings against the converged reference on the position runs, and what each costs.
+
+Each candidate SimConfig (skin vertex intervals per pixel, physics rate, skin updates per control
+period, solver iterations) runs validate_analytic.py's paper position run and its 20 random position
+runs (APF, default physics, the same seeded episodes); per episode the max path distance (pixel) to the
+reference's run (PyBullet at 8320 Hz, 16 skin vertices per pixel, 1 skin update per period). Target:
+within 0.1 pixel on every one. Cost, interleaved with the other candidates and best of ``--rounds``:
+steps/s of the paper's run with the APF in the loop (the evaluation harness, as in validate_analytic.py)
+and of the env alone under a wandering bump (bench_throughput.py's actions); the machine may be shared:
+compare the ratio to the default preset's settings, measured in the same rounds.
+
+    python benchmarks/sweep_presets.py                  # resumable: accuracy runs cached in --cache
+    python benchmarks/sweep_presets.py --only v8_2080_u1_i10 v4_2080_u1_i10
+
+Writes benchmarks/results/preset_sweep.md and .json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import validate_analytic as va  # noqa: E402
+from bench_throughput import bump_actions, time_steps  # noqa: E402
+
+# (skin vertices per pixel, physics Hz, skin updates per control period, solver iterations)
+CANDIDATES: tuple[tuple[int, float, int, int], ...] = (
+    (4, 2080.0, 1, 10),  # the default preset
+    (3, 2080.0, 1, 10),  # the fast preset
+    (8, 4160.0, 2, 10),  # the precise preset
+    (8, 4160.0, 1, 10),
+    (8, 2080.0, 1, 10),
+    (6, 2080.0, 1, 10),
+    (12, 2080.0, 1, 10),
+    (16, 2080.0, 1, 10),
+    (16, 4160.0, 1, 10),
+    (4, 4160.0, 1, 10),
+    (4, 2080.0, 1, 20),
+    (3, 2080.0, 1, 5),
+)  # not below 2080 Hz: a ball on a moving slope is 4-8 % off there (bench_fidelity.py)
+BASELINE = "v4_2080_u1_i10"
+RUNS = (va.PAPER_RUN, va.RANDOM_RUNS)
+
+
+def name(vpp: int, hz: float, updates: int, iterations: int) -> str:
+    return f"v{vpp}_{hz:g}_u{updates}_i{iterations}"
+
+
+def display(vpp: int, hz: float, updates: int, iterations: int) -> dict:
+    return {
+        "skin_vertices_per_pixel": vpp,
+        "physics_hz": hz,
+        "skin_updates_per_step": updates,
+        "solver_iterations": iterations,
+    }
+
+
+def steps_per_s(cands: list[str], rounds: int, env_steps: int) -> dict[str, dict[str, float]]:
+    """Best-of-``rounds`` steps/s of each candidate, the candidates interleaved: ``"apf"`` the paper's
+    position run through the evaluation harness, ``"env"`` ``env_steps`` env steps under a wandering bump."""
+    best = {c: {"apf": 0.0, "env": 0.0} for c in cands}
+    env_id, episodes, seed, options, policy, *_ = va.EXPERIMENTS[va.PAPER_RUN]
+    actions = bump_actions(env_steps)
+    for _ in range(rounds):
+        for c in cands:
+            t0 = time.perf_counter()
+            res = va.evaluate(
+                policy, env_id, episodes, seed, options=options, env_kwargs={"config": va.BACKENDS[c]}, progress=False
+            )
+            wall = time.perf_counter() - t0
+            (pol,) = res.policies
+            steps = sum(len(t.agent_positions) - 1 for t in res.trajectories[pol])
+            best[c]["apf"] = max(best[c]["apf"], steps / wall)
+            env = gym.make("ShapeBall-v1", config=va.BACKENDS[c], max_episode_steps=10**9)
+            best[c]["env"] = max(best[c]["env"], 1.0 / time_steps(env, actions))
+    return best
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="+", help="candidate names (default: all)")
+    ap.add_argument("--cache", default="runs/validate")
+    ap.add_argument("--rounds", type=int, default=2, help="timing rounds (best of)")
+    ap.add_argument("--env-steps", type=int, default=200, help="env steps per timing round")
+    args = ap.parse_args(argv)
+    by_name = {name(*c): c for c in CANDIDATES}
+    cands = args.only or list(by_name)
+    unknown = set(cands) - set(by_name)
+    if unknown:
+        raise SystemExit(f"unknown candidates {sorted(unknown)}; choose from {list(by_name)}")
+    if BASELINE not in cands:
+        cands = [BASELINE] + cands
+    for c in cands:
+        va.BACKENDS[c] = {"backend": "pybullet", "display": display(*by_name[c])}
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    ref = {r: va.run(va.REFERENCE, r, cache) for r in RUNS}
+    rows = []
+    for c in cands:
+        t0 = time.perf_counter()
+        d = [x[0] for r in RUNS for x in va.distances(va.run(c, r, cache)["paths"], ref[r]["paths"])]
+        rows.append(
+            {
+                "candidate": c,
+                "display": va.BACKENDS[c]["display"],
+                "episode_max_px": [round(x, 4) for x in d],
+                "worst_px": max(d),
+                "within": int(sum(x <= va.TARGET_PX for x in d)),
+                "episodes": len(d),
+            }
+        )
+        print(f"{c}: worst {max(d):.3f}, {rows[-1]['within']} of {len(d)} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    speed = steps_per_s(cands, args.rounds, args.env_steps)
+    for r in rows:
+        for k in ("apf", "env"):
+            r[f"{k}_steps_per_s"] = speed[r["candidate"]][k]
+            r[f"{k}_cost_vs_default"] = speed[BASELINE][k] / speed[r["candidate"]][k]
+    va.RESULTS.mkdir(exist_ok=True)
+    (va.RESULTS / "preset_sweep.json").write_text(
+        json.dumps({"reference": va.BACKENDS[va.REFERENCE], "target_px": va.TARGET_PX, "rows": rows}, indent=1)
+    )
+    md = [
+        "# PyBullet fidelity settings against the converged reference (position runs, APF, default physics)",
+        "",
+        "`python benchmarks/sweep_presets.py`. Reference: PyBullet at 8320 Hz, 16 skin vertices per pixel, 1 skin "
+        "update per control period. The paper's position run and the 20 random ones of validate_analytic.py "
+        f"(21 episodes); per episode the max path distance to the reference's run. Target: {va.TARGET_PX} pixel. "
+        f"Steps/s, best of {args.rounds} interleaved rounds: the paper's run with the APF in the loop (evaluation "
+        f"harness) and the env alone ({args.env_steps} steps under a wandering bump); shared machine: compare the "
+        "cost (time per step / that of the default preset's settings, 4 vertices per pixel at 2080 Hz, measured in "
+        "the same rounds).",
+        "",
+        "| skin vertices per pixel | physics Hz | skin updates per period | solver iterations | worst (pixel) "
+        "| median (pixel) | within 0.1 pixel | steps/s, APF | cost vs default, APF | env steps/s | cost vs default, "
+        "env |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: r["env_steps_per_s"], reverse=True):
+        d = r["display"]
+        md.append(
+            f"| {d['skin_vertices_per_pixel']} | {d['physics_hz']:g} | {d['skin_updates_per_step']} "
+            f"| {d['solver_iterations']} | {r['worst_px']:.3f} | {np.median(r['episode_max_px']):.3f} "
+            f"| {r['within']} of {r['episodes']} | {r['apf_steps_per_s']:.0f} | {r['apf_cost_vs_default']:.2f} "
+            f"| {r['env_steps_per_s']:.0f} | {r['env_cost_vs_default']:.2f} |"
+        )
+    (va.RESULTS / "preset_sweep.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
