@@ -23,7 +23,7 @@ except ImportError:  # not on Windows
 
 # resident memory per PyBullet world (MB = 2**20 bytes) by fidelity preset, measured as the growth of
 # VmRSS (and VmSize, within 2 %) over 10 worlds after one reset (PyBullet 3.2.7, Linux x86-64)
-PYBULLET_WORLD_MB = {"fast": 34.0, "default": 37.0, "precise": 42.0}
+PYBULLET_WORLD_MB = {"fast": 34.0, "default": 37.0, "precise": 50.0}
 SAFETY_FACTOR = 1.25  # headroom for the process's own growth while the worlds are built and stepped
 
 
