@@ -10,7 +10,7 @@ and of the env alone under a wandering bump (bench_throughput.py's actions); the
 compare the ratio to the default preset's settings, measured in the same rounds.
 
     python benchmarks/sweep_presets.py                  # resumable: accuracy runs cached in --cache
-    python benchmarks/sweep_presets.py --only v8_2080_u1_i10 v4_2080_u1_i10
+    python benchmarks/sweep_presets.py --only v8_2080_u1_i10     # accuracy of some, printed; no timing
 
 Writes benchmarks/results/preset_sweep.md and .json.
 """
@@ -38,6 +38,7 @@ CANDIDATES: tuple[tuple[int, float, int, int], ...] = (
     (8, 4160.0, 1, 10),
     (8, 2080.0, 1, 10),
     (6, 2080.0, 1, 10),
+    (10, 2080.0, 1, 10),
     (12, 2080.0, 1, 10),
     (16, 2080.0, 1, 10),
     (16, 4160.0, 1, 10),
@@ -85,7 +86,7 @@ def steps_per_s(cands: list[str], rounds: int, env_steps: int) -> dict[str, dict
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--only", nargs="+", help="candidate names (default: all)")
+    ap.add_argument("--only", nargs="+", help="candidates whose accuracy to print (a full run writes the results)")
     ap.add_argument("--cache", default="runs/validate")
     ap.add_argument("--rounds", type=int, default=2, help="timing rounds (best of)")
     ap.add_argument("--env-steps", type=int, default=200, help="env steps per timing round")
@@ -95,8 +96,6 @@ def main(argv=None) -> int:
     unknown = set(cands) - set(by_name)
     if unknown:
         raise SystemExit(f"unknown candidates {sorted(unknown)}; choose from {list(by_name)}")
-    if BASELINE not in cands:
-        cands = [BASELINE] + cands
     for c in cands:
         va.BACKENDS[c] = {"backend": "pybullet", "display": display(*by_name[c])}
     cache = Path(args.cache)
@@ -116,7 +115,10 @@ def main(argv=None) -> int:
                 "episodes": len(d),
             }
         )
-        print(f"{c}: worst {max(d):.3f}, {rows[-1]['within']} of {len(d)} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        wall = time.perf_counter() - t0
+        print(f"{c}: worst {max(d):.3f}, {rows[-1]['within']} of {len(d)} ({wall:.0f} s)", flush=True)
+    if args.only:
+        return 0
     speed = steps_per_s(cands, args.rounds, args.env_steps)
     for r in rows:
         for k in ("apf", "env"):

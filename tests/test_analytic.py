@@ -347,15 +347,16 @@ def _apf_path(env) -> np.ndarray:
 
 
 def test_agrees_with_pybullet_on_an_apf_position_run():
-    """10 s APF run (2, 8) -> (8, 2) against SimDisplay (stale contacts dropped) at the precise preset:
-    max path distance <= 0.15 pixel, time to goal within 3 %. (At the default preset the runs are 0.16 pixel
-    apart, 0.04 with damping only: the gap is in the rolling resistance; benchmarks/results/batched.md.)"""
+    """10 s APF run (2, 8) -> (8, 2) against SimDisplay (stale contacts dropped) at the precise preset (the
+    converged skin, 16 vertices per pixel): max path distance <= 0.1 pixel (0.074), time to goal within 3 %.
+    (With PyBullet's own losses, at the default preset, the runs were 0.16 pixel apart, 0.04 with damping
+    only: the gap was in the rolling resistance; benchmarks/results/batched.md.)"""
     cfg = {"preset": "precise"}
     bullet = _apf_path(ShapeBallGoalEnv("position", cfg))
     analytic = _apf_path(
         ShapeBallGoalEnv("position", cfg, display=AnalyticDisplay(display_config("precise"), [BallSpec()]))
     )
-    assert np.linalg.norm(bullet - analytic, axis=1).max() <= 0.15
+    assert np.linalg.norm(bullet - analytic, axis=1).max() <= 0.1
 
     def time_to_goal(path):
         return np.flatnonzero(np.linalg.norm(path - [8.0, 2.0], axis=1) < 0.5)[0] / 26.0
