@@ -123,7 +123,8 @@ def main(argv=None) -> int:
         "--skin-updates",
         type=int,
         default=1,
-        help="the reference's skin updates per control period (precise updates twice: compare it at 2)",
+        help="the reference's skin updates per control period, to judge a config that updates the skin more "
+        "often (give it a --cache of its own: the cached reference runs are named by backend only)",
     )
     args = ap.parse_args(argv)
     suffix = "" if args.skin_updates == 1 else f"_updates{args.skin_updates}"
