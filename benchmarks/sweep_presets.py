@@ -4,10 +4,10 @@ Each candidate SimConfig (skin vertex intervals per pixel, physics rate, skin up
 period, solver iterations) runs validate_analytic.py's paper position run and its 20 random position
 runs (APF, default physics, the same seeded episodes); per episode the max path distance (pixel) to the
 reference's run (PyBullet at 8320 Hz, 16 skin vertices per pixel, 1 skin update per period). Target:
-within 0.1 pixel on every one. Cost, interleaved with the other candidates and best of ``--rounds``:
-steps/s of the paper's run with the APF in the loop (the evaluation harness, as in validate_analytic.py)
-and of the env alone under a wandering bump (bench_throughput.py's actions); the machine may be shared:
-compare the ratio to the default preset's settings, measured in the same rounds.
+within 0.1 pixel on every one. Cost, median over ``--rounds``: steps/s of the paper's run with the APF in
+the loop (the evaluation harness, as in validate_analytic.py) and of the env alone under a wandering bump
+(bench_throughput.py's actions), each timed beside the default preset's settings: on a shared machine
+read the cost, time per step over theirs.
 
     python benchmarks/sweep_presets.py                  # resumable: accuracy runs cached in --cache
     python benchmarks/sweep_presets.py --only v8_2080_u1_i10     # accuracy of some, printed; no timing
@@ -63,32 +63,43 @@ def display(vpp: int, hz: float, updates: int, iterations: int) -> dict:
     }
 
 
-def steps_per_s(cands: list[str], rounds: int, env_steps: int) -> dict[str, dict[str, float]]:
-    """Best-of-``rounds`` steps/s of each candidate, the candidates interleaved: ``"apf"`` the paper's
-    position run through the evaluation harness, ``"env"`` ``env_steps`` env steps under a wandering bump."""
-    best = {c: {"apf": 0.0, "env": 0.0} for c in cands}
+def _apf_steps_per_s(c: str) -> float:
+    """Steps/s of candidate ``c`` on the paper's position run through the evaluation harness."""
     env_id, episodes, seed, options, policy, *_ = va.EXPERIMENTS[va.PAPER_RUN]
+    t0 = time.perf_counter()
+    res = va.evaluate(
+        policy, env_id, episodes, seed, options=options, env_kwargs={"config": va.BACKENDS[c]}, progress=False
+    )
+    wall = time.perf_counter() - t0
+    (pol,) = res.policies
+    return sum(len(t.agent_positions) - 1 for t in res.trajectories[pol]) / wall
+
+
+def _env_steps_per_s(c: str, actions: list[np.ndarray]) -> float:
+    """Env steps/s of candidate ``c`` under ``actions``."""
+    return 1.0 / time_steps(gym.make("ShapeBall-v1", config=va.BACKENDS[c], max_episode_steps=10**9), actions)
+
+
+def steps_per_s(cands: list[str], rounds: int, env_steps: int) -> dict[str, dict[str, float]]:
+    """Per candidate, medians over ``rounds``: steps/s (``"apf"`` the paper's position run through the
+    evaluation harness, ``"env"`` ``env_steps`` env steps under a wandering bump) and the cost, time per step
+    over that of the default preset's settings timed right after it (``"apf_cost"``, ``"env_cost"``)."""
+    runs: dict[str, dict[str, list[float]]] = {c: {"apf": [], "env": [], "apf_cost": [], "env_cost": []} for c in cands}
     actions = bump_actions(env_steps)
     for _ in range(rounds):
         for c in cands:
-            t0 = time.perf_counter()
-            res = va.evaluate(
-                policy, env_id, episodes, seed, options=options, env_kwargs={"config": va.BACKENDS[c]}, progress=False
-            )
-            wall = time.perf_counter() - t0
-            (pol,) = res.policies
-            steps = sum(len(t.agent_positions) - 1 for t in res.trajectories[pol])
-            best[c]["apf"] = max(best[c]["apf"], steps / wall)
-            env = gym.make("ShapeBall-v1", config=va.BACKENDS[c], max_episode_steps=10**9)
-            best[c]["env"] = max(best[c]["env"], 1.0 / time_steps(env, actions))
-    return best
+            for k, timed in (("apf", _apf_steps_per_s), ("env", lambda c: _env_steps_per_s(c, actions))):
+                mine, base = timed(c), timed(BASELINE)
+                runs[c][k].append(mine)
+                runs[c][f"{k}_cost"].append(base / mine)
+    return {c: {k: float(np.median(v)) for k, v in r.items()} for c, r in runs.items()}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="+", help="candidates whose accuracy to print (a full run writes the results)")
     ap.add_argument("--cache", default="runs/validate")
-    ap.add_argument("--rounds", type=int, default=2, help="timing rounds (best of)")
+    ap.add_argument("--rounds", type=int, default=3, help="timing rounds (median of)")
     ap.add_argument("--env-steps", type=int, default=200, help="env steps per timing round")
     args = ap.parse_args(argv)
     by_name = {name(*c): c for c in CANDIDATES}
@@ -123,7 +134,7 @@ def main(argv=None) -> int:
     for r in rows:
         for k in ("apf", "env"):
             r[f"{k}_steps_per_s"] = speed[r["candidate"]][k]
-            r[f"{k}_cost_vs_default"] = speed[BASELINE][k] / speed[r["candidate"]][k]
+            r[f"{k}_cost_vs_default"] = speed[r["candidate"]][f"{k}_cost"]
     va.RESULTS.mkdir(exist_ok=True)
     (va.RESULTS / "preset_sweep.json").write_text(
         json.dumps({"reference": va.BACKENDS[va.REFERENCE], "target_px": va.TARGET_PX, "rows": rows}, indent=1)
@@ -134,10 +145,10 @@ def main(argv=None) -> int:
         "`python benchmarks/sweep_presets.py`. Reference: PyBullet at 8320 Hz, 16 skin vertices per pixel, 1 skin "
         "update per control period. The paper's position run and the 20 random ones of validate_analytic.py "
         f"(21 episodes); per episode the max path distance to the reference's run. Target: {va.TARGET_PX} pixel. "
-        f"Steps/s, best of {args.rounds} interleaved rounds: the paper's run with the APF in the loop (evaluation "
-        f"harness) and the env alone ({args.env_steps} steps under a wandering bump); shared machine: compare the "
-        "cost (time per step / that of the default preset's settings, 4 vertices per pixel at 2080 Hz, measured in "
-        "the same rounds).",
+        f"Steps/s, median of {args.rounds} rounds: the paper's run with the APF in the loop (evaluation "
+        f"harness) and the env alone ({args.env_steps} steps under a wandering bump); shared machine: read the "
+        "cost, time per step over that of the default preset's settings (4 vertices per pixel at 2080 Hz) timed "
+        "right after each (median of the rounds' ratios).",
         "",
         "| skin vertices per pixel | physics Hz | skin updates per period | solver iterations | worst (pixel) "
         "| median (pixel) | within 0.1 pixel | steps/s, APF | cost vs default, APF | env steps/s | cost vs default, "

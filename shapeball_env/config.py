@@ -518,7 +518,7 @@ class SensingConfig:
 # Named fidelity presets (SimConfig fields): skin resolution and physics rate. Their distance to the converged
 # PyBullet reference (8320 Hz, 16 vertices per pixel) and cost: benchmarks/results/preset_sweep.md. "precise"
 # is that skin at half the rate (within 0.04 pixel of it on the validation runs); the skin's facets, not the
-# rate, set the others' error, and 0.1 pixel on every run takes 12 vertices per pixel.
+# rate, set the others' error, and 0.1 pixel on every run takes 10 vertices per pixel or more.
 PRESETS: dict[str, dict[str, Any]] = {
     "fast": dict(skin_vertices_per_pixel=3, physics_hz=2080.0),
     "default": dict(skin_vertices_per_pixel=4, physics_hz=2080.0),
