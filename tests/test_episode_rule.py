@@ -3,6 +3,7 @@ the step the episode is cut (the display gives up, or the time limit runs out) r
 AND truncated in the single-ball, multi-ball, PettingZoo and vector envs alike."""
 
 import gymnasium as gym
+import gymnasium.wrappers
 import numpy as np
 import pytest
 
@@ -48,6 +49,14 @@ class GivesUpWhenABallLeaves(Display):
 
     def close(self):
         self.world.close()
+
+
+@pytest.fixture(autouse=True)
+def gymnasiums_own_time_limit(monkeypatch):
+    """``gym.make``'s own ``TimeLimit``: importing rl_zoo3 (another test, in the same process) replaces it
+    for the whole process with one that reports a ball lost on the last step as terminated only."""
+    own = next(c for c in gymnasium.wrappers.TimeLimit.__mro__ if c.__module__ == "gymnasium.wrappers.common")
+    monkeypatch.setattr(gymnasium.wrappers, "TimeLimit", own)
 
 
 @pytest.fixture
