@@ -2,21 +2,27 @@
 
 For each of 8 hidden combinations (rolling resistance 0.03-0.5 mm, damping 0.05-2 /s, actuator lag
 0.01-0.1 s, actuator delay 0-3 periods, camera latency 0-4 periods) three APF episodes are recorded on
-PyBullet (default preset, v1 physics; camera noise 0.01 pixel at 260 Hz; a uniform field v = 5 twice
-and a position run, seed 17), ``shapeball_env.sysid.fit`` fits them, and the fitted config is run
+PyBullet (default preset, v1 physics; camera noise 0.01 pixel at 260 Hz, velocities from the paper's
+filter of the camera samples, Eqs. 26-28, as a camera tracker gives them; a uniform field v = 5 twice
+and a position run, seed 17), ``shapeball_env.sysid.fit`` fits them (each window's start velocity
+fitted, as the recordings' metadata says the velocities are filtered), and the fitted config is run
 again on the backend it names, the same seeded episodes, for the path error. Per parameter: the fitted
 value, its 1-sigma and (value - hidden) / sigma. Targets: delays exact; lag, rolling resistance and
 damping within 15 %; the hidden value within 3 sigma in at least 90 % of the cases.
 
 With ``--converged`` the recordings come from PyBullet at its converged settings instead (8320 Hz,
 16 skin vertices per pixel: the reference of ``validate_analytic.py``), which tells the fit's own bias
-from the ``default`` preset's discretisation (``sysid_backend_gap.py``).
+from the ``default`` preset's discretisation (``sysid_backend_gap.py``). With ``--true-velocities``
+the recordings carry the simulator's true velocities instead (no filter; sysid starts each window
+from them).
 
     python benchmarks/sysid_grid.py                  # resumable: each grid point cached in --cache
     python benchmarks/sysid_grid.py --points 0 1
     python benchmarks/sysid_grid.py --converged      # cached in --cache + "_converged"
+    python benchmarks/sysid_grid.py --true-velocities  # cached in --cache + "_true_velocities"
 
-Writes benchmarks/results/sysid_grid.md and .json (sysid_grid_converged.* with ``--converged``).
+Writes benchmarks/results/sysid_grid.md and .json (sysid_grid_converged.* with ``--converged``,
+sysid_grid_true_velocities.* with ``--true-velocities``).
 """
 
 from __future__ import annotations
@@ -54,7 +60,7 @@ FITTED = ("rolling_resistance_mm", "damping_per_s", "actuator_tau_s")
 REL_TARGET = 0.15
 
 
-def hidden_config(point) -> dict:
+def hidden_config(point, velocity_filter: bool = True) -> dict:
     b, c, tau, d, L = point
     return {
         "display": {
@@ -62,7 +68,7 @@ def hidden_config(point) -> dict:
             "actuator_tau_s": tau,
             "dissipation": {"rolling_resistance_mm": b, "damping_per_s": c},
         },
-        "sensing": {"latency_s": L * T, "noise_px": NOISE_PX},
+        "sensing": {"latency_s": L * T, "noise_px": NOISE_PX, "velocity_filter": velocity_filter},
     }
 
 
@@ -82,12 +88,17 @@ def path_error_px(a: list, b: list) -> float:
 
 
 def run_point(
-    k: int, backend: str = "pybullet", preset: str = "default", converged: bool = False, cache: Path | None = None
+    k: int,
+    backend: str = "pybullet",
+    preset: str = "default",
+    converged: bool = False,
+    cache: Path | None = None,
+    velocity_filter: bool = True,
 ) -> dict:
     """One grid point: record (kept under ``cache``/point<k>_recordings when given), fit, rerun."""
     point = GRID[k]
     t0 = time.perf_counter()
-    hidden = hidden_config(point)
+    hidden = hidden_config(point, velocity_filter)
     if converged:
         hidden["display"].update(CONVERGED)
     kept = cache / f"point{k}_recordings" if cache is not None else None
@@ -101,7 +112,7 @@ def run_point(
             (kept / "done").write_text("")
     r = fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64)
     cfg = r.config()
-    cfg["sensing"]["noise_px"] = NOISE_PX  # the same camera, to replay the same seeded episodes
+    cfg["sensing"].update(noise_px=NOISE_PX, velocity_filter=velocity_filter)  # the same camera and seeds
     again = record(cfg)
     return {
         "point": k,
@@ -111,6 +122,7 @@ def run_point(
         "values": r.values,
         "sigma": r.sigma,
         "residuals": r.residuals,
+        "velocity_filter": velocity_filter,
         "backend": cfg.get("backend"),
         "path_error_px": path_error_px(trajs, again),
         "wall_s": time.perf_counter() - t0,
@@ -124,21 +136,26 @@ def main(argv=None) -> int:
     ap.add_argument("--record-backend", default="pybullet", help="where the recordings are made (pybullet)")
     ap.add_argument("--preset", default="default", help="the recordings' fidelity preset (default)")
     ap.add_argument("--converged", action="store_true", help="record on PyBullet at 8320 Hz, 16 vertices per pixel")
+    ap.add_argument("--true-velocities", action="store_true", help="record the true velocities (no filter)")
     args = ap.parse_args(argv)
-    cache = Path(args.cache + ("_converged" if args.converged else ""))
+    suffix = ("_converged" if args.converged else "") + ("_true_velocities" if args.true_velocities else "")
+    cache = Path(args.cache + suffix)
     cache.mkdir(parents=True, exist_ok=True)
     rows = []
     for k in args.points:
         f = cache / f"point{k}.json"
         if not f.exists():
-            f.write_text(json.dumps(run_point(k, args.record_backend, args.preset, args.converged, cache), indent=1))
+            row = run_point(k, args.record_backend, args.preset, args.converged, cache, not args.true_velocities)
+            f.write_text(json.dumps(row, indent=1))
         rows.append(json.loads(f.read_text()))
         print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)
-    write(rows, args.converged)
+    write(rows, suffix)
     return 0
 
 
-def write(rows: list, converged: bool = False) -> None:
+def write(rows: list, suffix: str = "") -> None:
+    """benchmarks/results/sysid_grid<suffix>.md and .json (suffix "_converged", "_true_velocities")."""
+    converged, filtered = "_converged" in suffix, "_true_velocities" not in suffix
     cases, within, lines = 0, 0, []
     for r in rows:
         h, v, s = r["hidden"], r["values"], r["sigma"]
@@ -168,15 +185,22 @@ def write(rows: list, converged: bool = False) -> None:
         "median_sigma_relative": rel_sigma,
     }
     RESULTS.mkdir(exist_ok=True)
-    name = "sysid_grid_converged" if converged else "sysid_grid"
+    name = "sysid_grid" + suffix
     where = "converged: 8320 Hz, 16 skin vertices per pixel" if converged else "default preset"
+    velocities = (
+        "velocities from the paper's filter of the camera samples (Eqs. 26-28), each window's start velocity fitted"
+        if filtered
+        else "the simulator's true velocities, each window started from them"
+    )
     (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=1))
     md = [
-        f"# System identification over a grid of hidden physics (PyBullet {where.split(':')[0]}, camera noise)",
+        f"# System identification over a grid of hidden physics (PyBullet {where.split(':')[0]}, camera noise"
+        f"{', filtered velocities' if filtered else ', true velocities'})",
         "",
-        f"`python benchmarks/sysid_grid.py{' --converged' if converged else ''}`: per grid point 3 APF episodes on "
+        f"`python benchmarks/sysid_grid.py{' --converged' if converged else ''}"
+        f"{'' if filtered else ' --true-velocities'}`: per grid point 3 APF episodes on "
         f"PyBullet ({where}, camera "
-        f"noise {NOISE_PX} pixel), fitted by `shapeball sysid`'s `fit`; the fitted config run again (same seeds) "
+        f"noise {NOISE_PX} pixel, {velocities}), fitted by `shapeball sysid`'s `fit`; the fitted config run again (same seeds) "
         "for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma (error, error in sigma).",
         "",
         f"Fitted within 15 %: {rel_ok} of {cases}; hidden within 3 sigma: {within} of {cases} "

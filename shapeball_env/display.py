@@ -83,6 +83,14 @@ class Display(ABC):
         deadline misses). A non-empty ``"truncated_reason"`` string truncates the episode."""
         return {}
 
+    def sensing_metadata(self) -> dict:
+        """What senses the ball, for a recording's meta (``sysid`` reads it): ``velocities`` "true"
+        (the simulator's own, at the delivered instant), "filtered" (the paper's Eqs. 26-28 filter of
+        camera samples) or "estimated" (another tracker's), and what else is known: ``camera_hz``,
+        ``latency_s`` (s), ``noise_px`` (pixel). Empty: nothing is known (sysid then fits each
+        window's start velocity)."""
+        return {}
+
     def flatten(self) -> None:
         """Command every actuator to 0 mm."""
         self.command(np.zeros(self.config.shape))

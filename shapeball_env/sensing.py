@@ -87,3 +87,13 @@ class CameraSensor:
         """(positions (n, 2) pixel, velocities (n, 2) pixel/s, timestamp s) of the delivered frame."""
         assert self._out is not None, "CameraSensor.read before reset"
         return self._out
+
+
+def sensing_metadata(config: SensingConfig) -> dict:
+    """``Display.sensing_metadata`` of a simulated display with camera-like sensing ``config``."""
+    return {
+        "velocities": "filtered" if config.velocity_filter else "true",
+        "camera_hz": config.camera_hz,
+        "latency_s": config.latency_s,
+        "noise_px": config.noise_px,
+    }

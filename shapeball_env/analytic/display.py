@@ -13,6 +13,7 @@ import numpy as np
 
 from ..config import SensingConfig, SimConfig, require_sim_config
 from ..display import BallSpec, BallState, Display
+from ..sensing import sensing_metadata
 from .batch import AnalyticBatch
 from .config import AnalyticConfig
 
@@ -58,6 +59,10 @@ class AnalyticDisplay(Display):
             return {}
         pos, vel = self.batch.true_state()
         return {"true_ball_positions": pos[0], "true_ball_velocities": vel[0]}
+
+    def sensing_metadata(self) -> dict:
+        """``Display.sensing_metadata`` (the configured camera; a randomised latency is not reported)."""
+        return sensing_metadata(self.sensing)
 
     def close(self) -> None:
         if not self._closed:

@@ -299,6 +299,7 @@ def record_episode(
         "rows": cfg.rows,
         "cols": cfg.cols,
         "max_height_mm": cfg.max_height_mm,
+        "sensing": base.display.sensing_metadata(),
         "n_agents": m,
         "has_success": rec.has_success,
         "terminated": bool(terminated),

@@ -199,6 +199,17 @@ class HardwareDisplay(Display):
             out["truncated_reason"] = self.tracking.truncated_reason
         return out
 
+    def sensing_metadata(self) -> dict:
+        """``Display.sensing_metadata``: the OpenCV tracker's velocities are the paper's filter (Eqs.
+        26-28) at its camera rate; another tracker's are its own estimate. The latency is not known."""
+        kind = str(self.hw.tracking.get("kind", "opencv"))
+        tracker = getattr(self.tracking, "tracker", None)
+        rate = getattr(tracker, "rate_hz", None) or self.tracking.measured_fps or self.hw.camera.fps
+        out: dict = {"velocities": "filtered" if kind == "opencv" else "estimated", "tracker": kind}
+        if rate:
+            out["camera_hz"] = float(rate)
+        return out
+
     # -- internals ---------------------------------------------------------------------------------
     def _check_open(self):
         if self._closed:

@@ -60,7 +60,7 @@ from ..display import BallSpec, BallState, Display
 from ..models import rolling_losses
 from ..models.actuators import Actuators
 from ..models.skin import Skin
-from ..sensing import CameraSensor
+from ..sensing import CameraSensor, sensing_metadata
 
 MAX_LOGGED_COMMANDS = 20_000  # about 16 MB of (10 x 10) commands: a copy replays at most this many
 _cbt_in_force: list[float | None] = [None]  # PyBullet's process-global contactBreakingThreshold
@@ -185,6 +185,10 @@ class SimDisplay(Display):
             return {}
         pos, vel = self._true_state()
         return {"true_ball_positions": pos, "true_ball_velocities": vel}
+
+    def sensing_metadata(self) -> dict:
+        """``Display.sensing_metadata``: this episode's camera (its randomised latency, if any)."""
+        return sensing_metadata(self._camera.config if self._camera is not None else self.sensing)
 
     def close(self) -> None:
         if not self._closed:

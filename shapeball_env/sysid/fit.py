@@ -33,6 +33,8 @@ WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to s
 # correlate at -0.95 in a 0.5 s window, and PyBullet default's skin facets part its paths from the model's most on
 # a fast-moving skin: a few windows move the fit along that valley; benchmarks/results/sysid_backend_gap.md).
 MAX_WINDOWS = 512
+VELOCITY_STEP = 0.01  # pixel/s: the finite difference of a window's replay in its start velocity
+VELOCITY_ITERATIONS = 3  # Gauss-Newton steps of the start velocities at a fixed (b, c) (refine)
 
 
 @dataclass
@@ -129,11 +131,12 @@ def _polish(residual_fn, x, lo, hi, scale, steps: int = 4) -> tuple[np.ndarray, 
     return x, f
 
 
-def _sigma(residual_fn, x, scale, groups: np.ndarray | None = None) -> np.ndarray:
+def _sigma(residual_fn, x, scale, groups: np.ndarray | None = None, nuisance: int = 0) -> np.ndarray:
     """1-sigma of x from the Gauss-Newton covariance s^2 (J^T J)^-1 of residual_fn at x (central
     differences); with ``groups`` (a cluster id per residual) the larger of that and the cluster-robust
     covariance B (sum_g J_g^T r_g r_g^T J_g) B G / (G - 1), B = (J^T J)^-1, which holds where the
-    residuals within a cluster are correlated (a window's camera noise and model error)."""
+    residuals within a cluster are correlated (a window's camera noise and model error). ``nuisance``:
+    parameters residual_fn eliminates inside (variable projection), counted off s^2's degrees of freedom."""
     r0 = residual_fn(x)
     cols = []
     for i, h in enumerate(scale):
@@ -141,7 +144,7 @@ def _sigma(residual_fn, x, scale, groups: np.ndarray | None = None) -> np.ndarra
         e[i] = h
         cols.append((residual_fn(x + e) - residual_fn(np.maximum(x - e, 0.0))) / (x[i] + h - max(x[i] - h, 0.0)))
     J = np.stack(cols, axis=1)
-    s2 = float(r0 @ r0) / max(len(r0) - len(x), 1)
+    s2 = float(r0 @ r0) / max(len(r0) - len(x) - nuisance, 1)
     seen = np.abs(J).max(axis=0) > 0  # a parameter the residuals do not depend on: sigma inf
     out = np.full(len(x), math.inf)
     try:
@@ -271,12 +274,27 @@ def fit_actuators(
 
 
 # -- stage 2: the ball ----------------------------------------------------------------------------------
+def velocities_known(trajs: Sequence[Trajectory]) -> bool:
+    """Whether every recording's velocities are the true ones (``meta["sensing"]["velocities"]`` "true":
+    a simulator without the velocity filter). A tracker's are filtered or estimated, lag the ball and
+    carry its noise: unknown (no such meta) counts as not true."""
+    return all(isinstance(t.meta.get("sensing"), dict) and t.meta["sensing"].get("velocities") == "true" for t in trajs)
+
+
 class _BallData:
     """Windows of ``window`` steps of agent 0 replayed under the recorded heights, camera shift L.
 
     A window is left out where the ball is lost or not visible (the tracker holds its last position)
     at any sample it reads; at most ``max_windows`` (evenly spread) are kept. The recorded arrays of
-    every window are gathered once here, so a residual costs one batch replay."""
+    every window are gathered once here, so a residual costs one batch replay.
+
+    Each window starts from the recorded position; with ``fit_velocity`` its start velocity is fitted
+    too, a nuisance parameter (a tracker's velocity lags the ball: the paper's filter, Eqs. 26-28,
+    by about 4 camera samples, and carries its noise), else it is the recorded one (true velocities).
+    The start velocities are eliminated by variable projection: ``refine(x)`` runs Gauss-Newton on
+    them at fixed losses x; ``residual(x)`` then replays each window at them and at a step in each of
+    their components (3 replays in one batch) and returns the residuals after the linear least-squares
+    step in the start velocity, whose derivative in x is the projected one ``_sigma`` needs."""
 
     def __init__(
         self,
@@ -286,6 +304,7 @@ class _BallData:
         shift: int,
         stride: int,
         max_windows: int = MAX_WINDOWS,
+        fit_velocity: bool = False,
     ):
         starts, self.hidden_windows = [], 0
         for i, t in enumerate(trajs):
@@ -301,7 +320,7 @@ class _BallData:
                 starts.append((i, j0))
         if len(starts) > max_windows:
             starts = [starts[k] for k in np.unique(np.linspace(0, len(starts) - 1, max_windows).round().astype(int))]
-        self.starts, self.window, self.shift = starts, window, shift
+        self.starts, self.window, self.shift, self.fit_velocity = starts, window, shift, fit_velocity
         self.base = dataclasses.replace(
             base, actuator_tau_s=0.0, actuator_delay_s=0.0, actuator_max_rate_mm_s=0.0, gain_spread=0.0
         )
@@ -312,7 +331,7 @@ class _BallData:
         L, K = shift, window
         w = [(trajs[i], j0) for i, j0 in starts]
         self.pos0 = np.stack([np.concatenate([t.positions[j0 + L, :1], t.obstacles]) for t, j0 in w])
-        self.vel0 = np.stack([t.velocities[j0 + L, :1] for t, j0 in w])
+        self.vel0 = np.stack([t.velocities[j0 + L, 0] for t, j0 in w])  # (n, 2); refine() fits them
         self.h0 = np.stack([t.heights_mm[j0] for t, j0 in w])
         self.heights = np.stack([t.heights_mm[j0 + 1 : j0 + K + 1] for t, j0 in w], axis=1)  # (K, n, rows, cols)
         self.rec = np.stack([t.positions[j0 + 1 + L : j0 + K + 1 + L, 0] for t, j0 in w], axis=1)  # (K, n, 2)
@@ -321,21 +340,56 @@ class _BallData:
         cluster = np.array([i * 1_000_000 + j0 // (2 * K) for i, j0 in starts])
         self.groups = np.tile(np.repeat(cluster, 2), K)
 
+    @property
+    def nuisance(self) -> int:
+        """Parameters eliminated inside ``residual`` (two start velocity components per window)."""
+        return 2 * len(self.starts) if self.fit_velocity else 0
+
+    def _replay(self, x, vel0: np.ndarray) -> np.ndarray:
+        """Position errors (K, m, 2) pixel of the windows replayed from start velocities ``vel0`` (m, 2),
+        m a whole multiple of the windows (the windows repeated, in order)."""
+        cfg = dataclasses.replace(self.base, dissipation=Dissipation(float(x[0]), float(x[1])))
+        m, reps = len(vel0), len(vel0) // len(self.starts)
+        analytic = AnalyticConfig(physics_hz=rates_for_period(cfg.control_period_s)["analytic_hz"])
+        batch = AnalyticBatch(m, cfg, self.balls, SensingConfig(), analytic)
+        batch.reset(np.arange(m), np.tile(self.pos0, (reps, 1, 1)), seeds=np.zeros(m, int))
+        batch.set_ball_velocities(np.arange(m), vel0[:, None])
+        batch.set_actual_heights_mm(np.arange(m), np.tile(self.h0, (reps, 1, 1)))
+        heights = np.tile(self.heights, (1, reps, 1, 1))
+        rec = np.tile(self.rec, (1, reps, 1))
+        err = np.empty((self.window, m, 2))
+        for i in range(self.window):
+            s = batch.step(heights[i])
+            err[i] = np.where(s.on_surface[:, :1], s.positions[:, 0] - rec[i], 0.0)
+        return err
+
+    def _velocity_step(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(errors (K, n, 2), their Jacobian (K, n, 2, 2) in the start velocities, the least-squares
+        step (n, 2) pixel/s in them) at ``self.vel0``."""
+        n, h = len(self.starts), VELOCITY_STEP
+        e = self._replay(x, np.concatenate([self.vel0, self.vel0 + [h, 0.0], self.vel0 + [0.0, h]]))
+        r = e[:, :n]
+        J = np.stack([(e[:, n : 2 * n] - r) / h, (e[:, 2 * n :] - r) / h], axis=-1)
+        A = np.einsum("knij,knil->njl", J, J)
+        A += (1e-12 + 1e-9 * np.trace(A, axis1=1, axis2=2))[:, None, None] * np.eye(2)  # a window off the skin
+        step = -np.linalg.solve(A, np.einsum("knij,kni->nj", J, r)[..., None])[..., 0]
+        return r, J, step
+
+    def refine(self, x) -> None:
+        """Fit the start velocities at losses x (Gauss-Newton, ``VELOCITY_ITERATIONS`` steps); a no-op
+        where they are the recorded ones."""
+        if not self.starts or not self.fit_velocity:
+            return
+        for _ in range(VELOCITY_ITERATIONS):
+            self.vel0 = self.vel0 + self._velocity_step(x)[2]
+
     def residual(self, x) -> np.ndarray:
         if not self.starts:
             return np.zeros(0)
-        cfg = dataclasses.replace(self.base, dissipation=Dissipation(float(x[0]), float(x[1])))
-        n = len(self.starts)
-        analytic = AnalyticConfig(physics_hz=rates_for_period(cfg.control_period_s)["analytic_hz"])
-        batch = AnalyticBatch(n, cfg, self.balls, SensingConfig(), analytic)
-        batch.reset(np.arange(n), self.pos0, seeds=np.zeros(n, int))
-        batch.set_ball_velocities(np.arange(n), self.vel0)
-        batch.set_actual_heights_mm(np.arange(n), self.h0)
-        err = []
-        for i in range(self.window):
-            s = batch.step(self.heights[i])
-            err.append(np.where(s.on_surface[:, :1], s.positions[:, 0] - self.rec[i], 0.0))
-        return np.concatenate(err).ravel()
+        if not self.fit_velocity:
+            return self._replay(x, self.vel0).ravel()
+        r, J, step = self._velocity_step(x)
+        return (r + np.einsum("knij,nj->kni", J, step)).ravel()
 
 
 def fit_ball(
@@ -346,20 +400,35 @@ def fit_ball(
     evals: int = 80,
     tick: Callable[[], None] = lambda: None,
     max_windows: int = MAX_WINDOWS,
+    fit_start_velocity: bool | None = None,
 ) -> SysIdResult:
-    """Stage 2; ``tick`` is called once per camera shift tried (progress). Warns (``UserWarning``)
+    """Stage 2; ``tick`` is called once per camera shift tried (progress). ``fit_start_velocity``: fit
+    each window's start velocity (``_BallData``) instead of starting from the recorded one; None: where
+    the recordings do not say their velocities are true (``velocities_known``). Warns (``UserWarning``)
     with the number of samples where the ball was not visible and of the windows left out for them."""
     if isinstance(window_steps, bool) or not isinstance(window_steps, (int, np.integer)) or window_steps < 1:
         raise ValueError(f"window_steps must be a whole number of control steps >= 1, got {window_steps!r}")
+    fit_v = not velocities_known(trajs) if fit_start_velocity is None else bool(fit_start_velocity)
+    if fit_v and window_steps < 2:
+        raise ValueError(
+            "window_steps must be >= 2 where each window's start velocity is fitted (the recordings' velocities "
+            "are a tracker's): one step's position fixes the velocity and leaves nothing for the losses"
+        )
     hidden = sum(int((~np.asarray(t.visible[:, 0], bool)).sum()) for t in trajs)
+    start = np.array([0.05, 0.2])
     best, left_out = None, 0
     for L in range(max_shift_steps + 1):  # the camera shift, from windows every half window
         tick()
-        data = _BallData(trajs, base, window_steps, L, stride=max(window_steps // 2, 1), max_windows=max_windows)
+        stride = max(window_steps // 2, 1)
+        data = _BallData(trajs, base, window_steps, L, stride, max_windows, fit_v)
         left_out = max(left_out, data.hidden_windows)
         if not data.starts:
             break
-        x, f, res = _minimise(lambda x, data=data: float(np.mean(data.residual(x) ** 2)), [0.05, 0.2], *BALL_BOX, evals)
+        data.refine(start)
+        x, f, res = _minimise(lambda x, data=data: float(np.mean(data.residual(x) ** 2)), start, *BALL_BOX, evals)
+        if data.fit_velocity:  # the shifts compared at start velocities fitted at their own best losses
+            data.refine(x)
+            f = float(np.mean(data.residual(x) ** 2))
         if best is None or f < best[2]:
             best = (L, x, f)
     if hidden:
@@ -374,10 +443,12 @@ def fit_ball(
             "(record longer episodes or pass a smaller --window-steps)"
         )
     L, x0, _ = best  # the losses at that shift, from windows at every step
-    data = _BallData(trajs, base, window_steps, L, stride=1, max_windows=max_windows)
+    data = _BallData(trajs, base, window_steps, L, 1, max_windows, fit_v)
+    data.refine(x0)
     x, f, res = _minimise(lambda x: float(np.mean(data.residual(x) ** 2)), x0, *BALL_BOX, evals)
+    data.refine(x)
     x, f = _polish(data.residual, x, *BALL_BOX, [0.01, 0.02])
-    sig = np.hypot(_sigma(data.residual, np.asarray(x, float), [0.01, 0.02], data.groups), res)  # + the search's
+    sig = np.hypot(_sigma(data.residual, np.asarray(x, float), [0.01, 0.02], data.groups, data.nuisance), res)
     T = base.control_period_s
     return SysIdResult(
         {"rolling_resistance_mm": float(x[0]), "damping_per_s": float(x[1]), "latency_s": L * T},
@@ -386,6 +457,7 @@ def fit_ball(
             "positions_rms_px": float(math.sqrt(f)),
             "windows": float(len(data.starts)),
             "hidden_samples": float(hidden),
+            "start_velocities_fitted": float(fit_v),
         },
     )
 
@@ -398,11 +470,13 @@ def fit(
     max_shift_steps: int = 8,
     evals: int = 100,
     progress: bool = False,
+    fit_start_velocity: bool | None = None,
 ) -> SysIdResult:
     """Both stages on ``trajs`` (one display geometry); ``base`` the display the recordings came from
     (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height).
     ``recordings.check_recordings`` checks them first (RecordingError, a ValueError, naming what is
-    wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried."""
+    wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried;
+    ``fit_start_velocity`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``)."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
     check_recordings(trajs, max_steps=sys.maxsize)  # the size bound is the CLI's (--max-steps)
@@ -418,7 +492,15 @@ def fit(
     bar = _bar(max_delay_steps + max_shift_steps + 2, progress)
     try:
         a = fit_actuators(trajs, base, max_delay_steps, evals, tick=lambda: bar and bar.update())
-        b = fit_ball(trajs, base, window_steps, max_shift_steps, evals, tick=lambda: bar and bar.update())
+        b = fit_ball(
+            trajs,
+            base,
+            window_steps,
+            max_shift_steps,
+            evals,
+            tick=lambda: bar and bar.update(),
+            fit_start_velocity=fit_start_velocity,
+        )
     finally:
         if bar is not None:
             bar.close()
