@@ -164,3 +164,45 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
         env.step(np.zeros((10, 10), np.float32))
         assert env.unwrapped.display.config.control_period_s == pytest.approx(period)
         env.close()
+
+
+# -- a camera tracker's filtered velocities -----------------------------------------------------------
+# The emulator's camera: 2 frames per control period (52 Hz), whose Eqs. 26-28 filter lags the ball by
+# about 2 periods; the sim-to-real benchmark's latency model (3 periods).
+FILTERED = {"camera_hz": 52.0, "velocity_filter": True, "noise_px": 0.01, "latency_s": 3 * T}
+
+
+@pytest.fixture(scope="module")
+def filtered_recordings():
+    config = {
+        "backend": "analytic",
+        "display": {"actuator_tau_s": 0.06, "dissipation": {"rolling_resistance_mm": 0.2, "damping_per_s": 1.0}},
+        "sensing": FILTERED,
+    }
+    kwargs = {"options": {"speed": 5.0}, "env_kwargs": {"config": config}, "progress": False}
+    return evaluate("apf", "ShapeBallVelocityField-v1", 2, seed=17, **kwargs).trajectories["apf"]
+
+
+def test_recordings_say_how_their_ball_was_sensed(filtered_recordings):
+    from shapeball_env.sysid.fit import velocities_known
+
+    meta = filtered_recordings[0].meta["sensing"]
+    assert meta == {"velocities": "filtered", "camera_hz": 52.0, "latency_s": pytest.approx(3 * T), "noise_px": 0.01}
+    assert not velocities_known(filtered_recordings)
+    assert velocities_known(_record(GRID[0], "analytic", (("ShapeBall-v1", 1, None),)))
+
+
+def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
+    """Started from the tracker's lagging velocity the fit put the camera latency a period long and the
+    losses off; with each window's start velocity fitted: the latency exact, the losses within 3 sigma."""
+    from shapeball_env.config import SimConfig
+    from shapeball_env.sysid.fit import fit_ball
+
+    args = (filtered_recordings, SimConfig(), 13, 4, 24)
+    fitted = fit_ball(*args, max_windows=96)
+    assert fitted.residuals["start_velocities_fitted"] == 1.0
+    assert fitted.values["latency_s"] == pytest.approx(3 * T)
+    for name, hidden in (("rolling_resistance_mm", 0.2), ("damping_per_s", 1.0)):
+        assert abs(fitted.values[name] - hidden) <= 3 * fitted.sigma[name], name
+    recorded = fit_ball(*args, max_windows=96, fit_start_velocity=False)
+    assert recorded.values["latency_s"] != pytest.approx(3 * T) or abs(recorded.values["damping_per_s"] - 1.0) > 0.15

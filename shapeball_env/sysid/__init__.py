@@ -14,6 +14,11 @@
    positions against the heights that moved the ball), keeping the best, on windows every half window;
    the losses are then fitted again at that shift on windows starting at every step. A window that
    reads a sample where the ball was not visible (the tracker held its last position) or lost is left out.
+   A window starts from the recorded position and, where the recordings' velocities are the true ones
+   (``meta["sensing"]["velocities"] == "true"``: a simulator without the velocity filter), the recorded
+   velocity; else (a camera tracker's filtered velocity lags the ball by about 4 camera samples, Eqs.
+   26-28, and carries its noise; recordings that do not say) each window's start velocity is fitted
+   too, a nuisance parameter eliminated by variable projection (``fit.fit_ball``).
 
 Recordings are checked first (``recordings.check_recordings``: one geometry, at least one step,
 finite values). Long recordings cost a bounded time per objective evaluation: stage 1 replays episodes

@@ -53,6 +53,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=MAX_BYTES / 2**20,
         help=f"most MiB the recordings may decompress to (default {MAX_BYTES / 2**20:.0f})",
     )
+    p.add_argument(
+        "--start-velocity",
+        choices=("auto", "fitted", "recorded"),
+        default="auto",
+        help="each ball window's start velocity: fitted (a tracker's filtered or estimated velocities), "
+        "recorded (a simulator's true ones), or auto: recorded only where the recordings say they are true",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
     return p
@@ -101,7 +108,8 @@ def run(args) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            result = fit(trajs, base, args.window_steps, progress=not args.no_progress)
+            fit_v = {"auto": None, "fitted": True, "recorded": False}[args.start_velocity]
+            result = fit(trajs, base, args.window_steps, progress=not args.no_progress, fit_start_velocity=fit_v)
     except KeyboardInterrupt:
         return fail("interrupted; nothing written", 130)
     except (ValueError, TypeError) as e:

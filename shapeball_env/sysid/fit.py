@@ -416,7 +416,7 @@ def fit_ball(
         )
     hidden = sum(int((~np.asarray(t.visible[:, 0], bool)).sum()) for t in trajs)
     start = np.array([0.05, 0.2])
-    best, left_out = None, 0
+    scanned, left_out = [], 0
     for L in range(max_shift_steps + 1):  # the camera shift, from windows every half window
         tick()
         stride = max(window_steps // 2, 1)
@@ -426,11 +426,20 @@ def fit_ball(
             break
         data.refine(start)
         x, f, res = _minimise(lambda x, data=data: float(np.mean(data.residual(x) ** 2)), start, *BALL_BOX, evals)
-        if data.fit_velocity:  # the shifts compared at start velocities fitted at their own best losses
+        if fit_v:  # the start velocities again at those losses, then down the losses' valley to its bottom
             data.refine(x)
-            f = float(np.mean(data.residual(x) ** 2))
-        if best is None or f < best[2]:
-            best = (L, x, f)
+            x, f = _polish(data.residual, x, *BALL_BOX, [0.01, 0.02])
+        scanned.append((L, x, f))
+    scanned.sort(key=lambda s: s[2])
+    if fit_v:
+        # Free start velocities absorb much of a one-period shift (a fitted 1 % apart on 50 windows): the two
+        # best shifts compared again on windows at every step, at start velocities fitted at their losses.
+        for k, (L, x, _) in enumerate(scanned[:2]):
+            data = _BallData(trajs, base, window_steps, L, 1, max_windows, fit_v)
+            data.refine(x)
+            scanned[k] = (L, x, float(np.mean(data.residual(x) ** 2)))
+        scanned[:2] = sorted(scanned[:2], key=lambda s: s[2])
+    best = scanned[0] if scanned else None
     if hidden:
         warnings.warn(
             f"the ball was not visible in {hidden} recorded sample(s); the {left_out} window(s) that read them "

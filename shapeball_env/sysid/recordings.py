@@ -7,7 +7,9 @@ the arrays sysid reads are there, of one display geometry (rows x cols actuators
 period), at least one control step, ``max_steps`` control steps in all, and finite values in the
 commands and heights (mm), and in the ball positions (pixel) and velocities (pixel/s) wherever the
 ball was visible. Samples where the ball was not visible (``visible`` false: the tracker holds its
-last position) are masked out of the ball fit by ``fit``.
+last position) are masked out of the ball fit by ``fit``. ``meta["sensing"]`` (``Display.sensing_metadata``:
+whether the velocities are true, filtered or estimated, the camera rate, latency and noise where known)
+tells ``fit`` whether it may start its ball windows from the recorded velocities.
 """
 
 from __future__ import annotations
