@@ -247,6 +247,7 @@ def report() -> None:
     ]
     out: dict = {"budget": BUDGET, "sigmas": SIGMAS, "models": {}}
     details: list[str] = []
+    earlier = _earlier_models(set(models))
     for name, budgets in models.items():
         first = next(iter(budgets.values()))
         fit = first["fit"]
@@ -301,7 +302,29 @@ def report() -> None:
             details.append("- Wall (s, shared machine): " + ", ".join(f"{k} {v:.0f}" for k, v in w.items()) + ".")
             out["models"][name]["wall_s"] = w
         details.append("")
-    missing = [n for n in MODELS if n not in models]
+    for name, kept in earlier.items():  # not rerun here: the rows of the run that wrote the results last
+        out["models"][name] = {**kept, "earlier_run": True}
+        for key, run in kept.items():
+            if key.startswith("ft"):
+                em, t = run["scores"]["emulator"], run["target"]
+                lines.append(
+                    f"| {name} (earlier run) | {int(key[2:]):,} | {_f(t['apf_emulator'])} | "
+                    f"{_f(em['default']['success_rate'])} | {_f(em['fitted']['success_rate'])} | "
+                    f"{_f(t['d_emulator'])} | {_f(t['d_simulated'])} | {_met(t['d_within_10pct_of_sim'])} | "
+                    f"{_met(t['d_at_least_apf'])} | {_f(em.get('oracle', {}).get('success_rate'))} | "
+                    f"{_f(run['scores']['sim'].get('oracle', {}).get('success_rate'))} |"
+                )
+        fit = kept["fit"]
+        details += [
+            f"## {name} (earlier run)",
+            "",
+            f"Hidden physics: `{json.dumps(kept['hidden'])}`. Not rerun since sysid fits each window's start "
+            "velocity (this run's fit started from the tracker's filtered velocity). Fit: "
+            + ", ".join(f"{k} {_f(v)} +- {_f(fit['sigma'].get(k))}" for k, v in fit["values"].items())
+            + ".",
+            "",
+        ]
+    missing = [n for n in MODELS if n not in models and n not in earlier]
     lines += [
         "",
         "(a)-(e): emulator success; (e), outside the loop: (b) trained on under the hidden physics itself, what "
@@ -314,6 +337,15 @@ def report() -> None:
     (RESULTS / "sim_to_real.md").write_text("\n".join(lines + details))
     (RESULTS / "sim_to_real.json").write_text(json.dumps(out, indent=1) + "\n")
     print("\n".join(lines + details))
+
+
+def _earlier_models(rerun: set[str]) -> dict:
+    """The models of the results file's last run that have no run folder here (kept in the report)."""
+    path = RESULTS / "sim_to_real.json"
+    if not path.exists():
+        return {}
+    kept = json.loads(path.read_text()).get("models", {})
+    return {n: m for n, m in kept.items() if n in MODELS and n not in rerun}
 
 
 def main(argv=None) -> None:

@@ -17,7 +17,8 @@ resistance high and the damping low. Measured here, each on APF episodes (a v = 
    fitted from windows every 6 steps (the earlier fit) and from windows every step.
 6. Filtered velocities: analytic recordings with almost no losses (0.003 mm,
    0.011 /s, the sim-to-real benchmark's low_losses model) whose velocities are the true ones, and the
-   same with the paper's velocity filter (Eqs. 26-28, what a tracker reports), fitted by the ball stage.
+   same with the paper's velocity filter (Eqs. 26-28, what a tracker reports), fitted by the ball stage
+   from the recorded start velocities and with each window's start velocity fitted.
 
     python benchmarks/sysid_backend_gap.py      # about 2 min; writes benchmarks/results/sysid_backend_gap.md
 """
@@ -151,7 +152,7 @@ def main() -> int:
     noisy = record(config(0.3, 0.6, tau_s=0.02, delay_steps=3, noise_px=0.01), fields=2, positions=1)
     out["stride"] = {str(s): ball_fit(noisy, 0, s)[:6] for s in (6, 1)}
     out["velocity_filter"] = {}
-    for filtered in (False, True):
+    for filtered, fit_v in ((False, False), (True, False), (True, True)):
         cfg = {
             "backend": "analytic",
             "display": {
@@ -160,8 +161,12 @@ def main() -> int:
             },
             "sensing": {"noise_px": 0.01, "velocity_filter": filtered},
         }
-        r = fit_ball(record(cfg, fields=2, positions=1), SimConfig(), max_shift_steps=3, evals=48)
-        out["velocity_filter"][str(filtered)] = {"values": r.values, "sigma": r.sigma}
+        trajs = record(cfg, fields=2, positions=1)
+        r = fit_ball(trajs, SimConfig(), max_shift_steps=3, evals=48, fit_start_velocity=fit_v)
+        name = ("the paper velocity filter" if filtered else "true velocities") + (
+            ", each window's start velocity fitted" if fit_v else ", windows from the recorded velocity"
+        )
+        out["velocity_filter"][name] = {"values": r.values, "sigma": r.sigma}
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "sysid_backend_gap.json").write_text(json.dumps(out, indent=1))
     nf, lo, st = out["normal_force"], out["lossless"], out["stride"]
@@ -200,13 +205,14 @@ def main() -> int:
         "that valley; every window averages them.",
         "6. Filtered velocities (analytic recordings, 0.003 mm and 0.011 /s hidden, no camera latency): "
         + "; ".join(
-            f"{'the paper velocity filter' if k == 'True' else 'true velocities'}: b = "
+            f"{k}: b = "
             f"{v['values']['rolling_resistance_mm']:.3f} +- {v['sigma']['rolling_resistance_mm']:.3f} mm, c = "
             f"{v['values']['damping_per_s']:.3f} +- {v['sigma']['damping_per_s']:.3f} /s, latency "
             f"{round(v['values']['latency_s'] / T)} periods"
             for k, v in out["velocity_filter"].items()
         )
-        + ". Each window starts from the recorded velocity; a filter's lagging estimate biases the fit.",
+        + ". Started from the recorded velocity, a filter's lagging estimate biases the fit; the recordings "
+        "say their velocities are filtered (meta sensing), and sysid then fits each window's start velocity.",
     ]
     (RESULTS / "sysid_backend_gap.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))

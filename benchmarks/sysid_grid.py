@@ -200,8 +200,9 @@ def write(rows: list, suffix: str = "") -> None:
         f"`python benchmarks/sysid_grid.py{' --converged' if converged else ''}"
         f"{'' if filtered else ' --true-velocities'}`: per grid point 3 APF episodes on "
         f"PyBullet ({where}, camera "
-        f"noise {NOISE_PX} pixel, {velocities}), fitted by `shapeball sysid`'s `fit`; the fitted config run again (same seeds) "
-        "for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma (error, error in sigma).",
+        f"noise {NOISE_PX} pixel, {velocities}), fitted by `shapeball sysid`'s `fit`; the fitted config run "
+        "again (same seeds) for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma "
+        "(error, error in sigma).",
         "",
         f"Fitted within 15 %: {rel_ok} of {cases}; hidden within 3 sigma: {within} of {cases} "
         f"({100 * within / max(cases, 1):.0f} %). Median 1-sigma relative to the fitted value: "
