@@ -69,7 +69,9 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
 GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3), (0.09, 1.5, 0.08, 0, 4)]
 
 
-def _record(point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))):
+def _record(
+    point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)), sensing=None
+):
     b, c, tau, d, lat = point
     config = {
         "backend": backend,
@@ -78,7 +80,7 @@ def _record(point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed":
             "actuator_tau_s": tau,
             "dissipation": {"rolling_resistance_mm": b, "damping_per_s": c},
         },
-        "sensing": {"latency_s": lat * T, "noise_px": 0.01},
+        "sensing": {"latency_s": lat * T, "noise_px": 0.01, **(sensing or {})},
     }
     trajs = []
     for env_id, n, options in episodes:
@@ -193,16 +195,29 @@ def test_recordings_say_how_their_ball_was_sensed(filtered_recordings):
 
 
 def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
-    """Started from the tracker's lagging velocity the fit put the camera latency a period long and the
-    losses off; with each window's start velocity fitted: the latency exact, the losses within 3 sigma."""
+    """Started from the tracker's lagging velocity the fit put the camera latency a period long (4 for 3)
+    and the losses off; with each window's start velocity fitted: the latency exact, the losses within
+    3 sigma (96 windows here: 0.2 mm and 1 /s within about 1 sigma)."""
     from shapeball_env.config import SimConfig
     from shapeball_env.sysid.fit import fit_ball
 
-    args = (filtered_recordings, SimConfig(), 13, 4, 24)
-    fitted = fit_ball(*args, max_windows=96)
+    fitted = fit_ball(filtered_recordings, SimConfig(), 13, 4, 24, max_windows=96)
     assert fitted.residuals["start_velocities_fitted"] == 1.0
     assert fitted.values["latency_s"] == pytest.approx(3 * T)
     for name, hidden in (("rolling_resistance_mm", 0.2), ("damping_per_s", 1.0)):
         assert abs(fitted.values[name] - hidden) <= 3 * fitted.sigma[name], name
-    recorded = fit_ball(*args, max_windows=96, fit_start_velocity=False)
-    assert recorded.values["latency_s"] != pytest.approx(3 * T) or abs(recorded.values["damping_per_s"] - 1.0) > 0.15
+
+
+@pytest.mark.slow
+def test_the_whole_fit_gives_back_filtered_recordings_and_the_recorded_start_did_not():
+    """Three analytic episodes at a grid point with the paper's filter at 260 Hz and camera noise: delays
+    exact, the lag within 15 %, the losses within 3 sigma (the damping within 15 %); the same fit from
+    the recorded (filtered) start velocities is off by more than 3 of its sigma or a period."""
+    point = GRID[1]
+    trajs = _record(point, "analytic", sensing={"velocity_filter": True})
+    r = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48)
+    assert r.residuals["start_velocities_fitted"] == 1.0
+    _check_point(r, point, ("damping_per_s",))
+    old = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48, fit_start_velocity=False)
+    off = [abs(old.values[k] - h) / old.sigma[k] for k, h in (("rolling_resistance_mm", 0.2), ("damping_per_s", 1.0))]
+    assert old.values["latency_s"] != pytest.approx(T) or max(off) > 3
