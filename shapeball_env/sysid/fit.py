@@ -33,6 +33,11 @@ WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to s
 # correlate at -0.95 in a 0.5 s window, and PyBullet default's skin facets part its paths from the model's most on
 # a fast-moving skin: a few windows move the fit along that valley; benchmarks/results/sysid_backend_gap.md).
 MAX_WINDOWS = 512
+# Ball windows (control steps) by default: 0.5 s from true start velocities; 1 s where the start velocity is
+# fitted, which leaves the losses only a window's curvature (a grid point of benchmarks/sysid_grid.py on PyBullet,
+# 0.15 mm and 0.8 /s hidden: 13 steps gave 0.198 +- 0.018 mm and 0.74 +- 0.04 /s, 26 steps 0.160 +- 0.026 and
+# 0.80 +- 0.05).
+WINDOW_STEPS, WINDOW_STEPS_FITTED_VELOCITY = 13, 26
 VELOCITY_STEP = 0.01  # pixel/s: the finite difference of a window's replay in its start velocity
 VELOCITY_ITERATIONS = 3  # Gauss-Newton steps of the start velocities at a fixed (b, c) (refine)
 
@@ -395,7 +400,7 @@ class _BallData:
 def fit_ball(
     trajs: Sequence[Trajectory],
     base: SimConfig,
-    window_steps: int = 13,
+    window_steps: int | None = None,
     max_shift_steps: int = 8,
     evals: int = 80,
     tick: Callable[[], None] = lambda: None,
@@ -404,11 +409,15 @@ def fit_ball(
 ) -> SysIdResult:
     """Stage 2; ``tick`` is called once per camera shift tried (progress). ``fit_start_velocity``: fit
     each window's start velocity (``_BallData``) instead of starting from the recorded one; None: where
-    the recordings do not say their velocities are true (``velocities_known``). Warns (``UserWarning``)
-    with the number of samples where the ball was not visible and of the windows left out for them."""
+    the recordings do not say their velocities are true (``velocities_known``); ``window_steps`` None:
+    ``WINDOW_STEPS`` or, with fitted start velocities, ``WINDOW_STEPS_FITTED_VELOCITY``. Warns
+    (``UserWarning``) with the number of samples where the ball was not visible and of the windows left
+    out for them."""
+    fit_v = not velocities_known(trajs) if fit_start_velocity is None else bool(fit_start_velocity)
+    if window_steps is None:
+        window_steps = WINDOW_STEPS_FITTED_VELOCITY if fit_v else WINDOW_STEPS
     if isinstance(window_steps, bool) or not isinstance(window_steps, (int, np.integer)) or window_steps < 1:
         raise ValueError(f"window_steps must be a whole number of control steps >= 1, got {window_steps!r}")
-    fit_v = not velocities_known(trajs) if fit_start_velocity is None else bool(fit_start_velocity)
     if fit_v and window_steps < 2:
         raise ValueError(
             "window_steps must be >= 2 where each window's start velocity is fitted (the recordings' velocities "
@@ -474,7 +483,7 @@ def fit_ball(
 def fit(
     trajs: Sequence[Trajectory],
     base: SimConfig | None = None,
-    window_steps: int = 13,
+    window_steps: int | None = None,
     max_delay_steps: int = 6,
     max_shift_steps: int = 8,
     evals: int = 100,
@@ -485,7 +494,7 @@ def fit(
     (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height).
     ``recordings.check_recordings`` checks them first (RecordingError, a ValueError, naming what is
     wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried;
-    ``fit_start_velocity`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``)."""
+    ``fit_start_velocity`` and ``window_steps`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``)."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
     check_recordings(trajs, max_steps=sys.maxsize)  # the size bound is the CLI's (--max-steps)
