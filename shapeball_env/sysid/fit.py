@@ -441,13 +441,15 @@ def fit_ball(
         scanned.append((L, x, f))
     scanned.sort(key=lambda s: s[2])
     if fit_v:
-        # Free start velocities absorb much of a one-period shift (a fitted 1 % apart on 50 windows): the two
-        # best shifts compared again on windows at every step, at start velocities fitted at their losses.
-        for k, (L, x, _) in enumerate(scanned[:2]):
+        # Free start velocities absorb much of a one-period shift (the right one 7 % lower at the truth; a
+        # 26-step window's scan, 30 windows, put a PyBullet point's 2 periods at 3): the three best shifts
+        # fitted again on windows at every step (start velocities, then Gauss-Newton on the losses).
+        for k, (L, x, _) in enumerate(scanned[:3]):
             data = _BallData(trajs, base, window_steps, L, 1, max_windows, fit_v)
             data.refine(x)
-            scanned[k] = (L, x, float(np.mean(data.residual(x) ** 2)))
-        scanned[:2] = sorted(scanned[:2], key=lambda s: s[2])
+            x, f = _polish(data.residual, x, *BALL_BOX, [0.01, 0.02], steps=2)
+            scanned[k] = (L, x, f)
+        scanned[:3] = sorted(scanned[:3], key=lambda s: s[2])
     best = scanned[0] if scanned else None
     if hidden:
         warnings.warn(
