@@ -21,8 +21,8 @@ from them).
     python benchmarks/sysid_grid.py --converged      # cached in --cache + "_converged"
     python benchmarks/sysid_grid.py --true-velocities  # cached in --cache + "_true_velocities"
 
-Writes benchmarks/results/sysid_grid.md and .json (sysid_grid_converged.* with ``--converged``,
-sysid_grid_true_velocities.* with ``--true-velocities``).
+Writes benchmarks/results/sysid_grid.md and .json (``--converged`` adds "_converged" to the name,
+``--true-velocities`` "_true_velocities").
 """
 
 from __future__ import annotations

@@ -67,7 +67,7 @@ GRID = {
 def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point, within):
     """PyBullet with camera noise on a resolved skin (16 vertices per pixel; 3 episodes): delays exact, the
     lag and the losses named within 15 %, every hidden value within 3 sigma. On the default skin the
-    fit is biased by its facets (benchmarks/results/sysid_grid.md: 19 of 24 within 15 %)."""
+    fit is biased by its facets (benchmarks/results/sysid_grid_true_velocities.md: 19 of 24 within 15 %)."""
     b, c, tau, d, lat = point
     r = fit(_record(point, RESOLVED), max_delay_steps=d + 1, max_shift_steps=lat + 1, evals=48)
     assert r.values["actuator_delay_s"] == pytest.approx(d * T) and r.values["latency_s"] == pytest.approx(lat * T)

@@ -18,8 +18,7 @@
    (``meta["sensing"]["velocities"] == "true"``: a simulator without the velocity filter), the recorded
    velocity; else (a camera tracker's filtered velocity lags the ball by about 4 camera samples, Eqs.
    26-28, and carries its noise; recordings that do not say) each window's start velocity is fitted
-   too, a nuisance parameter eliminated by variable projection (``fit.fit_ball``), on windows twice as
-   long (1 s: the losses then show in each window's curvature alone).
+   too, a nuisance parameter eliminated by variable projection (``fit.fit_ball``).
 
 Recordings are checked first (``recordings.check_recordings``: one geometry, at least one step,
 finite values). Long recordings cost a bounded time per objective evaluation: stage 1 replays episodes

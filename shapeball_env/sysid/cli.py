@@ -40,12 +40,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--trajectories", required=True, help="folder of recorded episodes (*.npz)")
     p.add_argument("--out", required=True, help="the env config to write (JSON)")
     p.add_argument("--config", default=None, help="JSON env config the recordings ran under (skin kernel, size)")
-    p.add_argument(
-        "--window-steps",
-        type=int,
-        default=None,
-        help="replay window of the ball fit (control steps; default 13, or 26 where start velocities are fitted)",
-    )
+    p.add_argument("--window-steps", type=int, default=13, help="replay window of the ball fit (control steps)")
     p.add_argument(
         "--max-steps",
         type=int,
@@ -75,7 +70,7 @@ def run(args) -> int:
         print(f"shapeball sysid: {message}", file=sys.stderr)
         return code
 
-    if args.window_steps is not None and args.window_steps < 1:
+    if args.window_steps < 1:
         return fail(f"--window-steps must be >= 1 control step, got {args.window_steps}")
     if args.max_steps < 1:
         return fail(f"--max-steps must be >= 1, got {args.max_steps}")

@@ -33,11 +33,6 @@ WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to s
 # correlate at -0.95 in a 0.5 s window, and PyBullet default's skin facets part its paths from the model's most on
 # a fast-moving skin: a few windows move the fit along that valley; benchmarks/results/sysid_backend_gap.md).
 MAX_WINDOWS = 512
-# Ball windows (control steps) by default: 0.5 s from true start velocities; 1 s where the start velocity is
-# fitted, which leaves the losses only a window's curvature (a grid point of benchmarks/sysid_grid.py on PyBullet,
-# 0.15 mm and 0.8 /s hidden: 13 steps gave 0.198 +- 0.018 mm and 0.74 +- 0.04 /s, 26 steps 0.160 +- 0.026 and
-# 0.80 +- 0.05).
-WINDOW_STEPS, WINDOW_STEPS_FITTED_VELOCITY = 13, 26
 VELOCITY_STEP = 0.01  # pixel/s: the finite difference of a window's replay in its start velocity
 VELOCITY_ITERATIONS = 3  # Gauss-Newton steps of the start velocities at a fixed (b, c) (refine)
 
@@ -400,7 +395,7 @@ class _BallData:
 def fit_ball(
     trajs: Sequence[Trajectory],
     base: SimConfig,
-    window_steps: int | None = None,
+    window_steps: int = 13,
     max_shift_steps: int = 8,
     evals: int = 80,
     tick: Callable[[], None] = lambda: None,
@@ -409,15 +404,14 @@ def fit_ball(
 ) -> SysIdResult:
     """Stage 2; ``tick`` is called once per camera shift tried (progress). ``fit_start_velocity``: fit
     each window's start velocity (``_BallData``) instead of starting from the recorded one; None: where
-    the recordings do not say their velocities are true (``velocities_known``); ``window_steps`` None:
-    ``WINDOW_STEPS`` or, with fitted start velocities, ``WINDOW_STEPS_FITTED_VELOCITY``. Warns
-    (``UserWarning``) with the number of samples where the ball was not visible and of the windows left
-    out for them."""
-    fit_v = not velocities_known(trajs) if fit_start_velocity is None else bool(fit_start_velocity)
-    if window_steps is None:
-        window_steps = WINDOW_STEPS_FITTED_VELOCITY if fit_v else WINDOW_STEPS
+    the recordings do not say their velocities are true (``velocities_known``). The same 13-step windows
+    then: on PyBullet default recordings 26 steps brought one point's losses closer (0.160 mm, 0.80 /s
+    for 0.15 and 0.8, where 13 gave 0.198 and 0.74) but put the camera latency a period long at 2 of 5
+    points of benchmarks/sysid_grid.py (the skin's facets part the paths more over 1 s). Warns (``UserWarning``)
+    with the number of samples where the ball was not visible and of the windows left out for them."""
     if isinstance(window_steps, bool) or not isinstance(window_steps, (int, np.integer)) or window_steps < 1:
         raise ValueError(f"window_steps must be a whole number of control steps >= 1, got {window_steps!r}")
+    fit_v = not velocities_known(trajs) if fit_start_velocity is None else bool(fit_start_velocity)
     if fit_v and window_steps < 2:
         raise ValueError(
             "window_steps must be >= 2 where each window's start velocity is fitted (the recordings' velocities "
@@ -441,15 +435,13 @@ def fit_ball(
         scanned.append((L, x, f))
     scanned.sort(key=lambda s: s[2])
     if fit_v:
-        # Free start velocities absorb much of a one-period shift (the right one 7 % lower at the truth; a
-        # 26-step window's scan, 30 windows, put a PyBullet point's 2 periods at 3): the three best shifts
-        # fitted again on windows at every step (start velocities, then Gauss-Newton on the losses).
-        for k, (L, x, _) in enumerate(scanned[:3]):
+        # Free start velocities absorb much of a one-period shift (a fitted 1 % apart on 50 windows): the two
+        # best shifts compared again on windows at every step, at start velocities fitted at their losses.
+        for k, (L, x, _) in enumerate(scanned[:2]):
             data = _BallData(trajs, base, window_steps, L, 1, max_windows, fit_v)
             data.refine(x)
-            x, f = _polish(data.residual, x, *BALL_BOX, [0.01, 0.02], steps=2)
-            scanned[k] = (L, x, f)
-        scanned[:3] = sorted(scanned[:3], key=lambda s: s[2])
+            scanned[k] = (L, x, float(np.mean(data.residual(x) ** 2)))
+        scanned[:2] = sorted(scanned[:2], key=lambda s: s[2])
     best = scanned[0] if scanned else None
     if hidden:
         warnings.warn(
@@ -485,7 +477,7 @@ def fit_ball(
 def fit(
     trajs: Sequence[Trajectory],
     base: SimConfig | None = None,
-    window_steps: int | None = None,
+    window_steps: int = 13,
     max_delay_steps: int = 6,
     max_shift_steps: int = 8,
     evals: int = 100,
@@ -496,7 +488,7 @@ def fit(
     (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height).
     ``recordings.check_recordings`` checks them first (RecordingError, a ValueError, naming what is
     wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried;
-    ``fit_start_velocity`` and ``window_steps`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``)."""
+    ``fit_start_velocity`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``)."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
     check_recordings(trajs, max_steps=sys.maxsize)  # the size bound is the CLI's (--max-steps)
