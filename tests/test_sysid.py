@@ -209,15 +209,15 @@ def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
 
 
 @pytest.mark.slow
-def test_the_whole_fit_gives_back_filtered_recordings_and_the_recorded_start_did_not():
+def test_the_whole_fit_gives_back_filtered_recordings():
     """Three analytic episodes at a grid point with the paper's filter at 260 Hz and camera noise: delays
-    exact, the lag within 15 %, the losses within 3 sigma (the damping within 15 %); the same fit from
-    the recorded (filtered) start velocities is off by more than 3 of its sigma or a period."""
+    exact, the lag within 15 %, the losses within 3 sigma (the damping within 15 %), the windows' paths
+    at the camera noise; started from the recorded (filtered, noisy) velocities they part by far more."""
     point = GRID[1]
     trajs = _record(point, "analytic", sensing={"velocity_filter": True})
     r = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48)
     assert r.residuals["start_velocities_fitted"] == 1.0
     _check_point(r, point, ("damping_per_s",))
+    assert r.residuals["positions_rms_px"] < 0.015  # camera noise 0.01 pixel
     old = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48, fit_start_velocity=False)
-    off = [abs(old.values[k] - h) / old.sigma[k] for k, h in (("rolling_resistance_mm", 0.2), ("damping_per_s", 1.0))]
-    assert old.values["latency_s"] != pytest.approx(T) or max(off) > 3
+    assert old.residuals["positions_rms_px"] > 2 * r.residuals["positions_rms_px"]

@@ -29,7 +29,7 @@ CHUNK_STEPS = 256  # control steps an actuator replay runs at most (longer episo
 WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to settle the lag
 # Ball windows per fit at most (evenly spread over the recordings). The camera shift is scanned on windows every
 # half window; the losses are then fitted on windows at every step: on PyBullet default recordings a third as many
-# windows put rolling resistance 0.3 mm at 0.377 +- 0.020 against 0.328 +- 0.017 from every step (b and damping
+# windows put rolling resistance 0.3 mm at 0.381 +- 0.040 against 0.352 +- 0.035 from every step (b and damping
 # correlate at -0.95 in a 0.5 s window, and PyBullet default's skin facets part its paths from the model's most on
 # a fast-moving skin: a few windows move the fit along that valley; benchmarks/results/sysid_backend_gap.md).
 MAX_WINDOWS = 512
