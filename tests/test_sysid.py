@@ -69,7 +69,9 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
 GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3), (0.09, 1.5, 0.08, 0, 4)]
 
 
-def _record(point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))):
+def _record(
+    point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)), sensing=None
+):
     b, c, tau, d, lat = point
     config = {
         "backend": backend,
@@ -78,7 +80,7 @@ def _record(point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed":
             "actuator_tau_s": tau,
             "dissipation": {"rolling_resistance_mm": b, "damping_per_s": c},
         },
-        "sensing": {"latency_s": lat * T, "noise_px": 0.01},
+        "sensing": {"latency_s": lat * T, "noise_px": 0.01, **(sensing or {})},
     }
     trajs = []
     for env_id, n, options in episodes:
@@ -164,3 +166,58 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
         env.step(np.zeros((10, 10), np.float32))
         assert env.unwrapped.display.config.control_period_s == pytest.approx(period)
         env.close()
+
+
+# -- a camera tracker's filtered velocities -----------------------------------------------------------
+# The emulator's camera: 2 frames per control period (52 Hz), whose Eqs. 26-28 filter lags the ball by
+# about 2 periods; the sim-to-real benchmark's latency model (3 periods).
+FILTERED = {"camera_hz": 52.0, "velocity_filter": True, "noise_px": 0.01, "latency_s": 3 * T}
+
+
+@pytest.fixture(scope="module")
+def filtered_recordings():
+    config = {
+        "backend": "analytic",
+        "display": {"actuator_tau_s": 0.06, "dissipation": {"rolling_resistance_mm": 0.2, "damping_per_s": 1.0}},
+        "sensing": FILTERED,
+    }
+    kwargs = {"options": {"speed": 5.0}, "env_kwargs": {"config": config}, "progress": False}
+    return evaluate("apf", "ShapeBallVelocityField-v1", 2, seed=17, **kwargs).trajectories["apf"]
+
+
+def test_recordings_say_how_their_ball_was_sensed(filtered_recordings):
+    from shapeball_env.sysid.fit import velocities_known
+
+    meta = filtered_recordings[0].meta["sensing"]
+    assert meta == {"velocities": "filtered", "camera_hz": 52.0, "latency_s": pytest.approx(3 * T), "noise_px": 0.01}
+    assert not velocities_known(filtered_recordings)
+    assert velocities_known(_record(GRID[0], "analytic", (("ShapeBall-v1", 1, None),)))
+
+
+def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
+    """Started from the tracker's lagging velocity the fit put the camera latency a period long (4 for 3)
+    and the losses off; with each window's start velocity fitted: the latency exact, the losses within
+    3 sigma (96 windows here: 0.2 mm and 1 /s within about 1 sigma)."""
+    from shapeball_env.config import SimConfig
+    from shapeball_env.sysid.fit import fit_ball
+
+    fitted = fit_ball(filtered_recordings, SimConfig(), 13, 4, 24, max_windows=96)
+    assert fitted.residuals["start_velocities_fitted"] == 1.0
+    assert fitted.values["latency_s"] == pytest.approx(3 * T)
+    for name, hidden in (("rolling_resistance_mm", 0.2), ("damping_per_s", 1.0)):
+        assert abs(fitted.values[name] - hidden) <= 3 * fitted.sigma[name], name
+
+
+@pytest.mark.slow
+def test_the_whole_fit_gives_back_filtered_recordings():
+    """Three analytic episodes at a grid point with the paper's filter at 260 Hz and camera noise: delays
+    exact, the lag within 15 %, the losses within 3 sigma (the damping within 15 %), the windows' paths
+    at the camera noise; started from the recorded (filtered, noisy) velocities they part by far more."""
+    point = GRID[1]
+    trajs = _record(point, "analytic", sensing={"velocity_filter": True})
+    r = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48)
+    assert r.residuals["start_velocities_fitted"] == 1.0
+    _check_point(r, point, ("damping_per_s",))
+    assert r.residuals["positions_rms_px"] < 0.015  # camera noise 0.01 pixel
+    old = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48, fit_start_velocity=False)
+    assert old.residuals["positions_rms_px"] > 2 * r.residuals["positions_rms_px"]
