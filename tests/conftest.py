@@ -1,5 +1,8 @@
 import fcntl
+import importlib.util
 import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -40,3 +43,21 @@ def pytest_runtest_protocol(item, nextitem):
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
             fcntl.flock(turnstile, fcntl.LOCK_UN)
+
+
+def pytest_sessionstart(session):
+    """Under pytest-xdist, on the controller before the workers start: compile the analytic kernels
+    (``warm_kernels.py``: the serial and parallel step and the staged physics, at once). On a cold
+    numba cache each worker and each example subprocess would otherwise compile its own copy
+    (40-95 s of CPU each)."""
+    if os.environ.get("PYTEST_XDIST_WORKER") or session.config.getoption("dist", "no") == "no":
+        return
+    if importlib.util.find_spec("numba") is None:
+        return
+    script = Path(__file__).with_name("warm_kernels.py")
+    kinds = ("serial", "parallel", "staged")
+    print("conftest: compiling the analytic kernels once, before the workers start", file=sys.stderr)
+    procs = [subprocess.Popen([sys.executable, str(script), k], stdout=subprocess.DEVNULL) for k in kinds]
+    for kind, p in zip(kinds, procs):
+        if p.wait() != 0:  # the tests that step it will fail and say why
+            print(f"conftest: compiling the {kind} analytic kernel failed (exit {p.returncode})", file=sys.stderr)
