@@ -294,6 +294,7 @@ def test_the_output_is_checked_before_the_fit_and_written_atomically(recording, 
     (tmp_path / "rec").mkdir()
     good(tmp_path / "rec", npz_arrays(recording))
     argv = ["sysid", "--trajectories", str(tmp_path / "rec"), "--no-progress", "--window-steps", "8"]
+    argv += ["--start-velocity", "recorded"]  # the cheaper fit: this test is about the output, not the fit
     monkeypatch.setattr(fit_module, "fit", lambda *a, **k: pytest.fail("the fit must not start"))
     assert main(argv + ["--out", str(tmp_path)]) == 2 and "is a folder" in capsys.readouterr().err
     monkeypatch.undo()
