@@ -34,14 +34,14 @@ from bench_throughput import bump_actions, time_steps  # noqa: E402
 CANDIDATES: tuple[tuple[int, float, int, int], ...] = (
     (4, 2080.0, 1, 10),  # the default preset
     (3, 2080.0, 1, 10),  # the fast preset
-    (8, 4160.0, 2, 10),  # the precise preset
+    (8, 4160.0, 2, 10),  # the former precise preset
     (8, 4160.0, 1, 10),
     (8, 2080.0, 1, 10),
     (6, 2080.0, 1, 10),
     (10, 2080.0, 1, 10),
     (12, 2080.0, 1, 10),
     (16, 2080.0, 1, 10),
-    (16, 4160.0, 1, 10),
+    (16, 4160.0, 1, 10),  # the precise preset
     (4, 4160.0, 1, 10),
     (4, 2080.0, 1, 20),
     (3, 2080.0, 1, 5),
