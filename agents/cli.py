@@ -1,10 +1,10 @@
 """``shapeball train``: train PPO / SAC / TQC on a shapeball env, or resume a run.
 
-  shapeball train --algo sac --task ShapeBall-v1 --timesteps 20000 --seed 0 [--action dct] [--her]
+  shapeball train --algo sac --task ShapeBall-v2 --timesteps 20000 --seed 0 [--action dct] [--her]
   shapeball train --resume runs/sac_ShapeBall-v1_repulsor_s0 [--timesteps 30000]
   shapeball train --algo ppo --task position --backend analytic --n-envs 256 --timesteps 2000000
 
-``--task`` takes an env id (``ShapeBall-v1``) or a task name (position, obstacle, velocity_field,
+``--task`` takes an env id (``ShapeBall-v2``) or a task name (position, obstacle, velocity_field,
 limit_cycle). Hyperparameters come from agents/hyperparams/<algo>.yml (rl-zoo3 format) or ``-f``;
 ``--hyperparams key=value`` overrides entries. Counts (``--timesteps``, ``--n-envs``, frequencies)
 must be >= 1 and hyperparameters of the wrong type (``learning_rate=abc``) are refused before the run
@@ -18,19 +18,19 @@ import sys
 from shapeball_env.cli_types import POSITIVE_INT
 
 TASK_TO_ID = {
-    "position": "ShapeBall-v1",
-    "obstacle": "ShapeBallObstacle-v1",
-    "velocity_field": "ShapeBallVelocityField-v1",
-    "limit_cycle": "ShapeBallLimitCycle-v1",
-    "multi": "ShapeBallMulti-v1",
-    "formation": "ShapeBallFormation-v1",
+    "position": "ShapeBall-v2",
+    "obstacle": "ShapeBallObstacle-v2",
+    "velocity_field": "ShapeBallVelocityField-v2",
+    "limit_cycle": "ShapeBallLimitCycle-v2",
+    "multi": "ShapeBallMulti-v2",
+    "formation": "ShapeBallFormation-v2",
 }
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("train", help="train an SB3 agent (PPO, SAC, TQC) or resume a run")
     p.add_argument("--algo", choices=["ppo", "sac", "tqc"], help="algorithm (not needed with --resume)")
-    p.add_argument("--task", default="ShapeBall-v1", help="env id or task name (default ShapeBall-v1)")
+    p.add_argument("--task", default="ShapeBall-v2", help="env id or task name (default ShapeBall-v2)")
     p.add_argument(
         "--timesteps", type=POSITIVE_INT, default=None, help="total env steps, >= 1 (default: the YAML's n_timesteps)"
     )

@@ -53,7 +53,7 @@ DEFAULT_CONFIG = {"observe_heights": False}
 class MARLSpec:
     """Everything that defines a shared-agent run (saved as ``config.yml``). Steps count pair samples."""
 
-    env_id: str = "ShapeBallMulti-v1"
+    env_id: str = "ShapeBallMulti-v2"
     critic: str = "independent"  # "independent" (IPPO) | "central" (MAPPO)
     action: str = "bump"  # agents.agent_actions.AGENT_MAPS
     action_kwargs: dict[str, Any] = field(default_factory=dict)

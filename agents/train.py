@@ -54,7 +54,7 @@ class RunSpec:
     """Everything that defines a run; saved as ``config.yml`` beside the model."""
 
     algo: str
-    env_id: str = "ShapeBall-v1"
+    env_id: str = "ShapeBall-v2"
     seed: int = 0
     n_timesteps: int | None = None  # None: the YAML's n_timesteps
     action: str | None = None  # None: the YAML's ActionMapWrapper action

@@ -53,7 +53,7 @@ def main() -> None:
 
         kpf_eq = "Eq. 5" if n == 1 else "Eq. 19-21"
         rows.append({"what": f"KPF ({kpf_eq}) + PPF for {n} ball(s)", "us": per_call(decide, args.repeats) * 1e6})
-    env = gym.make("ShapeBall-v1", config={"display": {"rim": True}}, max_episode_steps=10**9)
+    env = gym.make("ShapeBall-v2", config={"display": {"rim": True}}, max_episode_steps=10**9)
     policy = APFPolicy.from_env(env)
     obs, _ = env.reset(seed=0)
     rows.append(

@@ -7,14 +7,14 @@
    0.5 pixel), and the v = 4 pixel/s uniform-field step (max speed difference, pixel/s); PyBullet's
    rolling-resistance deceleration against the model's (3/5) g b / r at 2080 / 4160 / 8320 Hz.
 3. Env-steps/s for N = 1, 64, 1024, 4096 worlds, with and without the batched APF choosing the
-   actions: one ball = ``ShapeBallVectorEnv`` on ``ShapeBall-v1``, three balls = ``MultiBallVectorEnv``
-   on ``ShapeBallMulti-v1`` (validation, physics, observations, rewards, info, autoreset;
+   actions: one ball = ``ShapeBallVectorEnv`` on ``ShapeBall-v2``, three balls = ``MultiBallVectorEnv``
+   on ``ShapeBallMulti-v2`` (validation, physics, observations, rewards, info, autoreset;
    ``BatchedAPFPolicy`` / ``BatchedCentralAPFPolicy``), by path: ``numpy`` (the reference backend),
    ``staged`` (numpy env logic around the compiled substeps, one thread: the backend before the fused
    step) and ``fused`` (the whole step in one compiled call, ``analytic.fused``) on 1 and on every
    thread. Each row's ratio to ``staged`` is measured in the same run, the paths interleaved, so the
    ratios hold on a shared machine where the absolute figures do not. Next to the PyBullet envs
-   (``ShapeBall-v1``, ``ShapeBallMulti-v1``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
+   (``ShapeBall-v2``, ``ShapeBallMulti-v2``, with ``APFPolicy`` / ``CentralAPFPolicy``) in the same run.
 5. What the whole compiled step saves the tools built on the analytic backend, staged against fused in
    the same run (both with every thread): one calibration candidate of ``benchmarks/calibrate_paper.py``
    (the paper's trial counts, the Table I/II APF) and the analytic runs of
@@ -201,7 +201,7 @@ def env_rate(balls: int, n: int, path: str, apf: bool, seconds: float) -> tuple[
 def throughput(seconds: float, bullet: dict, sizes=(1, 64, 1024, 4096), rounds: int = 2) -> list[dict]:
     """Every (balls, N, APF) row's paths measured in turn, ``rounds`` times (the best counts)."""
     rows = []
-    for balls, ref in ((1, "ShapeBall-v1"), (3, "ShapeBallMulti-v1")):
+    for balls, ref in ((1, "ShapeBall-v2"), (3, "ShapeBallMulti-v2")):
         for n in sizes:
             for apf in (False, True):
                 best = {path: (0.0, 0.0) for path in PATHS}
@@ -314,7 +314,7 @@ def ppo(seconds: float) -> dict:
     def flat(env):
         return gym.wrappers.RescaleAction(gym.wrappers.FlattenObservation(env), -1.0, 1.0)
 
-    bullet = make_vec_env("ShapeBall-v1", n_envs=4, wrapper_class=flat)
+    bullet = make_vec_env("ShapeBall-v2", n_envs=4, wrapper_class=flat)
     model = PPO("MlpPolicy", bullet, n_steps=64, batch_size=256, n_epochs=1, device="cpu")
     model.learn(256)
     t = time.perf_counter()
@@ -395,7 +395,7 @@ def main(argv=None):
     if "throughput" in args.only:
         bullet = {
             f"{env_id}{' + APF' if apf else ''}": pybullet_env(env_id, apf, sec)
-            for env_id in ("ShapeBall-v1", "ShapeBallMulti-v1")
+            for env_id in ("ShapeBall-v2", "ShapeBallMulti-v2")
             for apf in (False, True)
         }
         results["pybullet_env_steps_s"] = bullet
@@ -470,7 +470,7 @@ def markdown(r: dict) -> str:
     p = r["ppo_steps_s"]
     lines += [
         "",
-        "One ball: ShapeBallVectorEnv on ShapeBall-v1; three balls: MultiBallVectorEnv on ShapeBallMulti-v1. "
+        "One ball: ShapeBallVectorEnv on ShapeBall-v2; three balls: MultiBallVectorEnv on ShapeBallMulti-v2. "
         f"Paths: numpy (the reference backend), staged (numpy env logic around the compiled substeps, one "
         f"thread), fused (the whole step in one compiled call) on one and on {r['numba_threads']} threads. "
         "Per CPU-second: the steps per second of the process's CPU time, all threads summed (the work, "

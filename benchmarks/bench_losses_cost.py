@@ -1,7 +1,7 @@
 """What applying the rolling losses on PyBullet costs: control steps per second, v1 (applied) against v0
 (PyBullet's own), at every preset, interleaved in one process (the ratio is what to read on a shared machine).
 
-Each run: ``ShapeBall-v1`` / ``ShapeBall-v0`` (PyBullet), a ball rolling down a 1 degree plane
+Each run: ``ShapeBall-v2`` / ``ShapeBall-v0`` (PyBullet), a ball rolling down a 1 degree plane
 commanded every step, ``--steps`` control steps, repeated ``--repeats`` times alternately.
 
     python benchmarks/bench_losses_cost.py
@@ -46,11 +46,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rows = []
     for preset in ("fast", "default", "precise"):
-        runs: dict[str, list[float]] = {"ShapeBall-v0": [], "ShapeBall-v1": []}
+        runs: dict[str, list[float]] = {"ShapeBall-v0": [], "ShapeBall-v2": []}
         for _ in range(args.repeats):
             for env_id in runs:
                 runs[env_id].append(steps_per_s(env_id, preset, args.steps))
-        v0, v1 = (float(np.median(runs[k])) for k in ("ShapeBall-v0", "ShapeBall-v1"))
+        v0, v1 = (float(np.median(runs[k])) for k in ("ShapeBall-v0", "ShapeBall-v2"))
         rows.append({"preset": preset, "v0_steps_per_s": v0, "v1_steps_per_s": v1, "ratio": v1 / v0, "runs": runs})
         print(rows[-1], flush=True)
     RESULTS.mkdir(exist_ok=True)
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     md = [
         "# What the applied losses cost on PyBullet",
         "",
-        f"`python benchmarks/bench_losses_cost.py`: control steps/s of `ShapeBall-v1` (losses applied each substep) "
+        f"`python benchmarks/bench_losses_cost.py`: control steps/s of `ShapeBall-v2` (losses applied each substep) "
         f"and `ShapeBall-v0` (PyBullet's own), a ball rolling down a 1 degree plane, {args.steps} steps, median of "
         f"{args.repeats} interleaved runs in one process on a shared machine: read the ratio.",
         "",

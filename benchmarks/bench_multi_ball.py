@@ -60,10 +60,10 @@ def _time_parallel(env, policy, steps: int, seed: int) -> float:
 
 def throughput(steps: int, rounds: int, preset: str) -> dict:
     config = {"preset": preset}
-    single = gym.make("ShapeBall-v1", config=config)
+    single = gym.make("ShapeBall-v2", config=config)
     runs = {"single_ball_env": (single, APFPolicy.from_env(single), _time_gym)}
     for n in BALLS:
-        g = gym.make("ShapeBallMulti-v1", n_balls=n, config=config)
+        g = gym.make("ShapeBallMulti-v2", n_balls=n, config=config)
         runs[f"multi_ball_env_{n}"] = (g, CentralAPFPolicy.from_env(g), _time_gym)
         p = parallel_env(task="position", n_balls=n, config=config)
         runs[f"parallel_env_{n}"] = (p, APFAgents.from_env(p), _time_parallel)
@@ -135,7 +135,7 @@ def write(result: dict) -> None:
         "",
         "| env | balls | steps/s | x single-ball env |",
         "|---|---|---|---|",
-        f"| single-ball ShapeBall-v1 (baseline) | 1 | {t['single_ball_env']['steps_per_s']:.0f} | 1.00 |",
+        f"| single-ball ShapeBall-v2 (baseline) | 1 | {t['single_ball_env']['steps_per_s']:.0f} | 1.00 |",
     ]
     for kind, label in (("multi_ball_env", "MultiBallEnv (centralised)"), ("parallel_env", "PettingZoo parallel")):
         for n in BALLS:

@@ -57,7 +57,7 @@ def time_steps(env, actions) -> float:
 
 
 def make_env(preset: str = "default"):
-    return gym.make("ShapeBall-v1", config={"preset": preset, "display": {"rim": True}}, max_episode_steps=10**9)
+    return gym.make("ShapeBall-v2", config={"preset": preset, "display": {"rim": True}}, max_episode_steps=10**9)
 
 
 def time_floor(preset: str, actions) -> float:

@@ -74,7 +74,7 @@ def step_fit(cfg: dict, trials: int, seed: int, speeds=SPEEDS) -> dict:
     for k, v in enumerate(speeds):
         r = evaluate(
             "apf",
-            "ShapeBallVelocityField-v1",
+            "ShapeBallVelocityField-v2",
             trials,
             seed=seed + 100 * k,
             options={"speed": v, "n_theta": 0},
@@ -91,18 +91,18 @@ def step_fit(cfg: dict, trials: int, seed: int, speeds=SPEEDS) -> dict:
 def checks(cfg: dict, seed: int) -> dict:
     """The three conditions for making ``cfg`` the default."""
     opts = [{"start": [[2.0, 8.0]], "goal": [[8.0, 2.0]]}, {"start": [[2.05, 7.95]], "goal": [[8.0, 2.0]]}]
-    r = evaluate("apf", "ShapeBall-v1", 2, seed=seed, options=opts, env_kwargs={"config": cfg}, progress=False)
+    r = evaluate("apf", "ShapeBall-v2", 2, seed=seed, options=opts, env_kwargs={"config": cfg}, progress=False)
     holds, worst_after = [], []
     for t in r.trajectories["apf"]:
         d = M.distance_to_goal(t.agent_positions[:, 0], t.goals[0])
         k = np.flatnonzero(d < 0.5)
         worst_after.append(float(d[k[0] :].max()) if len(k) else math.inf)
         holds.append(bool(len(k)) and worst_after[-1] <= 1.0)
-    lc = evaluate("apf", "ShapeBallLimitCycle-v1", 1, seed=seed, env_kwargs={"config": cfg}, progress=False)
+    lc = evaluate("apf", "ShapeBallLimitCycle-v2", 1, seed=seed, env_kwargs={"config": cfg}, progress=False)
     band = lc.rows[0]["time_in_band"]
     st = evaluate(
         "apf",
-        "ShapeBallVelocityField-v1",
+        "ShapeBallVelocityField-v2",
         2,
         seed=seed,
         options={"speed": 4, "n_theta": 0},

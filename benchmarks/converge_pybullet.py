@@ -38,7 +38,7 @@ def paths(rate_hz: float, vertices: int) -> tuple[list[np.ndarray], float]:
     t0 = time.perf_counter()
     r = evaluate(
         "apf",
-        "ShapeBall-v1",
+        "ShapeBall-v2",
         len(PAIRS),
         3,
         options=options,

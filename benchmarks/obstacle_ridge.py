@@ -50,7 +50,7 @@ def obstacle_run(config: dict, start: list[float]) -> dict:
     """One 10 s APF obstacle run from ``start``: the offsets from the line, least clearance, time to goal."""
     res = evaluate(
         "apf",
-        "ShapeBallObstacle-v1",
+        "ShapeBallObstacle-v2",
         1,
         0,
         options={"start": [start], "goal": [GOAL]},

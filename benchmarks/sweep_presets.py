@@ -6,8 +6,8 @@ runs (APF, default physics, the same seeded episodes); per episode the max path 
 reference's run (PyBullet at 8320 Hz, 16 skin vertices per pixel, 1 skin update per period). Target:
 within 0.1 pixel on every one. Cost, median over ``--rounds``: steps/s of the paper's run with the APF in
 the loop (the evaluation harness, as in validate_analytic.py) and of the env alone under a wandering bump
-(bench_throughput.py's actions), each timed beside the default preset's settings: on a shared machine
-read the cost, time per step over theirs.
+(bench_throughput.py's actions), each timed beside the v1 ids' default preset (4 vertices per pixel at
+2080 Hz): on a shared machine read the cost, time per step over theirs.
 
     python benchmarks/sweep_presets.py                  # resumable: accuracy runs cached in --cache
     python benchmarks/sweep_presets.py --only v8_2080_u1_i10     # accuracy of some, printed; no timing
@@ -32,8 +32,8 @@ from bench_throughput import bump_actions, time_steps  # noqa: E402
 
 # (skin vertices per pixel, physics Hz, skin updates per control period, solver iterations)
 CANDIDATES: tuple[tuple[int, float, int, int], ...] = (
-    (4, 2080.0, 1, 10),  # the default preset
-    (3, 2080.0, 1, 10),  # the fast preset
+    (4, 2080.0, 1, 10),  # the v1 ids' default preset
+    (3, 2080.0, 1, 10),  # the v1 ids' fast preset
     (8, 4160.0, 2, 10),  # the former precise preset
     (8, 4160.0, 1, 10),
     (8, 2080.0, 1, 10),
@@ -45,7 +45,13 @@ CANDIDATES: tuple[tuple[int, float, int, int], ...] = (
     (4, 4160.0, 1, 10),
     (4, 2080.0, 1, 20),
     (3, 2080.0, 1, 5),
-)  # not below 2080 Hz: a ball on a moving slope is 4-8 % off there (bench_fidelity.py)
+    (10, 2080.0, 1, 5),
+    (8, 2080.0, 1, 5),
+    (10, 4160.0, 1, 10),  # the default preset
+    (10, 4160.0, 1, 5),  # the fast preset
+    (12, 4160.0, 1, 10),
+)  # not below 2080 Hz: a ball on a moving slope is 4-8 % off there (bench_fidelity.py); at 2080 Hz a skin of
+# 10 or more vertices per pixel puts a coasting ball's losses 3-7 % off the model (coast_losses.py)
 BASELINE = "v4_2080_u1_i10"
 RUNS = (va.PAPER_RUN, va.RANDOM_RUNS)
 
@@ -77,13 +83,13 @@ def _apf_steps_per_s(c: str) -> float:
 
 def _env_steps_per_s(c: str, actions: list[np.ndarray]) -> float:
     """Env steps/s of candidate ``c`` under ``actions``."""
-    return 1.0 / time_steps(gym.make("ShapeBall-v1", config=va.BACKENDS[c], max_episode_steps=10**9), actions)
+    return 1.0 / time_steps(gym.make("ShapeBall-v2", config=va.BACKENDS[c], max_episode_steps=10**9), actions)
 
 
 def steps_per_s(cands: list[str], rounds: int, env_steps: int) -> dict[str, dict[str, float]]:
     """Per candidate, medians over ``rounds``: steps/s (``"apf"`` the paper's position run through the
     evaluation harness, ``"env"`` ``env_steps`` env steps under a wandering bump) and the cost, time per step
-    over that of the default preset's settings timed right after it (``"apf_cost"``, ``"env_cost"``)."""
+    over that of the v1 default preset's settings timed right after it (``"apf_cost"``, ``"env_cost"``)."""
     runs: dict[str, dict[str, list[float]]] = {c: {"apf": [], "env": [], "apf_cost": [], "env_cost": []} for c in cands}
     actions = bump_actions(env_steps)
     for _ in range(rounds):
@@ -147,12 +153,12 @@ def main(argv=None) -> int:
         f"(21 episodes); per episode the max path distance to the reference's run. Target: {va.TARGET_PX} pixel. "
         f"Steps/s, median of {args.rounds} rounds: the paper's run with the APF in the loop (evaluation "
         f"harness) and the env alone ({args.env_steps} steps under a wandering bump); shared machine: read the "
-        "cost, time per step over that of the default preset's settings (4 vertices per pixel at 2080 Hz) timed "
+        "cost, time per step over that of the v1 ids' default preset (4 vertices per pixel at 2080 Hz) timed "
         "right after each (median of the rounds' ratios).",
         "",
         "| skin vertices per pixel | physics Hz | skin updates per period | solver iterations | worst (pixel) "
-        "| median (pixel) | within 0.1 pixel | steps/s, APF | cost vs default, APF | env steps/s | cost vs default, "
-        "env |",
+        "| median (pixel) | within 0.1 pixel | steps/s, APF | cost vs v1 default, APF | env steps/s | cost vs v1 "
+        "default, env |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(rows, key=lambda r: r["env_steps_per_s"], reverse=True):

@@ -54,10 +54,10 @@ def config(b: float, c: float, tau_s: float = 0.06, delay_steps: int = 0, noise_
 def record(cfg: dict, fields: int = 2, positions: int = 0) -> list:
     """APF episodes on PyBullet: ``fields`` on a v = 5 field, then ``positions`` position runs."""
     kwargs = {"env_kwargs": {"config": cfg}, "progress": False}
-    trajs = evaluate("apf", "ShapeBallVelocityField-v1", fields, 17, options={"speed": 5.0}, **kwargs)
+    trajs = evaluate("apf", "ShapeBallVelocityField-v2", fields, 17, options={"speed": 5.0}, **kwargs)
     out = trajs.trajectories["apf"]
     if positions:
-        out += evaluate("apf", "ShapeBall-v1", positions, 17, **kwargs).trajectories["apf"]
+        out += evaluate("apf", "ShapeBall-v2", positions, 17, **kwargs).trajectories["apf"]
     return out
 
 

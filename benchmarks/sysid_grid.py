@@ -53,7 +53,7 @@ GRID = [
     (0.15, 0.8, 0.06, 2, 2),
 ]
 NOISE_PX = 0.01
-EPISODES = (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))
+EPISODES = (("ShapeBallVelocityField-v2", 2, {"speed": 5.0}), ("ShapeBall-v2", 1, None))
 SEED = 17
 CONVERGED = {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}  # validate_analytic.py's reference
 FITTED = ("rolling_resistance_mm", "damping_per_s", "actuator_tau_s")

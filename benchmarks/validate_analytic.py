@@ -27,13 +27,16 @@ default runs/validate/).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from shapeball_env.envs.env_config import env_config
 from shapeball_env.evaluation import evaluate
 
 RESULTS = Path(__file__).parent / "results"
@@ -52,11 +55,11 @@ PAPER_RUN, RANDOM_RUNS, OBSTACLE = "position, paper's run", "position, 20 random
 OFF_LINE = "obstacle, 0.1 pixel off the line"
 # name -> (env id, episodes, seed, options, policy, figure, counts toward the target)
 EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
-    PAPER_RUN: ("ShapeBall-v1", 1, 0, PAPER, "apf", "time_to_goal", True),
-    RANDOM_RUNS: ("ShapeBall-v1", 20, 100, None, "apf", "time_to_goal", True),
+    PAPER_RUN: ("ShapeBall-v2", 1, 0, PAPER, "apf", "time_to_goal", True),
+    RANDOM_RUNS: ("ShapeBall-v2", 20, 100, None, "apf", "time_to_goal", True),
     **{
         f"uniform field v = {v}": (
-            "ShapeBallVelocityField-v1",
+            "ShapeBallVelocityField-v2",
             2,
             10 * v,
             {"speed": float(v), "n_theta": 0},
@@ -66,16 +69,25 @@ EXPERIMENTS: dict[str, tuple[str, int, int, dict | None, str, str, bool]] = {
         )
         for v in SPEEDS
     },
-    "limit cycle, 20 s": ("ShapeBallLimitCycle-v1", 2, 0, None, "apf", "time_in_band", False),
-    OBSTACLE: ("ShapeBallObstacle-v1", 1, 0, PAPER, "apf", "min_clearance", True),
-    OFF_LINE: ("ShapeBallObstacle-v1", 1, 0, {**PAPER, "start": [[2.0, 8.1]]}, "apf", "min_clearance", False),
-    "formation, Table II": ("ShapeBallFormation-v1", 2, 0, None, "apf:table2", "time_to_formation", True),
+    "limit cycle, 20 s": ("ShapeBallLimitCycle-v2", 2, 0, None, "apf", "time_in_band", False),
+    OBSTACLE: ("ShapeBallObstacle-v2", 1, 0, PAPER, "apf", "min_clearance", True),
+    OFF_LINE: ("ShapeBallObstacle-v2", 1, 0, {**PAPER, "start": [[2.0, 8.1]]}, "apf", "min_clearance", False),
+    "formation, Table II": ("ShapeBallFormation-v2", 2, 0, None, "apf:table2", "time_to_formation", True),
 }
 
 
+def settings_key(backend: str) -> str:
+    """A short hash of the backend's resolved display, sensing and analytic settings: a cached run is reused
+    only while the settings it was run with (a preset's values among them) are unchanged."""
+    cfg = env_config(BACKENDS[backend])
+    resolved = [cfg.backend, asdict(cfg.display_config()), asdict(cfg.sensing_config()), asdict(cfg.analytic_config())]
+    return hashlib.sha256(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()[:10]
+
+
 def run(backend: str, name: str, cache: Path) -> dict:
-    """{"paths": [(T+1, m, 2) per episode], "figure": [per episode], "steps": n, "wall_s": s} (cached)."""
-    slug = "".join(ch if ch.isalnum() else "_" for ch in f"{backend}__{name}")
+    """{"paths": [(T+1, m, 2) per episode], "figure": [per episode], "steps": n, "wall_s": s} (cached per
+    backend, experiment and ``settings_key``)."""
+    slug = "".join(ch if ch.isalnum() else "_" for ch in f"{backend}__{name}") + f"__{settings_key(backend)}"
     f = cache / f"{slug}.npz"
     env_id, episodes, seed, options, policy, figure, _ = EXPERIMENTS[name]
     if f.exists():

@@ -20,33 +20,41 @@ try:  # pyproject.toml holds the number; the installed package's metadata carrie
 except PackageNotFoundError:  # imported from a source tree that was never installed
     __version__ = "0+unknown"
 
-# id -> (entry point, kwargs, max_episode_steps at 26 Hz). v1: the simulator applies the rolling losses
-# itself (config.Dissipation, models.rolling_losses), the same formula on PyBullet and the analytic backend.
+# id -> (entry point, kwargs, max_episode_steps at 26 Hz). v2: every fidelity preset resolves PyBullet's skin
+# finely enough to be within 0.1 pixel of the converged reference (config.PRESETS); from v1 the simulator
+# applies the rolling losses itself (config.Dissipation, models.rolling_losses), one formula on both backends.
 ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
-    "ShapeBall-v1": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "position"}, 260),
-    "ShapeBallObstacle-v1": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
-    "ShapeBallVelocityField-v1": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
-    "ShapeBallLimitCycle-v1": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "limit_cycle"}, 520),
+    "ShapeBall-v2": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "position"}, 260),
+    "ShapeBallObstacle-v2": ("shapeball_env.envs.single_ball:ShapeBallGoalEnv", {"task": "obstacle"}, 260),
+    "ShapeBallVelocityField-v2": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "velocity_field"}, 104),
+    "ShapeBallLimitCycle-v2": ("shapeball_env.envs.single_ball:ShapeBallEnv", {"task": "limit_cycle"}, 520),
     # several balls, one centralised controller (shapeball_env.envs.multi_ball; PettingZoo: envs.parallel)
-    "ShapeBallMulti-v1": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "position", "n_balls": 3}, 260),
-    "ShapeBallMultiObstacle-v1": (
+    "ShapeBallMulti-v2": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "position", "n_balls": 3}, 260),
+    "ShapeBallMultiObstacle-v2": (
         "shapeball_env.envs.multi_ball:MultiBallEnv",
         {"task": "obstacle", "n_balls": 2},
         260,
     ),
-    "ShapeBallFormation-v1": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "formation", "n_balls": 3}, 260),
+    "ShapeBallFormation-v2": ("shapeball_env.envs.multi_ball:MultiBallEnv", {"task": "formation", "n_balls": 3}, 260),
 }
 
-# The same envs with PyBullet's own rolling friction and damping (shapeball_env.envs.v0), so that results
-# of the v0 ids reproduce.
-V0_ENV_IDS: dict[str, tuple[str, dict[str, Any], int]] = {
-    _id.replace("-v1", "-v0"): (
-        "shapeball_env.envs.v0:" + _entry.split(":")[1] + "V0",
-        _kwargs,
-        _steps,
-    )
-    for _id, (_entry, _kwargs, _steps) in ENV_IDS.items()
-}
+
+def _legacy(version: str) -> dict[str, tuple[str, dict[str, Any], int]]:
+    """The ids of ENV_IDS at ``version``, built by ``shapeball_env.envs.<version>``'s classes."""
+    return {
+        _id.replace("-v2", f"-{version}"): (
+            f"shapeball_env.envs.{version}:" + _entry.split(":")[1] + version.upper(),
+            _kwargs,
+            _steps,
+        )
+        for _id, (_entry, _kwargs, _steps) in ENV_IDS.items()
+    }
+
+
+# The same envs on the v1 presets' coarser skins (shapeball_env.envs.v1), and those with PyBullet's own
+# rolling friction and damping (shapeball_env.envs.v0), so that results of the v1 and v0 ids reproduce.
+V1_ENV_IDS = _legacy("v1")
+V0_ENV_IDS = _legacy("v0")
 
 # The physical display (shapeball_env.hardware, the `hardware` extra): the same envs on a
 # HardwareDisplay, real time; gym.make(id, hardware="config.json"). Not deterministic.
@@ -72,12 +80,16 @@ _VECTOR_ENTRY = {
     "ShapeBallEnv": "shapeball_env.envs.vector:ShapeBallVectorEnv",
     "ShapeBallGoalEnv": "shapeball_env.envs.vector:ShapeBallVectorEnv",
     "MultiBallEnv": "shapeball_env.envs.vector:MultiBallVectorEnv",
+    # the analytic backend has no skin mesh: v1's vector envs are v2's
+    "ShapeBallEnvV1": "shapeball_env.envs.vector:ShapeBallVectorEnv",
+    "ShapeBallGoalEnvV1": "shapeball_env.envs.vector:ShapeBallVectorEnv",
+    "MultiBallEnvV1": "shapeball_env.envs.vector:MultiBallVectorEnv",
     "ShapeBallEnvV0": "shapeball_env.envs.v0:ShapeBallVectorEnvV0",
     "ShapeBallGoalEnvV0": "shapeball_env.envs.v0:ShapeBallVectorEnvV0",
     "MultiBallEnvV0": "shapeball_env.envs.v0:MultiBallVectorEnvV0",
 }
 
-for _ids, _nondeterministic in ((ENV_IDS, False), (V0_ENV_IDS, False), (HARDWARE_ENV_IDS, True)):
+for _ids, _nondeterministic in ((ENV_IDS, False), (V1_ENV_IDS, False), (V0_ENV_IDS, False), (HARDWARE_ENV_IDS, True)):
     for _id, (_entry, _kwargs, _steps) in _ids.items():
         if _id not in registry:
             _vector = _VECTOR_ENTRY.get(_entry.split(":")[1])
@@ -97,6 +109,7 @@ __all__ = [
     "ENV_IDS",
     "HARDWARE_ENV_IDS",
     "V0_ENV_IDS",
+    "V1_ENV_IDS",
     "BallSpec",
     "BallState",
     "BatchDisplay",

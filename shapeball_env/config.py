@@ -515,14 +515,24 @@ class SensingConfig:
         return self.noise_px > 0 or self.latency_s > 0 or self.velocity_filter
 
 
-# Named fidelity presets (SimConfig fields): skin resolution and physics rate. Their distance to the converged
-# PyBullet reference (8320 Hz, 16 vertices per pixel) and cost: benchmarks/results/preset_sweep.md. "precise"
-# is that skin at half the rate (within 0.04 pixel of it on the validation runs); the skin's facets, not the
-# rate, set the others' error, and 0.1 pixel on every run takes 10 vertices per pixel or more.
+# Named fidelity presets (SimConfig fields): skin resolution, physics rate and solver iterations. Their distance
+# to the converged PyBullet reference (8320 Hz, 16 vertices per pixel) and cost: benchmarks/results/
+# preset_sweep.md. The skin's facets set the error below 10 vertices per pixel (4: 0.33 pixel on the worst
+# validation run), and at 2080 Hz a finer skin's contact jitters enough to put a coasting ball's losses 3-7 %
+# off the model (coast_losses.md), so every preset is at least 10 vertices per pixel at 4160 Hz: "fast" the
+# cheapest setting found within 0.1 pixel and 2 % (fewer solver iterations), "default" the same skin and
+# rate with the solver's default, "precise" the reference's skin at half its rate (within 0.04 pixel of it).
 PRESETS: dict[str, dict[str, Any]] = {
-    "fast": dict(skin_vertices_per_pixel=3, physics_hz=2080.0),
-    "default": dict(skin_vertices_per_pixel=4, physics_hz=2080.0),
-    "precise": dict(skin_vertices_per_pixel=16, physics_hz=4160.0),
+    "fast": dict(skin_vertices_per_pixel=10, physics_hz=4160.0, solver_iterations=5),
+    "default": dict(skin_vertices_per_pixel=10, physics_hz=4160.0, solver_iterations=10),
+    "precise": dict(skin_vertices_per_pixel=16, physics_hz=4160.0, solver_iterations=10),
+}
+# The presets of the -v0 and -v1 ids (envs.v1; the same fields as PRESETS), whose coarser skins are up to
+# 0.3-0.5 pixel off the reference.
+V1_PRESETS: dict[str, dict[str, Any]] = {
+    "fast": dict(skin_vertices_per_pixel=3, physics_hz=2080.0, solver_iterations=10),
+    "default": dict(skin_vertices_per_pixel=4, physics_hz=2080.0, solver_iterations=10),
+    "precise": dict(skin_vertices_per_pixel=16, physics_hz=4160.0, solver_iterations=10),
 }
 
 

@@ -21,7 +21,7 @@ from .tasks import PAPER_GOAL, PAPER_START
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("demo", help="run a policy on a task and write an image, a video and a one-line result")
-    p.add_argument("--env", default="ShapeBall-v1", help="Gymnasium id (default: ShapeBall-v1, position control)")
+    p.add_argument("--env", default="ShapeBall-v2", help="Gymnasium id (default: ShapeBall-v2, position control)")
     p.add_argument(
         "--policy",
         default="apf",

@@ -23,7 +23,7 @@ from shapeball_env.observation import ObservationSpec  # noqa: E402
 
 G = Geometry()  # 10 x 10, 20 mm
 SPEC = ObservationSpec(10, 10, 20.0, n_balls=1, goal_dict=True, observe_heights=False)  # obs_at's layout
-SINGLE_BALL_IDS = ("ShapeBall-v1", "ShapeBallObstacle-v1", "ShapeBallVelocityField-v1", "ShapeBallLimitCycle-v1")
+SINGLE_BALL_IDS = ("ShapeBall-v2", "ShapeBallObstacle-v2", "ShapeBallVelocityField-v2", "ShapeBallLimitCycle-v2")
 FAST = {"config": {"preset": "fast", "observe_heights": False}}
 
 
@@ -35,7 +35,7 @@ def obs_at(x, y, goal=(5.0, 5.0)):
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("ShapeBall-v1", config=FAST["config"])
+    e = gym.make("ShapeBall-v2", config=FAST["config"])
     yield e
     e.close()
 
@@ -266,7 +266,7 @@ def test_cli_trains_and_loader_accepts_observed_heights(tmp_path):
     )
     assert code == 0 and (run / "model.zip").exists()
     assert load_config(run).seed == 3
-    full = gym.make("ShapeBall-v1", config={"preset": "fast"})  # observes heights: 104-dim vector
+    full = gym.make("ShapeBall-v2", config={"preset": "fast"})  # observes heights: 104-dim vector
     policy = load_agent(run / "model.zip", full)
     obs, _ = full.reset(seed=0)
     assert obs["observation"].shape == (104,)
@@ -279,7 +279,7 @@ def test_core_env_imports_without_rl_extra():
         "import sys\n"
         "for m in ('torch', 'stable_baselines3', 'sb3_contrib'): sys.modules[m] = None\n"
         "import gymnasium as gym, shapeball_env, baselines.apf\n"
-        "env = gym.make('ShapeBall-v1', config={'preset': 'fast'}); env.reset(seed=0)\n"
+        "env = gym.make('ShapeBall-v2', config={'preset': 'fast'}); env.reset(seed=0)\n"
         "env.step(env.action_space.sample()); print('ok')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

@@ -226,7 +226,7 @@ def test_batched_apf_equals_the_controller_per_world():
 
 
 @pytest.mark.parametrize(
-    "env_id", ["ShapeBall-v1", "ShapeBallObstacle-v1", "ShapeBallVelocityField-v1", "ShapeBallLimitCycle-v1"]
+    "env_id", ["ShapeBall-v2", "ShapeBallObstacle-v2", "ShapeBallVelocityField-v2", "ShapeBallLimitCycle-v2"]
 )
 def test_vector_env_world_equals_the_single_env_on_an_analytic_display(env_id):
     cfg = {"display": {"gain_spread": 0.05}}
@@ -256,7 +256,7 @@ def test_vector_env_world_equals_the_single_env_on_an_analytic_display(env_id):
     )
 
 
-@pytest.mark.parametrize("env_id", ["ShapeBallMulti-v1", "ShapeBallMultiObstacle-v1", "ShapeBallFormation-v1"])
+@pytest.mark.parametrize("env_id", ["ShapeBallMulti-v2", "ShapeBallMultiObstacle-v2", "ShapeBallFormation-v2"])
 def test_multi_ball_vector_env_world_equals_the_multi_ball_env_on_an_analytic_display(env_id):
     vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
     obs, _ = vec.reset(seed=3)
@@ -281,7 +281,7 @@ def test_multi_ball_vector_env_world_equals_the_multi_ball_env_on_an_analytic_di
 
 def test_vector_env_autoreset_modes_and_bad_actions():
     vec = gym.make_vec(
-        "ShapeBallVelocityField-v1", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3
+        "ShapeBallVelocityField-v2", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3
     )
     obs, _ = vec.reset(seed=0)
     zeros = np.zeros((2, 10, 10), np.float32)
@@ -297,7 +297,7 @@ def test_vector_env_autoreset_modes_and_bad_actions():
     with pytest.raises(ValueError, match="shape"):
         vec.step(np.zeros((3, 10, 10)))
     same = gym.make_vec(
-        "ShapeBall-v1",
+        "ShapeBall-v2",
         num_envs=2,
         vectorization_mode="vector_entry_point",
         max_episode_steps=2,
@@ -311,7 +311,7 @@ def test_vector_env_autoreset_modes_and_bad_actions():
 
 
 def test_vector_env_partial_reset_and_per_world_seeds():
-    vec = gym.make_vec("ShapeBall-v1", num_envs=3, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("ShapeBall-v2", num_envs=3, vectorization_mode="vector_entry_point")
     obs, _ = vec.reset(seed=[5, 6, 7])
     again, _ = vec.reset(seed=[5, 9, 7], options={"reset_mask": np.array([False, True, False])})
     single, _ = ShapeBallGoalEnv("position", display=AnalyticDisplay(display_config(), [BallSpec()])).reset(seed=9)
@@ -328,7 +328,7 @@ def test_ppo_trains_on_the_sb3_adapter():
 
     vec = VecMonitor(
         SB3VecAdapter(
-            gym.make_vec("ShapeBall-v1", num_envs=16, vectorization_mode="vector_entry_point", max_episode_steps=8)
+            gym.make_vec("ShapeBall-v2", num_envs=16, vectorization_mode="vector_entry_point", max_episode_steps=8)
         )
     )
     model = PPO("MlpPolicy", vec, n_steps=8, batch_size=64, n_epochs=1, device="cpu")

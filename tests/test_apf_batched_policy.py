@@ -13,8 +13,8 @@ from baselines.apf.multi_policy import CentralAPFPolicy
 from baselines.apf.params import TABLE_I
 from shapeball_env.observation import ObservationSpec
 
-SINGLE = ["ShapeBall-v1", "ShapeBallObstacle-v1", "ShapeBallVelocityField-v1", "ShapeBallLimitCycle-v1"]
-MULTI = ["ShapeBallMulti-v1", "ShapeBallMultiObstacle-v1", "ShapeBallFormation-v1"]
+SINGLE = ["ShapeBall-v2", "ShapeBallObstacle-v2", "ShapeBallVelocityField-v2", "ShapeBallLimitCycle-v2"]
+MULTI = ["ShapeBallMulti-v2", "ShapeBallMultiObstacle-v2", "ShapeBallFormation-v2"]
 B = 5
 
 
@@ -75,7 +75,7 @@ def test_central_apf_batch_is_one_call_equal_to_single_predictions(env_id, monke
 
 def test_single_observation_is_the_controller_on_the_observed_goal_and_obstacle():
     """Eqs. (19)-(21) from the parts ``spec.split`` reads, through ``APFController.surface``."""
-    env = gym.make("ShapeBallObstacle-v1", config={"preset": "fast"})
+    env = gym.make("ShapeBallObstacle-v2", config={"preset": "fast"})
     obs, _ = env.reset(seed=4)
     obs, *_ = env.step(np.zeros((10, 10), np.float32))
     parts = ObservationSpec.of(env).split(obs)
@@ -87,7 +87,7 @@ def test_single_observation_is_the_controller_on_the_observed_goal_and_obstacle(
 
 
 def test_rescaled_actions_and_the_mm_policy_agree_on_a_batch():
-    vec, obs = _moving_batch("ShapeBallObstacle-v1")
+    vec, obs = _moving_batch("ShapeBallObstacle-v2")
     spec, geometry = ObservationSpec.of(vec), Geometry()
     box = gym.spaces.Box(-1.0, 1.0, (10, 10), np.float32)
     mm = BatchedAPFPolicy.from_vector_env(vec).predict(obs)[0]
@@ -99,7 +99,7 @@ def test_rescaled_actions_and_the_mm_policy_agree_on_a_batch():
 def test_velocity_filter_runs_per_world():
     """``estimate_velocity``: the batch's world i filters exactly as a policy fed world i alone,
     ``episode_start`` clearing only the worlds it marks."""
-    vec = gym.make_vec("ShapeBall-v1", num_envs=3, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("ShapeBall-v2", num_envs=3, vectorization_mode="vector_entry_point")
     obs, _ = vec.reset(seed=0)
     batch = APFPolicy.from_env(vec, estimate_velocity=True)
     alone = [APFPolicy.from_env(vec, estimate_velocity=True) for _ in range(3)]
@@ -130,7 +130,7 @@ def test_field_task_with_obstacles_reads_the_desired_velocity_before_the_obstacl
     """The spec's order (balls, desired, obstacles): the APF drives the ball with the observed field
     (obstacles repel only in goal tasks), single and batched alike."""
     config = {"preset": "fast", "observe_heights": False, "task_params": {"obstacles": [[7.0, 7.0]]}}
-    env = gym.make("ShapeBallVelocityField-v1", config=config)
+    env = gym.make("ShapeBallVelocityField-v2", config=config)
     obs, _ = env.reset(seed=0)
     parts = ObservationSpec.of(env).split(obs)
     np.testing.assert_allclose(parts.obstacles[0], [[7.0, 7.0]])

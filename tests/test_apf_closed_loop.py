@@ -26,7 +26,7 @@ def _run(env_id, seed=0, options=None, steps=None, config=None, **policy_kwargs)
 
 
 def test_position_control_reaches_the_goal_and_stays_within_one_pixel():
-    infos = _run("ShapeBall-v1", options={"start": (2, 8), "goal": (8, 2)})
+    infos = _run("ShapeBall-v2", options={"start": (2, 8), "goal": (8, 2)})
     d = np.array([i["distance_to_goal"][0] for i in infos])
     assert not infos[-1]["balls_lost"][0]
     reached = np.flatnonzero(d < 0.5)
@@ -38,13 +38,13 @@ def test_position_control_reaches_the_goal_and_stays_within_one_pixel():
 
 def test_position_control_from_random_starts():
     for seed in (1, 2):
-        d = np.array([i["distance_to_goal"][0] for i in _run("ShapeBall-v1", seed=seed)])
+        d = np.array([i["distance_to_goal"][0] for i in _run("ShapeBall-v2", seed=seed)])
         assert d[-26:].max() < 1.0, f"seed {seed}: not settled near the goal (last second max {d[-26:].max():.2f})"
 
 
 @pytest.mark.parametrize("n_theta", range(5))
 def test_uniform_field_direction_is_kept_off_axis_too(n_theta):
-    infos = _run("ShapeBallVelocityField-v1", options={"speed": 4.0, "n_theta": n_theta})
+    infos = _run("ShapeBallVelocityField-v2", options={"speed": 4.0, "n_theta": n_theta})
     p = np.array([i["ball_positions"][0] for i in infos])
     v = np.array([i["ball_velocities"][0] for i in infos])
     travel = p[-1] - p[0]
@@ -59,7 +59,7 @@ def test_uniform_field_direction_is_kept_off_axis_too(n_theta):
     "before the ball crosses the surface (README, 'Known gaps'): Eq. 7's push fades as (v - u)^2",
 )
 def test_uniform_field_reaches_ninety_percent_of_the_field_speed():
-    infos = _run("ShapeBallVelocityField-v1", options={"speed": 4.0, "n_theta": 0})
+    infos = _run("ShapeBallVelocityField-v2", options={"speed": 4.0, "n_theta": 0})
     v = np.array([i["ball_velocities"][0, 0] for i in infos])
     assert v.max() >= 0.9 * 4.0
 
@@ -68,7 +68,7 @@ def test_limit_cycle_stays_in_band_and_orbits():
     """Band 2.5-3.5 pixel about (5, 5); tolerance 0.1 pixel (one camera pixel of the paper's rig is
     about 1.5 mm = 0.025 pixel; 0.1 pixel allows for the ball's rolling through the band edges)."""
     for seed in (1, 2):
-        infos = _run("ShapeBallLimitCycle-v1", seed=seed)
+        infos = _run("ShapeBallLimitCycle-v2", seed=seed)
         r = np.array([i["orbit_radius"][0] for i in infos])
         p = np.array([i["ball_positions"][0] for i in infos]) - 5.0
         turns = np.sum(np.diff(np.unwrap(np.arctan2(p[:, 1], p[:, 0])))) / (2 * math.pi)
@@ -83,7 +83,7 @@ def test_obstacle_task_reaches_the_goal_around_the_obstacle():
     paper's 1 pixel clearance is not always kept (0.94 and 0.96 pixel in 2 of 6 seeds; see below)."""
     contact = 2 * 20.0 / 60.0
     for seed in (0, 1, 2):
-        infos = _run("ShapeBallObstacle-v1", seed=seed, config={"task_params": {"margin": 1.5}})
+        infos = _run("ShapeBallObstacle-v2", seed=seed, config={"task_params": {"margin": 1.5}})
         d = np.array([i["distance_to_goal"][0] for i in infos])
         clearance = min(i["obstacle_clearance"][0] for i in infos)
         assert d[-1] < 0.5 and clearance > contact + 0.2, f"seed {seed}: final {d[-1]:.2f}, clearance {clearance:.2f}"
@@ -95,7 +95,7 @@ def test_obstacle_task_reaches_the_goal_around_the_obstacle():
     "(sigma_v = 0.5 pixel) brakes too late: the ball passes 0.81 pixel from the obstacle (contact at 0.67)",
 )
 def test_obstacle_paper_layout_keeps_one_pixel_clearance():
-    infos = _run("ShapeBallObstacle-v1", options={"start": (2, 8), "goal": (8, 2)})
+    infos = _run("ShapeBallObstacle-v2", options={"start": (2, 8), "goal": (8, 2)})
     assert min(i["obstacle_clearance"][0] for i in infos) >= 1.0
 
 
@@ -103,8 +103,8 @@ def test_policy_runs_under_sb3_evaluate_policy_on_a_vector_env():
     evaluation = pytest.importorskip("stable_baselines3.common.evaluation")
     from stable_baselines3.common.env_util import make_vec_env
 
-    venv = make_vec_env("ShapeBall-v1", n_envs=2, seed=0, env_kwargs={})
-    single = gym.make("ShapeBall-v1")
+    venv = make_vec_env("ShapeBall-v2", n_envs=2, seed=0, env_kwargs={})
+    single = gym.make("ShapeBall-v2")
     policy = APFPolicy.from_env(single)
     mean, _ = evaluation.evaluate_policy(policy, venv, n_eval_episodes=2)
     zero_like = -float(np.linalg.norm([6, 6])) * 260
@@ -115,7 +115,7 @@ def test_policy_runs_under_sb3_evaluate_policy_on_a_vector_env():
 def test_policy_works_with_normalised_actions():
     from gymnasium.wrappers import RescaleAction
 
-    env = RescaleAction(gym.make("ShapeBall-v1"), -1.0, 1.0)
+    env = RescaleAction(gym.make("ShapeBall-v2"), -1.0, 1.0)
     policy = APFPolicy.from_env(env)
     obs, _ = env.reset(seed=0, options={"start": (2, 8), "goal": (8, 2)})
     for _ in range(130):
@@ -125,13 +125,13 @@ def test_policy_works_with_normalised_actions():
 
 
 def test_policy_with_the_control_rate_velocity_filter_still_settles():
-    infos = _run("ShapeBall-v1", options={"start": (2, 8), "goal": (8, 2)}, estimate_velocity=True)
+    infos = _run("ShapeBall-v2", options={"start": (2, 8), "goal": (8, 2)}, estimate_velocity=True)
     d = np.array([i["distance_to_goal"][0] for i in infos])
     assert d[-26:].max() < 1.0
 
 
 def test_policy_gives_flat_heights_for_a_ball_off_the_surface_and_rejects_nan():
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     policy = APFPolicy.from_env(env)
     obs, _ = env.reset(seed=0)
     off = {k: v.copy() for k, v in obs.items()}

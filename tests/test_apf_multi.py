@@ -75,7 +75,7 @@ def test_each_agent_shapes_only_its_own_ball():
     assert agents.params is TABLE_II  # formation defaults to Table II, other tasks to Table I
     assert APFAgents.from_env(parallel_env(n_balls=2, config=FAST)).params is TABLE_I
     with pytest.raises(ValueError, match="not a multi-ball"):
-        CentralAPFPolicy.from_env(gym.make("ShapeBall-v1", config=FAST))
+        CentralAPFPolicy.from_env(gym.make("ShapeBall-v2", config=FAST))
     pos = infos["ball_0"]["episode_summary"]["ball_positions"]
     for i, a in enumerate(penv.possible_agents):
         h = agents.act(obs[a])
@@ -90,7 +90,7 @@ def test_closed_loop_formation_table_ii():
     on the gym env: no ball lost; over the last 5 s the triangle stays near-equilateral and its mean
     side is close to the field's 4.12 pixel (the paper: 3.8). The triangle breathes (side std about
     0.7 pixel), so only averages are checked; the figures are printed."""
-    env = gym.make("ShapeBallFormation-v1")
+    env = gym.make("ShapeBallFormation-v2")
     policy = CentralAPFPolicy.from_env(env)
     obs, info = env.reset(seed=0)
     sides, done = [], False
@@ -116,10 +116,11 @@ def test_closed_loop_formation_table_ii():
 CROSSING = {"start": [[3.0, 3.0], [3.0, 7.0]], "goal": [[7.0, 7.0], [7.0, 3.0]]}  # paths cross at (5, 5)
 
 
-def _crossing_run(**param_changes):
+def _crossing_run(config=None, **param_changes):
     """Two balls on crossing paths under APFAgents (Table I with ``param_changes``), 8 s on the
-    default simulation: (closest approach of the centres in pixel, last episode info)."""
-    env = parallel_env(task="position", n_balls=2, max_cycles=8 * 26)
+    simulation of ``config`` (default: the default one): (closest approach of the centres in pixel, last
+    episode info)."""
+    env = parallel_env(task="position", n_balls=2, max_cycles=8 * 26, config=config)
     agents = APFAgents.from_env(env, params=TABLE_I.replace(**param_changes))
     obs, _ = env.reset(seed=0, options=CROSSING)
     closest = np.inf
@@ -137,8 +138,8 @@ WIDE = {"sigma_v2": 0.75}  # inter-ball repulsor variance, pixel^2 (Table I: 0.2
 def test_two_balls_with_crossing_goals_avoid_each_other():
     """Crossing paths (Eqs. 19-21, Table I with the wider repulsor sigma_v^2 = 0.75 pixel^2): the
     balls never touch (centres beyond one ball diameter, 0.667 pixel, with margin) and stay on the
-    surface; with r_v = 0 they come much closer. (With Table I's 0.25 they come within 0.78 pixel:
-    see the xfail below.)"""
+    surface; with r_v = 0 they come much closer. (With Table I's 0.25 they come within 0.94 pixel on the
+    precise preset: see the xfail below.)"""
     contact = 2 * display_config().ball_radius_px
     closest, ep = _crossing_run(**WIDE)
     closest_without, _ = _crossing_run(r_v=0.0)
@@ -163,9 +164,11 @@ def test_two_balls_with_crossing_goals_both_reach_them():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="Table I's inter-ball repulsor (sigma_v = 0.5 pixel) brakes crossing balls too "
-    "late on the default simulation: closest approach 0.78 pixel (contact at 0.667) on CROSSING, as for the "
+    reason="Table I's inter-ball repulsor (sigma_v = 0.5 pixel) brakes crossing balls too late: closest "
+    "approach 0.94 pixel on the precise preset, 0.79 on the converged reference (contact at 0.667), as for the "
     "static obstacle in test_apf_closed_loop.py",
 )
 def test_table_i_crossing_keeps_one_pixel_apart():
-    assert _crossing_run()[0] >= 1.0
+    """Judged on the precise preset: the symmetric crossing is sensitive to the skin's triangulation (the
+    closest approach is 0.78 pixel at 4 skin vertices per pixel, 1.03 at the default's 10, 0.94 at 16)."""
+    assert _crossing_run({"preset": "precise"})[0] >= 1.0

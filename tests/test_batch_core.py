@@ -15,8 +15,8 @@ from shapeball_env.sim.sim_display import SimDisplay
 from shapeball_env.tasks import make_task
 
 FAST = {"preset": "fast"}
-SINGLE_IDS = ["ShapeBall-v1", "ShapeBallObstacle-v1", "ShapeBallVelocityField-v1", "ShapeBallLimitCycle-v1"]
-MULTI_IDS = ["ShapeBallMulti-v1", "ShapeBallMultiObstacle-v1", "ShapeBallFormation-v1"]
+SINGLE_IDS = ["ShapeBall-v2", "ShapeBallObstacle-v2", "ShapeBallVelocityField-v2", "ShapeBallLimitCycle-v2"]
+MULTI_IDS = ["ShapeBallMulti-v2", "ShapeBallMultiObstacle-v2", "ShapeBallFormation-v2"]
 
 
 @pytest.mark.parametrize("env_id", SINGLE_IDS + MULTI_IDS)
@@ -102,7 +102,7 @@ def test_draw_validates_options_and_changes_nothing():
     assert not hasattr(task, "goals")  # the task keeps no per-episode state
 
 
-@pytest.mark.parametrize("env_id", ["ShapeBallVelocityField-v1", "ShapeBallMultiObstacle-v1"])
+@pytest.mark.parametrize("env_id", ["ShapeBallVelocityField-v2", "ShapeBallMultiObstacle-v2"])
 def test_a_vector_env_of_pybullet_worlds_equals_the_single_pybullet_env(env_id):
     vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", config=FAST, backend="pybullet")
     single = gym.make(env_id, config=FAST)
@@ -143,7 +143,7 @@ def test_display_list_is_a_batch_display_and_rejects_mixed_worlds():
 
 
 def test_a_failed_vector_reset_leaves_the_worlds_unstarted():
-    vec = gym.make_vec("ShapeBall-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("ShapeBall-v2", num_envs=2, vectorization_mode="vector_entry_point")
     with pytest.raises(ValueError):
         vec.reset(seed=0, options={"start": (20, 8)})
     with pytest.raises(RuntimeError, match="reset"):
@@ -166,12 +166,12 @@ def test_the_aec_env_and_its_wrappers_expose_the_parallel_envs_spec():
 
 
 def test_a_vector_env_renders_every_world_as_the_single_env_does():
-    vec = gym.make_vec("ShapeBall-v1", num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
-    single = gym.make("ShapeBall-v1", config={"backend": "analytic"}, render_mode="rgb_array")
+    vec = gym.make_vec("ShapeBall-v2", num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
+    single = gym.make("ShapeBall-v2", config={"backend": "analytic"}, render_mode="rgb_array")
     vec.reset(seed=4)
     single.reset(seed=5)
     frames = vec.render()
     assert len(frames) == 2 and frames[0].dtype == np.uint8 and frames[0].shape == single.render().shape
     assert np.array_equal(frames[1], single.render()) and not np.array_equal(frames[0], frames[1])
     with pytest.raises(ValueError, match="render_mode"):
-        gym.make_vec("ShapeBall-v1", num_envs=2, vectorization_mode="vector_entry_point", render_mode="human")
+        gym.make_vec("ShapeBall-v2", num_envs=2, vectorization_mode="vector_entry_point", render_mode="human")

@@ -17,19 +17,19 @@ FAST = {"preset": "fast"}
 
 def test_config_backend_is_honoured_by_the_vector_env():
     vec = gym.make_vec(
-        "ShapeBall-v1", 3, vectorization_mode="vector_entry_point", config={**FAST, "backend": "pybullet"}
+        "ShapeBall-v2", 3, vectorization_mode="vector_entry_point", config={**FAST, "backend": "pybullet"}
     )
     try:
         batch = vec.unwrapped.core.display
         assert isinstance(batch, DisplayList) and all(isinstance(d, SimDisplay) for d in batch.displays)
     finally:
         vec.close()
-    vec = gym.make_vec("ShapeBall-v1", 3, vectorization_mode="vector_entry_point")  # the vector envs' default
+    vec = gym.make_vec("ShapeBall-v2", 3, vectorization_mode="vector_entry_point")  # the vector envs' default
     assert isinstance(vec.unwrapped.core.display, AnalyticBatch)
     vec.close()
     with pytest.raises(ValueError, match="backend='analytic' but config names backend 'pybullet'"):
         gym.make_vec(
-            "ShapeBall-v1",
+            "ShapeBall-v2",
             2,
             vectorization_mode="vector_entry_point",
             backend="analytic",
@@ -63,12 +63,12 @@ def recorder():
 def test_a_registered_backend_drives_every_env_kind(recorder):
     cfg = {"backend": "recorder"}
     made = [
-        gym.make("ShapeBall-v1", config=cfg),
-        gym.make("ShapeBallObstacle-v1", config=cfg),
-        gym.make("ShapeBallMulti-v1", config=cfg),
+        gym.make("ShapeBall-v2", config=cfg),
+        gym.make("ShapeBallObstacle-v2", config=cfg),
+        gym.make("ShapeBallMulti-v2", config=cfg),
         ShapeBallParallelEnv("formation", config=cfg),
     ]
-    vec = gym.make_vec("ShapeBallLimitCycle-v1", 4, vectorization_mode="vector_entry_point", config=cfg)
+    vec = gym.make_vec("ShapeBallLimitCycle-v2", 4, vectorization_mode="vector_entry_point", config=cfg)
     # one world for each Gymnasium and PettingZoo env (with its balls: the obstacle counts), then four
     assert recorder.calls[:2] == [("world", 1), ("world", 2)] and recorder.calls[3] == ("world", 3)
     assert [kind for kind, _ in recorder.calls] == ["world"] * 4 + ["batch"] and recorder.calls[-1] == ("batch", 4)
@@ -87,7 +87,7 @@ def test_a_registered_backend_drives_every_env_kind(recorder):
 
 def test_an_unknown_backend_names_the_choices():
     with pytest.raises(ValueError, match=r"backend must be one of \['analytic', 'pybullet'\], got 'mujoco'"):
-        gym.make("ShapeBall-v1", config={"backend": "mujoco"})
+        gym.make("ShapeBall-v2", config={"backend": "mujoco"})
     with pytest.raises(ValueError, match="exists; pass replace=True"):
         backends.register_backend("analytic", backends.BACKENDS["analytic"])
 

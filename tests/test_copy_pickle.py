@@ -29,8 +29,8 @@ def _rollout(env, actions):
 
 
 def test_a_deep_copy_mid_episode_rolls_on_exactly_like_the_original():
-    env = gym.make("ShapeBall-v1", config=FAST)
-    reference = gym.make("ShapeBall-v1", config=FAST)
+    env = gym.make("ShapeBall-v2", config=FAST)
+    reference = gym.make("ShapeBall-v2", config=FAST)
     for e in (env, reference):
         e.reset(seed=5, options={"start": [[3.0, 5.0]], "goal": [[8.0, 8.0]]})
         _rollout(e, [SLOPE] * 5)
@@ -82,7 +82,7 @@ def test_a_copy_of_the_pettingzoo_env_goes_on_with_its_agents():
 
 
 def test_a_closed_env_copies_as_closed():
-    env = gym.make("ShapeBall-v1", config=FAST)
+    env = gym.make("ShapeBall-v2", config=FAST)
     env.reset(seed=0)
     env.close()
     twin = pickle.loads(pickle.dumps(env))
@@ -100,7 +100,7 @@ def _steps_in_another_process(pickled_env: bytes, n_steps: int) -> np.ndarray:
 
 
 def test_a_pickled_env_steps_like_the_original_in_a_spawned_process():
-    env = gym.make("ShapeBall-v1", config=FAST)
+    env = gym.make("ShapeBall-v2", config=FAST)
     env.reset(seed=7, options={"start": [[3.0, 5.0]], "goal": [[8.0, 8.0]]})
     _rollout(env, [SLOPE] * 5)
     data = pickle.dumps(env)

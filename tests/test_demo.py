@@ -11,4 +11,4 @@ def test_demo_writes_a_result_an_image_and_a_video(tmp_path, capsys):
     assert (tmp_path / "demo.png").stat().st_size > 10_000
     assert (tmp_path / "demo.mp4").stat().st_size > 1_000
     line = capsys.readouterr().out.strip().splitlines()[-1]
-    assert line.startswith("ShapeBall-v1 with apf (seed 0):") and "final distance" in line
+    assert line.startswith("ShapeBall-v2 with apf (seed 0):") and "final distance" in line

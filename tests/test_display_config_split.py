@@ -133,14 +133,14 @@ def test_a_rate_that_does_not_fit_the_period_names_one_that_does():
 
     import shapeball_env  # noqa: F401
 
-    with pytest.raises(ValueError, match=r"at 0.03333 s use e.g. 2160 Hz"):
-        gym.make("ShapeBall-v1", config={"display": {"control_period_s": 1 / 30}})
+    with pytest.raises(ValueError, match=r"at 0.03333 s use e.g. 4050 Hz"):
+        gym.make("ShapeBall-v2", config={"display": {"control_period_s": 1 / 30}})
     with pytest.raises(ValueError, match=r"use e.g. 540 Hz"):
         gym.make(
-            "ShapeBall-v1", config={"display": {"control_period_s": 1 / 30, "physics_hz": 2160}, "backend": "analytic"}
+            "ShapeBall-v2", config={"display": {"control_period_s": 1 / 30, "physics_hz": 2160}, "backend": "analytic"}
         )
     env = gym.make(
-        "ShapeBall-v1",
+        "ShapeBall-v2",
         config={
             "display": {"control_period_s": 1 / 30, "physics_hz": 2160},
             "analytic": {"physics_hz": 540},

@@ -38,8 +38,8 @@ def _window_image(pygame) -> np.ndarray:
 @pytest.mark.parametrize(
     "make",
     [
-        lambda mode: gym.make("ShapeBall-v1", config=SMALL, render_mode=mode),
-        lambda mode: gym.make("ShapeBallFormation-v1", config=SMALL, render_mode=mode),
+        lambda mode: gym.make("ShapeBall-v2", config=SMALL, render_mode=mode),
+        lambda mode: gym.make("ShapeBallFormation-v2", config=SMALL, render_mode=mode),
         lambda mode: parallel_env(n_balls=2, config=SMALL, render_mode=mode),
     ],
     ids=["single", "multi", "pettingzoo"],
@@ -65,7 +65,7 @@ def test_human_mode_shows_the_top_view_in_a_window_at_every_reset_and_step(pygam
 def test_human_mode_without_pygame_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame raises ImportError
     for make in (
-        lambda: gym.make("ShapeBall-v1", config=SMALL, render_mode="human"),
+        lambda: gym.make("ShapeBall-v2", config=SMALL, render_mode="human"),
         lambda: MultiBallEnv(config=SMALL, render_mode="human"),
         lambda: parallel_env(config=SMALL, render_mode="human"),
     ):
@@ -95,14 +95,14 @@ def test_sb3_check_env_with_its_render_check_passes(env_id):
 def test_sb3_check_env_in_human_mode(pygame):
     from stable_baselines3.common.env_checker import check_env
 
-    env = gym.make("ShapeBall-v1", config=SMALL, render_mode="human")
+    env = gym.make("ShapeBall-v2", config=SMALL, render_mode="human")
     with pytest.warns(UserWarning):
         check_env(env.unwrapped, skip_render_check=False)
     env.close()
 
 
 def test_close_frees_the_pybullet_client_and_reset_builds_a_new_display():
-    env = gym.make("ShapeBallMulti-v1", config=SMALL)
+    env = gym.make("ShapeBallMulti-v2", config=SMALL)
     env.reset(seed=1)
     first = env.unwrapped.display
     env.close()
@@ -112,7 +112,7 @@ def test_close_frees_the_pybullet_client_and_reset_builds_a_new_display():
     obs, _ = env.reset(seed=1)
     again = env.unwrapped.display
     assert again is not first and p.isConnected(physicsClientId=again.client_id)
-    fresh = gym.make("ShapeBallMulti-v1", config=SMALL)
+    fresh = gym.make("ShapeBallMulti-v2", config=SMALL)
     np.testing.assert_array_equal(obs, fresh.reset(seed=1)[0])  # the same seeded episode as a new env
     env.step(np.zeros((10, 10), np.float32))
     env.close()
@@ -130,7 +130,7 @@ def test_a_display_given_to_the_env_stays_closed():
 
 
 def test_a_copy_of_a_human_env_has_a_window_of_its_own(pygame):
-    env = gym.make("ShapeBall-v1", config=SMALL, render_mode="human")
+    env = gym.make("ShapeBall-v2", config=SMALL, render_mode="human")
     env.reset(seed=0)
     twin = copy.deepcopy(env)
     twin.step(np.zeros((10, 10), np.float32))

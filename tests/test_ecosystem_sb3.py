@@ -30,7 +30,7 @@ def one_torch_thread():
 
 
 def _vec(n: int, **kwargs):
-    return gym.make_vec("ShapeBall-v1", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    return gym.make_vec("ShapeBall-v2", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def adapter_model(tmp_path_factory):
 
 @pytest.mark.parametrize("normalized", [False, True], ids=["plain", "vecnormalize"])
 def test_shapeball_evaluate_scores_a_model_trained_through_the_adapter(adapter_model, tmp_path, normalized, capsys):
-    args = ["evaluate", "--policy", str(adapter_model / "model.zip"), "--task", "ShapeBall-v1", "--episodes", "2"]
+    args = ["evaluate", "--policy", str(adapter_model / "model.zip"), "--task", "ShapeBall-v2", "--episodes", "2"]
     args += ["--max-steps", "8", "--out", str(tmp_path / "eval"), "--no-plots", "--no-trajectories"]
     if normalized:
         args += ["--vecnormalize", str(adapter_model / "vecnormalize.pkl")]
@@ -71,7 +71,7 @@ def test_the_harness_gives_the_model_what_the_adapter_gave_it(adapter_model):
     model = PPO.load(adapter_model / "model.zip", device="cpu")
     with open(adapter_model / "vecnormalize.pkl", "rb") as f:
         norm = pickle.load(f)
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     policy = load_policy(str(adapter_model / "model.zip"), env, vecnormalize=adapter_model / "vecnormalize.pkl")
     adapter = SB3VecAdapter(_vec(1))
     adapter.seed(7)
@@ -85,7 +85,7 @@ def test_the_harness_gives_the_model_what_the_adapter_gave_it(adapter_model):
 
 
 def test_a_model_of_another_observation_layout_gets_a_clear_error(adapter_model, tmp_path, capsys):
-    args = ["evaluate", "--policy", str(adapter_model / "model.zip"), "--task", "ShapeBall-v1", "--episodes", "1"]
+    args = ["evaluate", "--policy", str(adapter_model / "model.zip"), "--task", "ShapeBall-v2", "--episodes", "1"]
     args += ["--config", '{"observe_heights": false}', "--out", str(tmp_path / "eval")]
     assert main(args) == 2
     err = capsys.readouterr().err
@@ -108,7 +108,7 @@ def test_vec_video_recorder_writes_a_video_of_the_worlds(tmp_path):
     assert len(files) == 1 and files[0].stat().st_size > 1000
 
 
-@pytest.mark.parametrize("env_id", ["ShapeBall-v1", "ShapeBallObstacle-v1"])
+@pytest.mark.parametrize("env_id", ["ShapeBall-v2", "ShapeBallObstacle-v2"])
 def test_the_adapters_compute_reward_gives_back_every_step_reward(env_id):
     """HER recomputes rewards from (next achieved goal, desired goal, info): on the transitions the
     adapter returns, balls lost included, that gives each step's reward; and it is the goal env's own."""
@@ -141,7 +141,7 @@ def test_scaled_observations_relabel_on_unscaled_goals():
     from agents.vec_adapter import make_analytic_vec_env
 
     wrappers = [{"agents.wrappers.ActionMapWrapper": {"action": "repulsor"}}, "agents.wrappers.ScaleObservation"]
-    vec = make_analytic_vec_env("ShapeBall-v1", 2, {"config": {"observe_heights": False}}, wrappers, seed=0)
+    vec = make_analytic_vec_env("ShapeBall-v2", 2, {"config": {"observe_heights": False}}, wrappers, seed=0)
     raw = vec.unwrapped
     a, d = np.random.default_rng(1).uniform(0, 10, (2, 16, 2))
     info = np.array([{} for _ in range(16)])
@@ -160,7 +160,7 @@ def test_sac_with_her_trains_on_the_vector_env(wrapped):
     kwargs = {"config": {"observe_heights": False}, "max_episode_steps": 16}
     if wrapped:
         wrappers = [{"agents.wrappers.ActionMapWrapper": {"action": "repulsor"}}, "agents.wrappers.ScaleObservation"]
-        venv = make_analytic_vec_env("ShapeBall-v1", 4, kwargs, wrappers, seed=0)
+        venv = make_analytic_vec_env("ShapeBall-v2", 4, kwargs, wrappers, seed=0)
     else:
         venv = SB3VecAdapter(_vec(4, **kwargs), flatten=False)
     her = {"n_sampled_goal": 4, "goal_selection_strategy": "future", "copy_info_dict": True}
@@ -182,7 +182,7 @@ def test_sac_with_her_trains_on_the_vector_env(wrapped):
 
 
 def test_only_goal_tasks_offer_compute_reward():
-    field_vec = gym.make_vec("ShapeBallVelocityField-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    field_vec = gym.make_vec("ShapeBallVelocityField-v2", num_envs=2, vectorization_mode="vector_entry_point")
     field = SB3VecAdapter(field_vec)
     goal = SB3VecAdapter(_vec(2))
     assert goal.has_attr("compute_reward") and not field.has_attr("compute_reward")

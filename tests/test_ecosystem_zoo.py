@@ -37,7 +37,7 @@ def gymnasium_time_limit_kept():
     own = next(c for c in common.TimeLimit.__mro__ if c.__module__ == "gymnasium.wrappers.common")
     for module in (registration, wrappers, common):
         module.TimeLimit = own
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     assert type(env) is own, type(env)
     env.close()
 
@@ -47,7 +47,7 @@ def zoo_run(tmp_path_factory):
     """``python -m rl_zoo3.train`` on agents/hyperparams/ppo.yml: 512 steps of PPO (the analytic backend,
     for speed), observations normalised; returns the log folder."""
     tmp = tmp_path_factory.mktemp("zoo")
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ShapeBall-v1", "-n", "512"]
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ShapeBall-v2", "-n", "512"]
     cmd += ["--gym-packages", "shapeball_env", "-conf", str(ROOT / "agents" / "hyperparams" / "ppo.yml")]
     cmd += ["-f", str(tmp / "logs"), "--eval-freq", "-1", "--seed", "0", "--verbose", "0", "--device", "cpu"]
     cmd += ["--num-threads", "1"]
@@ -56,14 +56,14 @@ def zoo_run(tmp_path_factory):
     done = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     run = tmp / "logs" / "ppo" / "ShapeBall-v1_1"
-    assert (run / "ShapeBall-v1.zip").is_file() and (run / "ShapeBall-v1" / "vecnormalize.pkl").is_file()
+    assert (run / "ShapeBall-v2.zip").is_file() and (run / "ShapeBall-v2" / "vecnormalize.pkl").is_file()
     return run
 
 
 @pytest.mark.parametrize("what", ["log_folder", "model_zip"])
 def test_shapeball_evaluate_scores_a_zoo_trained_agent(zoo_run, what, tmp_path, capsys):
-    policy = zoo_run if what == "log_folder" else zoo_run / "ShapeBall-v1.zip"
-    args = ["evaluate", "--policy", str(policy), "--task", "ShapeBall-v1", "--episodes", "2", "--max-steps", "8"]
+    policy = zoo_run if what == "log_folder" else zoo_run / "ShapeBall-v2.zip"
+    args = ["evaluate", "--policy", str(policy), "--task", "ShapeBall-v2", "--episodes", "2", "--max-steps", "8"]
     args += ["--out", str(tmp_path / "eval"), "--no-plots", "--no-trajectories"]
     assert main(args) == 0, capsys.readouterr().err
     rows = json.loads((tmp_path / "eval" / "results.json").read_text())["episodes_detail"]
@@ -78,18 +78,18 @@ def test_the_harness_acts_as_the_zoo_does(zoo_run):
 
     from agents.wrappers import ActionMapWrapper, heights_to_action
 
-    params = zoo_run / "ShapeBall-v1"
+    params = zoo_run / "ShapeBall-v2"
     spec = zoo_spec(params)
     hp, stats = get_saved_hyperparams(str(params), test_mode=True)  # rl_zoo3.enjoy's steps
     env_kwargs = hp.pop("env_kwargs")
     assert env_kwargs == spec.hyperparams["env_kwargs"]
-    venv = create_test_env("ShapeBall-v1", 1, stats, 0, None, False, hyperparams=hp, env_kwargs=env_kwargs)
+    venv = create_test_env("ShapeBall-v2", 1, stats, 0, None, False, hyperparams=hp, env_kwargs=env_kwargs)
     zoo_obs = venv.reset()
     wrapper = venv.envs[0]
     while not isinstance(wrapper, ActionMapWrapper):
         wrapper = wrapper.env
     raw = wrapper._obs  # the raw observation the zoo's action map reads
-    env = gym.make("ShapeBall-v1", **spec.hyperparams["env_kwargs"])
+    env = gym.make("ShapeBall-v2", **spec.hyperparams["env_kwargs"])
     policy = load_policy(str(zoo_run), env)
     zoo_action = policy.model.predict(zoo_obs, deterministic=True)[0][0]
     assert zoo_action.shape == (3,)  # the repulsor's parameters, not heights
@@ -100,7 +100,7 @@ def test_the_harness_acts_as_the_zoo_does(zoo_run):
 
 
 def test_zoo_yaml_is_read_without_running_anything(zoo_run, tmp_path):
-    config = read_yaml(zoo_run / "ShapeBall-v1" / "config.yml")
+    config = read_yaml(zoo_run / "ShapeBall-v2" / "config.yml")
     assert config["policy"] == "MultiInputPolicy" and config["normalize"] is True
     assert config["env_wrapper"][0] == {"agents.wrappers.ActionMapWrapper": {"action": "repulsor"}}
     marker = tmp_path / "ran"
@@ -112,11 +112,11 @@ def test_zoo_yaml_is_read_without_running_anything(zoo_run, tmp_path):
 
 
 def test_a_zoo_runs_statistics_must_be_in_the_allow_list(zoo_run, tmp_path):
-    params = zoo_run / "ShapeBall-v1"
+    params = zoo_run / "ShapeBall-v2"
     allow = tmp_path / "SHA256SUMS"
-    files = [zoo_run / "ShapeBall-v1.zip", params / "config.yml", params / "args.yml"]
+    files = [zoo_run / "ShapeBall-v2.zip", params / "config.yml", params / "args.yml"]
     allow.write_text("".join(f"{sha256_of(f)}  {f.name}\n" for f in files))
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic", "observe_heights": False})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic", "observe_heights": False})
     with pytest.raises(ValueError, match="vecnormalize.pkl.*not in the allow-list"):
         load_policy(str(zoo_run), env, allow_list=allow)
     allow.write_text(allow.read_text() + f"{sha256_of(params / 'vecnormalize.pkl')}  vecnormalize.pkl\n")
@@ -129,9 +129,9 @@ def test_a_zoo_run_with_a_wrapper_the_harness_cannot_replay_is_refused(zoo_run, 
 
     run = tmp_path / "run"
     shutil.copytree(zoo_run, run)
-    config = run / "ShapeBall-v1" / "config.yml"
+    config = run / "ShapeBall-v2" / "config.yml"
     config.write_text(config.read_text().replace("agents.wrappers.ScaleObservation", "sb3_contrib.TimeFeatureWrapper"))
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     with pytest.raises(ValueError, match="TimeFeatureWrapper is not one the harness replays"):
         load_policy(str(run), env)
     env.close()
@@ -144,7 +144,7 @@ def test_the_zoo_layout_is_found_from_any_of_its_paths(zoo_run, tmp_path):
 
     run = tmp_path / "ShapeBall-v1_1"
     shutil.copytree(zoo_run, run)
-    params, final = run / "ShapeBall-v1", run / "ShapeBall-v1.zip"
+    params, final = run / "ShapeBall-v2", run / "ShapeBall-v2.zip"
     for name in ("best_model.zip", "rl_model_512_steps.zip", "mine.zip"):
         shutil.copy(final, run / name)
     assert find(run) == find(final) == find(params) == (params, final)

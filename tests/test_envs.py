@@ -28,7 +28,7 @@ def test_sb3_check_env_passes(env_id):
 
 
 def test_action_space_is_the_actuator_heights_in_mm():
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     assert env.action_space == gym.spaces.Box(0.0, 20.0, (10, 10), np.float32)
     assert env.metadata["render_fps"] == pytest.approx(26.0)
     env.close()
@@ -44,7 +44,7 @@ def test_action_space_is_the_actuator_heights_in_mm():
     ],
 )
 def test_bad_actions_are_rejected_with_a_message(bad, match):
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=match):
         env.step(bad)
@@ -52,7 +52,7 @@ def test_bad_actions_are_rejected_with_a_message(bad, match):
 
 
 def test_out_of_range_heights_are_clipped_and_reported():
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     env.reset(seed=0)
     a = np.zeros((10, 10))
     a[0, 0], a[9, 9] = -5.0, 99.0
@@ -64,7 +64,7 @@ def test_out_of_range_heights_are_clipped_and_reported():
 
 
 def test_info_holds_positions_velocities_heights_and_success():
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     _, info = env.reset(seed=0, options={"start": (2, 8), "goal": (8, 2)})
     np.testing.assert_allclose(info["ball_positions"], [[2, 8]], atol=1e-6)
     assert info["ball_velocities"].shape == (1, 2) and info["heights"].shape == (10, 10)
@@ -96,7 +96,7 @@ def _actions(n, seed=7):
 
 
 def test_same_seed_gives_bit_identical_300_step_trajectories_and_other_seeds_differ():
-    env = gym.make("ShapeBall-v1", config={"display": {"rim": True}}, max_episode_steps=1000)
+    env = gym.make("ShapeBall-v2", config={"display": {"rim": True}}, max_episode_steps=1000)
     acts = _actions(300)
     a = _rollout(env, 3, 300, acts)
     b = _rollout(env, 3, 300, acts)
@@ -111,10 +111,10 @@ def test_two_envs_stepped_alternately_match_each_run_alone():
     acts = _actions(120)
     alone = []
     for seed in (1, 2):
-        env = gym.make("ShapeBall-v1", config={"display": {"rim": True}})
+        env = gym.make("ShapeBall-v2", config={"display": {"rim": True}})
         alone.append(_rollout(env, seed, 120, acts))
         env.close()
-    e1, e2 = (gym.make("ShapeBall-v1", config={"display": {"rim": True}}) for _ in range(2))
+    e1, e2 = (gym.make("ShapeBall-v2", config={"display": {"rim": True}}) for _ in range(2))
     t1, t2 = [e1.reset(seed=1)[0]["observation"]], [e2.reset(seed=2)[0]["observation"]]
     for a in acts:
         t1.append(e1.step(a)[0]["observation"])
@@ -124,7 +124,7 @@ def test_two_envs_stepped_alternately_match_each_run_alone():
 
 
 def test_a_ball_leaving_the_surface_terminates_with_the_penalty():
-    env = gym.make("ShapeBall-v1", config={"off_surface_penalty": 100.0})
+    env = gym.make("ShapeBall-v2", config={"off_surface_penalty": 100.0})
     env.reset(seed=0, options={"start": (2.0, 5.0), "goal": (5, 5)})
     ramp = np.repeat(np.minimum(20.0, 8.0 * np.arange(10))[:, None], 10, axis=1)  # rises with x: rolls to x<0
     for _ in range(200):
@@ -138,7 +138,7 @@ def test_a_ball_leaving_the_surface_terminates_with_the_penalty():
 
 
 def test_a_rim_keeps_the_episode_going():
-    env = gym.make("ShapeBall-v1", config={"display": {"rim": True}})
+    env = gym.make("ShapeBall-v2", config={"display": {"rim": True}})
     env.reset(seed=0, options={"start": (2.0, 5.0), "goal": (5, 5)})
     ramp = np.repeat(np.minimum(20.0, 8.0 * np.arange(10))[:, None], 10, axis=1)
     for _ in range(100):
@@ -148,7 +148,7 @@ def test_a_rim_keeps_the_episode_going():
 
 
 def test_compute_reward_is_vectorised_for_her():
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     obs, info = env.reset(seed=0)
     obs, r, *_, info = env.step(np.zeros((10, 10)))
     base = env.unwrapped
@@ -157,13 +157,13 @@ def test_compute_reward_is_vectorised_for_her():
     dg = np.array([[4.0, 5.0], [5.0, 5.0], [5.0, 5.0]])
     infos = np.array([{"ball_lost_now": False}, {"ball_lost_now": True}, {"ball_lost_now": False}])
     np.testing.assert_allclose(base.compute_reward(ag, dg, infos), [-5.0, -1000.0, -0.3])
-    sparse = gym.make("ShapeBall-v1", config={"task_params": {"reward_type": "sparse"}}).unwrapped
+    sparse = gym.make("ShapeBall-v2", config={"task_params": {"reward_type": "sparse"}}).unwrapped
     np.testing.assert_allclose(sparse.compute_reward(ag, dg, infos), [-1.0, -1000.0, 0.0])
     env.close()
 
 
 def test_observation_layout_matches_the_docs():
-    env = gym.make("ShapeBallObstacle-v1")
+    env = gym.make("ShapeBallObstacle-v2")
     obs, info = env.reset(seed=0, options={"start": (2, 8), "goal": (8, 2)})
     v = obs["observation"]
     np.testing.assert_allclose(v[0:2], [2, 8], atol=1e-5)
@@ -172,7 +172,7 @@ def test_observation_layout_matches_the_docs():
     assert v.shape == (4 + 2 + 100,)
     np.testing.assert_allclose(obs["desired_goal"], [8, 2])
     env.close()
-    field = gym.make("ShapeBallVelocityField-v1", config={"observe_heights": False})
+    field = gym.make("ShapeBallVelocityField-v2", config={"observe_heights": False})
     obs, _ = field.reset(seed=0, options={"speed": 4.0, "n_theta": 2})
     np.testing.assert_allclose(obs[4:6], 4.0 * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4)]), atol=1e-6)
     assert obs.shape == (6,)
@@ -180,7 +180,7 @@ def test_observation_layout_matches_the_docs():
 
 
 def test_random_starts_and_goals_are_on_the_surface_and_apart():
-    env = gym.make("ShapeBall-v1")
+    env = gym.make("ShapeBall-v2")
     for seed in range(20):
         _, info = env.reset(seed=seed)
         start, goal = info["ball_positions"][0], info["goals"][0]
@@ -203,7 +203,7 @@ def test_random_starts_and_goals_are_on_the_surface_and_apart():
 )
 def test_invalid_config_fails_at_construction(config, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("ShapeBall-v1", config=config)
+        gym.make("ShapeBall-v2", config=config)
 
 
 def test_goal_and_field_tasks_use_the_matching_class():
@@ -214,7 +214,7 @@ def test_goal_and_field_tasks_use_the_matching_class():
 
 
 def test_rgb_array_render_shows_the_ball_in_its_colour():
-    env = gym.make("ShapeBall-v1", render_mode="rgb_array")
+    env = gym.make("ShapeBall-v2", render_mode="rgb_array")
     env.reset(seed=0, options={"start": (2, 8), "goal": (8, 2)})
     img = env.render()
     assert img.dtype == np.uint8 and img.shape == (480, 480, 3)
@@ -229,7 +229,7 @@ def test_record_video_wrapper_writes_a_video(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
     env = RecordVideo(
-        gym.make("ShapeBall-v1", render_mode="rgb_array", max_episode_steps=10),
+        gym.make("ShapeBall-v2", render_mode="rgb_array", max_episode_steps=10),
         str(tmp_path),
         episode_trigger=lambda e: True,
         disable_logger=True,
@@ -247,7 +247,7 @@ def test_record_video_wrapper_writes_a_video(tmp_path):
 def test_rescale_action_wrapper_maps_minus_one_to_one_onto_the_height_range():
     from gymnasium.wrappers import RescaleAction
 
-    env = RescaleAction(gym.make("ShapeBall-v1"), -1.0, 1.0)
+    env = RescaleAction(gym.make("ShapeBall-v2"), -1.0, 1.0)
     env.reset(seed=0)
     a = -np.ones((10, 10), dtype=np.float32)
     a[4, 4] = 1.0
@@ -258,8 +258,8 @@ def test_rescale_action_wrapper_maps_minus_one_to_one_onto_the_height_range():
 
 
 def test_sensing_noise_and_the_velocity_filter_change_what_is_observed():
-    clean = gym.make("ShapeBall-v1")
-    noisy = gym.make("ShapeBall-v1", config={"sensing": {"noise_px": 0.05, "velocity_filter": True}})
+    clean = gym.make("ShapeBall-v2")
+    noisy = gym.make("ShapeBall-v2", config={"sensing": {"noise_px": 0.05, "velocity_filter": True}})
     o1, _ = clean.reset(seed=0, options={"start": (5, 5), "goal": (8, 8)})
     o2, _ = noisy.reset(seed=0, options={"start": (5, 5), "goal": (8, 8)})
     for _ in range(3):
@@ -274,7 +274,7 @@ def test_sensing_noise_and_the_velocity_filter_change_what_is_observed():
     clean.close(), noisy.close()
 
 
-@pytest.mark.parametrize("env_id", ["ShapeBall-v1", "ShapeBallVelocityField-v1", "ShapeBallFormation-v1"])
+@pytest.mark.parametrize("env_id", ["ShapeBall-v2", "ShapeBallVelocityField-v2", "ShapeBallFormation-v2"])
 def test_the_analytic_backend_gives_the_same_env_that_passes_the_env_checker(env_id):
     from shapeball_env.analytic import AnalyticDisplay
 
@@ -292,7 +292,7 @@ def test_the_apf_reaches_the_goal_on_the_analytic_backend_as_on_pybullet():
 
     finals = {}
     for backend in ("pybullet", "analytic"):
-        env = gym.make("ShapeBall-v1", config={"backend": backend})
+        env = gym.make("ShapeBall-v2", config={"backend": backend})
         policy = APFPolicy.from_env(env)
         obs, _ = env.reset(seed=0, options={"start": (2, 8), "goal": (8, 2)})
         for _ in range(130):
@@ -305,4 +305,4 @@ def test_the_apf_reaches_the_goal_on_the_analytic_backend_as_on_pybullet():
 
 def test_an_unknown_backend_is_refused_naming_the_choices():
     with pytest.raises(ValueError, match="backend must be one of"):
-        gym.make("ShapeBall-v1", config={"backend": "mujoco"})
+        gym.make("ShapeBall-v2", config={"backend": "mujoco"})

@@ -83,11 +83,11 @@ def _episodes(n_balls: int, config: dict, limit: int | None, steps: int = 60) ->
     limit_kw = {} if limit is None else {"max_episode_steps": limit}
     kinds: dict[str, list[tuple[bool, bool]]] = {}
     if n_balls == 1:
-        single = gym.make("ShapeBall-v1", config=config, **limit_kw)
-        vec_id, vec_kw = "ShapeBall-v1", {}
+        single = gym.make("ShapeBall-v2", config=config, **limit_kw)
+        vec_id, vec_kw = "ShapeBall-v2", {}
     else:
-        single = gym.make("ShapeBallMulti-v1", n_balls=n_balls, config=config, **limit_kw)
-        vec_id, vec_kw = "ShapeBallMulti-v1", {"n_balls": n_balls}
+        single = gym.make("ShapeBallMulti-v2", n_balls=n_balls, config=config, **limit_kw)
+        vec_id, vec_kw = "ShapeBallMulti-v2", {"n_balls": n_balls}
     single.reset(seed=3, options=options)
     kinds["gym"] = []
     for _ in range(steps):

@@ -30,8 +30,8 @@ def _rows_equal(a, b):
 
 def test_same_seeds_give_the_same_numbers_and_policies_share_episodes():
     kw = dict(episodes=2, seed=5, max_steps=25, progress=False)
-    r1 = evaluate(["apf", "random", "zero"], "ShapeBallObstacle-v1", **kw)
-    r2 = evaluate(["apf", "random", "zero"], "ShapeBallObstacle-v1", **kw)
+    r1 = evaluate(["apf", "random", "zero"], "ShapeBallObstacle-v2", **kw)
+    r2 = evaluate(["apf", "random", "zero"], "ShapeBallObstacle-v2", **kw)
     _rows_equal(r1.rows, r2.rows)
     assert [r["seed"] for r in r1.rows] == [5, 6] * 3
     for i in range(2):  # every policy faced the same start and goal in episode i
@@ -47,7 +47,7 @@ def test_same_seeds_give_the_same_numbers_and_policies_share_episodes():
 def test_apf_reaches_the_paper_goal_and_zero_does_not():
     opts = [{"start": [[2.0, 8.0]], "goal": [[8.0, 2.0]]}, {"start": [[2.1, 8.0]], "goal": [[8.0, 2.0]]}]
     r = evaluate(
-        {"APF": "apf", "flat": "zero"}, "ShapeBall-v1", episodes=2, seed=0, options=opts, max_steps=130, progress=False
+        {"APF": "apf", "flat": "zero"}, "ShapeBall-v2", episodes=2, seed=0, options=opts, max_steps=130, progress=False
     )
     s = r.summary
     assert 0.0 < s["APF"]["path_spread"] < 1.0 and s["APF"]["success_rate"] == 1.0  # a tight bundle of two trials
@@ -60,7 +60,7 @@ def test_apf_reaches_the_paper_goal_and_zero_does_not():
 
 
 def test_load_policy_builtins_and_callables():
-    env = gym.make("ShapeBallVelocityField-v1")
+    env = gym.make("ShapeBallVelocityField-v2")
     try:
         assert isinstance(load_policy("random", env), RandomPolicy)
         z = load_policy("zero", env)
@@ -86,14 +86,14 @@ def test_load_policy_builtins_and_callables():
 def test_sb3_zip_is_loaded_with_its_algorithm_and_rescaled_actions(tmp_path):
     from stable_baselines3 import PPO
 
-    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v1"), -1.0, 1.0)
+    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v2"), -1.0, 1.0)
     model = PPO(
         "MlpPolicy", train_env, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}
     )
     model.save(tmp_path / "tiny")
     train_env.close()
     assert algorithm_of(tmp_path / "tiny.zip") == "ppo"
-    env = gym.make("ShapeBallVelocityField-v1")
+    env = gym.make("ShapeBallVelocityField-v2")
     try:
         for spec in (str(tmp_path / "tiny.zip"), f"ppo:{tmp_path / 'tiny.zip'}"):
             pol = load_policy(spec, env)
@@ -106,7 +106,7 @@ def test_sb3_zip_is_loaded_with_its_algorithm_and_rescaled_actions(tmp_path):
     finally:
         env.close()
     r = evaluate(
-        str(tmp_path / "tiny.zip"), "ShapeBallVelocityField-v1", episodes=1, seed=0, max_steps=5, progress=False
+        str(tmp_path / "tiny.zip"), "ShapeBallVelocityField-v2", episodes=1, seed=0, max_steps=5, progress=False
     )
     assert r.policies == ["tiny"] and r.rows[0]["steps"] == 5
 
@@ -121,7 +121,7 @@ def test_cli_writes_tables_plots_and_reanalysable_trajectories(tmp_path):
             "--policy",
             "zero",
             "--task",
-            "ShapeBallVelocityField-v1",
+            "ShapeBallVelocityField-v2",
             "--episodes",
             "2",
             "--seed",
@@ -172,14 +172,14 @@ def test_reduced_reproduction_smoke(tmp_path):
 
 
 def test_an_env_instance_or_factory_is_used_as_given():
-    env = gym.make("ShapeBallLimitCycle-v1")
+    env = gym.make("ShapeBallLimitCycle-v2")
     try:
         r = evaluate(["zero", "apf"], env, episodes=1, seed=0, max_steps=4, progress=False)
         assert r.rows[0]["steps"] == 4 and r.rows[0]["time_in_band"] == 1.0  # a ball at rest in the band
         env.reset(seed=0)  # not closed by the harness
     finally:
         env.close()
-    r = evaluate("zero", lambda: gym.make("ShapeBallLimitCycle-v1"), episodes=1, seed=0, max_steps=2, progress=False)
+    r = evaluate("zero", lambda: gym.make("ShapeBallLimitCycle-v2"), episodes=1, seed=0, max_steps=2, progress=False)
     assert r.rows[0]["steps"] == 2
 
 

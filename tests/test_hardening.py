@@ -32,7 +32,7 @@ ZERO = np.zeros((10, 10))
 )
 def test_resolutions_and_rates_beyond_what_pybullet_handles_are_refused(display, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("ShapeBall-v1", config={"display": display})
+        gym.make("ShapeBall-v2", config={"display": display})
 
 
 def test_the_finest_allowed_skin_stays_within_the_vertex_budget():
@@ -69,7 +69,7 @@ def test_the_finest_allowed_skin_stays_within_the_vertex_budget():
 )
 def test_wrong_types_and_non_finite_values_fail_at_construction_naming_the_field(config, error, match):
     with pytest.raises(error, match=match):
-        gym.make("ShapeBall-v1", config=config)
+        gym.make("ShapeBall-v2", config=config)
 
 
 def test_numpy_scalars_and_ints_for_floats_are_accepted():
@@ -105,7 +105,7 @@ def test_task_parameters_are_checked_for_finiteness_and_range(task, params, matc
     ],
 )
 def test_velocity_field_options_are_checked_before_the_episode(options, match):
-    env = gym.make("ShapeBallVelocityField-v1", config={"preset": "fast"})
+    env = gym.make("ShapeBallVelocityField-v2", config={"preset": "fast"})
     with pytest.raises(ValueError, match=match):
         env.reset(seed=0, options=options)
     obs, _ = env.reset(seed=0, options={"speed": 8})
@@ -114,7 +114,7 @@ def test_velocity_field_options_are_checked_before_the_episode(options, match):
 
 
 def test_unknown_reset_options_are_named_in_a_warning():
-    env = gym.make("ShapeBallVelocityField-v1", config={"preset": "fast"})
+    env = gym.make("ShapeBallVelocityField-v2", config={"preset": "fast"})
     with pytest.warns(UserWarning, match=r"ignoring unknown reset option\(s\) \['spede'\]"):
         env.reset(seed=0, options={"spede": 4})
     env.close()
@@ -131,7 +131,7 @@ def test_unknown_reset_options_are_named_in_a_warning():
 )
 def test_impossible_position_parameters_fail_at_construction(params, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("ShapeBall-v1", config={"task_params": params})
+        gym.make("ShapeBall-v2", config={"task_params": params})
 
 
 def test_barely_possible_distances_reset_or_fail_fast_and_never_hang():
@@ -156,10 +156,10 @@ def test_default_draws_are_unchanged_by_the_bounds():
 @pytest.mark.parametrize(
     "env_id,bad",
     [
-        ("ShapeBall-v1", {"start": (20, 8)}),
-        ("ShapeBall-v1", [("start", (2, 8))]),
-        ("ShapeBallVelocityField-v1", {"speed": 0}),
-        ("ShapeBallMulti-v1", {"start": (2, 8)}),
+        ("ShapeBall-v2", {"start": (20, 8)}),
+        ("ShapeBall-v2", [("start", (2, 8))]),
+        ("ShapeBallVelocityField-v2", {"speed": 0}),
+        ("ShapeBallMulti-v2", {"start": (2, 8)}),
     ],
 )
 def test_a_failed_first_reset_then_a_good_one_gives_a_working_env(env_id, bad):
@@ -177,7 +177,7 @@ def test_a_failed_first_reset_then_a_good_one_gives_a_working_env(env_id, bad):
 
 
 def test_a_failed_reset_after_an_episode_needs_a_good_reset_before_step():
-    env = gym.make("ShapeBall-v1", config={"preset": "fast"})
+    env = gym.make("ShapeBall-v2", config={"preset": "fast"})
     env.reset(seed=0)
     env.step(ZERO)
     with pytest.raises(ValueError, match="options"):
@@ -190,8 +190,8 @@ def test_a_failed_reset_after_an_episode_needs_a_good_reset_before_step():
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: gym.make("ShapeBall-v1", config={"preset": "fast"}),
-        lambda: gym.make("ShapeBallMulti-v1", config={"preset": "fast"}),
+        lambda: gym.make("ShapeBall-v2", config={"preset": "fast"}),
+        lambda: gym.make("ShapeBallMulti-v2", config={"preset": "fast"}),
         lambda: parallel_env(task="position", n_balls=2, config={"preset": "fast"}),
     ],
 )
@@ -227,7 +227,7 @@ def test_aec_rejects_a_nan_action_at_the_agent_that_gives_it_and_recovers():
 def _tiny_ppo_zip(path):
     from stable_baselines3 import PPO
 
-    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v1"), -1.0, 1.0)
+    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v2"), -1.0, 1.0)
     PPO("MlpPolicy", train_env, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}).save(
         path
     )
@@ -244,7 +244,7 @@ def test_a_planted_vecnormalize_pickle_beside_a_model_is_not_loaded(tmp_path):
     marker = tmp_path / "pwned"
     for name in ("vecnormalize.pkl", "model_vecnormalize.pkl"):
         (tmp_path / name).write_bytes(pickle.dumps(Payload(marker)))
-    env = gym.make("ShapeBallVelocityField-v1")
+    env = gym.make("ShapeBallVelocityField-v2")
     policy = load_policy(str(zip_path), env)
     env.close()
     assert policy.obs_normalizer is None and not marker.exists()
@@ -259,7 +259,7 @@ def test_the_allow_list_refuses_a_tampered_model_before_reading_it(tmp_path):
     allow.write_text(f"{sha256_of(honest)}  model.zip\n")
     marker = tmp_path / "pwned"
     tampered = plant(honest, tmp_path / "tampered.zip", marker)
-    env = gym.make("ShapeBallVelocityField-v1")
+    env = gym.make("ShapeBallVelocityField-v2")
     try:
         assert load_policy(str(honest), env, allow_list=allow) is not None
         with pytest.raises(ValueError, match="not in the allow-list"):
@@ -294,7 +294,7 @@ def _evaluate(out, *extra):
             "--policy",
             "zero",
             "--task",
-            "ShapeBallVelocityField-v1",
+            "ShapeBallVelocityField-v2",
             "--max-steps",
             "2",
             "--config",
@@ -460,7 +460,7 @@ def test_train_failures_are_one_clear_line(argv, match, capsys, tmp_path):
             "observe_heights must be true or false",
         ),
         (
-            ["evaluate", "--policy", "zero", "--task", "ShapeBallVelocityField-v1", "--options", '{"speed": NaN}'],
+            ["evaluate", "--policy", "zero", "--task", "ShapeBallVelocityField-v2", "--options", '{"speed": NaN}'],
             "speed",
         ),
     ],

@@ -31,7 +31,7 @@ def test_grid_values_win_over_the_base_randomisation_and_grid_json_records_the_p
     base = {**FAST, "display": {"randomization": {"damping_per_s": [0.0, 20.0], "latency_s": [0.0, 0.05]}}}
     result = pg.physics_grid(
         "apf",
-        "ShapeBall-v1",
+        "ShapeBall-v2",
         {"damping_per_s": [0.0, 20.0]},
         episodes=1,
         env_kwargs={"config": base},
@@ -156,7 +156,7 @@ def recording():
 
     cfg = {"backend": "analytic", "display": {"dissipation": {"rolling_resistance_mm": 0.05, "damping_per_s": 0.3}}}
     r = evaluate(
-        "apf", "ShapeBallVelocityField-v1", 1, seed=2, options={"speed": 4}, env_kwargs={"config": cfg}, progress=False
+        "apf", "ShapeBallVelocityField-v2", 1, seed=2, options={"speed": 4}, env_kwargs={"config": cfg}, progress=False
     )
     return r.trajectories["apf"][0]
 

@@ -72,7 +72,7 @@ def honest_zip(tmp_path_factory):
     from stable_baselines3 import PPO
 
     path = tmp_path_factory.mktemp("zip") / "model.zip"
-    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v1"), -1.0, 1.0)
+    train_env = gym.wrappers.RescaleAction(gym.make("ShapeBallVelocityField-v2"), -1.0, 1.0)
     PPO("MlpPolicy", train_env, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}).save(
         path
     )
@@ -90,7 +90,7 @@ def test_a_model_swapped_after_its_check_is_not_what_loads(tmp_path, honest_zip,
     allow = tmp_path / "SHA256SUMS"
     allow.write_text(f"{sha256_of(model)}  model.zip\n")
     seen = _swap_after_hashing(monkeypatch, model, tampered)
-    env = gym.make("ShapeBallVelocityField-v1")
+    env = gym.make("ShapeBallVelocityField-v2")
     try:
         policy = load_policy(str(model), env, allow_list=allow)
     finally:
@@ -109,7 +109,7 @@ def honest_run(tmp_path_factory):
 
     spec = RunSpec(
         "ppo",
-        "ShapeBall-v1",
+        "ShapeBall-v2",
         hyperparams_file=str(ROOT / "agents" / "hyperparams" / "ppo_batched.yml"),
         backend="analytic",
         overrides={"n_envs": 16, "n_steps": 8, "batch_size": 64, "n_epochs": 1},
@@ -150,7 +150,7 @@ def test_a_run_folder_is_read_once_and_loaded_from_the_checked_bytes(tmp_path, h
     allow = tmp_path / "SHA256SUMS"
     allow.write_text("".join(f"{sha256_of(run / f)}  {f}\n" for f in ("model.zip", "config.yml")))
     _swap_after_hashing(monkeypatch, run / "model.zip", tampered)
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     _OPENED = []
     try:
         policy = load_policy(str(run), env, allow_list=allow)
@@ -184,7 +184,7 @@ def test_a_model_that_is_not_a_regular_file_is_refused_promptly(tmp_path, prompt
     path = _not_regular(tmp_path, kind)
     allow_list = tmp_path / "SHA256SUMS"
     allow_list.write_text(f"{'0' * 64}  model.zip\n")
-    env = gym.make("ShapeBallVelocityField-v1")
+    env = gym.make("ShapeBallVelocityField-v2")
     try:
         with pytest.raises(ValueError, match="not a regular file"):
             load_policy(str(path), env, allow_list=allow_list if allow else None)
@@ -197,10 +197,10 @@ def test_a_model_that_is_not_a_regular_file_is_refused_promptly(tmp_path, prompt
 def test_a_run_folder_whose_model_is_not_a_regular_file_is_refused_promptly(tmp_path, prompt, kind):
     from agents.loader import load_agent
 
-    (tmp_path / "config.yml").write_text("algo: ppo\nenv_id: ShapeBall-v1\n")
+    (tmp_path / "config.yml").write_text("algo: ppo\nenv_id: ShapeBall-v2\n")
     _not_regular(tmp_path, kind)
     with pytest.raises(ValueError, match=r"model\.zip: is a .*, not a regular file"):
-        load_agent(tmp_path, gym.make("ShapeBall-v1", config={"backend": "analytic"}))
+        load_agent(tmp_path, gym.make("ShapeBall-v2", config={"backend": "analytic"}))
 
 
 @unix_only
@@ -430,7 +430,7 @@ def test_vecnormalize_with_a_training_run_is_refused_not_ignored(tmp_path):
     (run / "model.zip").write_bytes(b"not read")
     stats = tmp_path / "stats.pkl"
     stats.write_bytes(b"not read either")
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     try:
         with pytest.raises(ValueError, match="training run.*vecnormalize"):
             load_policy(str(run), env, vecnormalize=str(stats))

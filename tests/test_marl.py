@@ -32,7 +32,7 @@ TINY = dict(n_worlds=8, n_steps=16, batch_size=48, n_epochs=2, eval_freq=10**9, 
 ANALYTIC = {"backend": "analytic", "observe_heights": False}
 
 
-def _moving_agent_obs(env_id: str = "ShapeBallMulti-v1", steps: int = 15):
+def _moving_agent_obs(env_id: str = "ShapeBallMulti-v2", steps: int = 15):
     """Agent vectors (B * n, agent size) of balls the APF has set moving, and the vector env."""
     vec = gym.make_vec(env_id, num_envs=4, vectorization_mode="vector_entry_point", config={"observe_heights": False})
     from baselines.apf.batched import BatchedCentralAPFPolicy
@@ -59,7 +59,7 @@ def test_apf_residual_at_zero_is_the_apf_agent_exactly():
 
 
 def test_single_ball_apf_bump_at_zero_is_the_apf_exactly():
-    vec = gym.make_vec("ShapeBallObstacle-v1", num_envs=3, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("ShapeBallObstacle-v2", num_envs=3, vectorization_mode="vector_entry_point")
     apf = BatchedAPFPolicy.from_vector_env(vec)
     obs, _ = vec.reset(seed=1)
     for _ in range(10):
@@ -144,7 +144,7 @@ def test_shared_policy_trains_and_its_loss_moves(tmp_path):
 
 def test_lagrange_multiplier_rises_while_the_clearance_is_violated(tmp_path):
     spec = MARLSpec(
-        env_id="ShapeBallMultiObstacle-v1",
+        env_id="ShapeBallMultiObstacle-v2",
         n_timesteps=2 * 8 * 16 * 2,
         lagrangian={"target": 0.0, "lr": 50.0, "init": 1.0},
         config={"task_params": {"clearance_px": 6.0}},  # a clearance no ball keeps on this surface
@@ -191,7 +191,7 @@ def test_limit_cycle_band_reward_by_hand():
 def test_a_shared_run_loads_through_the_run_loader(tmp_path):
     spec = MARLSpec(critic="central", n_timesteps=8 * 16 * 3, **TINY)
     train(spec, tmp_path / "run")
-    env = gym.make("ShapeBallMulti-v1", config={"backend": "analytic"})  # observes heights: they are dropped
+    env = gym.make("ShapeBallMulti-v2", config={"backend": "analytic"})  # observes heights: they are dropped
     policy = load_run(tmp_path / "run", env)
     obs, _ = env.reset(seed=0)
     action = policy.predict(obs)[0]
@@ -199,7 +199,7 @@ def test_a_shared_run_loads_through_the_run_loader(tmp_path):
     r = evaluate_analytic(policy.model, spec, 2, 11)
     assert r["returns"].shape == (2,)
     with pytest.raises(ValueError, match="trained"):
-        SharedAgentPolicy(policy.model, spec, gym.make("ShapeBallFormation-v1", config=ANALYTIC))
+        SharedAgentPolicy(policy.model, spec, gym.make("ShapeBallFormation-v2", config=ANALYTIC))
 
 
 def test_agent_bump_sits_at_the_own_ball():
@@ -219,7 +219,7 @@ def test_untrained_single_ball_apf_bump_agent_is_the_apf(tmp_path):
 
     spec = RunSpec(
         "ppo",
-        "ShapeBallObstacle-v1",
+        "ShapeBallObstacle-v2",
         action="apf_bump",
         n_timesteps=16,
         hyperparams_file=str(ROOT / "agents" / "hyperparams" / "ppo_batched.yml"),
@@ -228,7 +228,7 @@ def test_untrained_single_ball_apf_bump_agent_is_the_apf(tmp_path):
         eval_freq=10**9,
     )
     train_single(spec, tmp_path / "run")
-    env = gym.make("ShapeBallObstacle-v1", config=ANALYTIC)
+    env = gym.make("ShapeBallObstacle-v2", config=ANALYTIC)
     policy, apf = load_agent(tmp_path / "run", env), BatchedAPFPolicy.from_vector_env(env)
     obs, _ = env.reset(seed=4)
     for _ in range(20):

@@ -19,7 +19,7 @@ MULTI_IDS = [i for i, (entry, _, _) in ENV_IDS.items() if entry.endswith("multi_
 
 
 def test_multi_ids_registered():
-    assert set(MULTI_IDS) >= {"ShapeBallMulti-v1", "ShapeBallMultiObstacle-v1", "ShapeBallFormation-v1"}
+    assert set(MULTI_IDS) >= {"ShapeBallMulti-v2", "ShapeBallMultiObstacle-v2", "ShapeBallFormation-v2"}
 
 
 @pytest.mark.parametrize("env_id", MULTI_IDS)
@@ -139,7 +139,7 @@ def test_formation_starts_near_three_corners():
 
 
 def test_formation_env_info():
-    env = gym.make("ShapeBallFormation-v1", config=FAST)
+    env = gym.make("ShapeBallFormation-v2", config=FAST)
     _, info = env.reset(seed=0)
     assert info["side_lengths"].shape == (3,) and info["triangle_area"] > 10.0  # corners: a big triangle
     assert not info["is_success"]

@@ -39,7 +39,7 @@ def test_shapeball_env_imports_neither_baselines_nor_agents():
 
 
 def test_the_registry_resolves_apf_to_a_policy_that_drives_the_ball_to_the_goal():
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     policy = policy_factory("apf")(env, None)
     obs, info = env.reset(seed=0, options={"start": [[2.0, 8.0]], "goal": [[8.0, 2.0]]})
     start = float(np.asarray(info["distance_to_goal"]).max())
@@ -55,7 +55,7 @@ def test_load_policy_takes_a_plugin_name_with_its_argument(monkeypatch):
     monkeypatch.setattr("shapeball_env.evaluation.policies.POLICIES", registry)
     seen = []
     registry.register("probe", lambda env, arg, **kw: seen.append((arg, kw)) or load_policy("zero", env))
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     assert load_policy("probe:Table2", env, extra=1).predict(env.observation_space.sample())[0].max() == 0.0
     assert seen == [("Table2", {"extra": 1})]  # the argument as written
     assert policy_name("probe:x") == "probe:x" and policy_name("apf") == "apf"
@@ -69,7 +69,7 @@ def test_an_unknown_name_lists_the_known_ones():
     with pytest.raises(ValueError, match=r"unknown reset driver 'x'; known: none\."):
         Registry("shapeball.no_such_group", "reset driver").factory("x")
     with pytest.raises(FileNotFoundError, match=r"not one of random, zero, apf"):
-        load_policy("no-such", gym.make("ShapeBall-v1", config={"backend": "analytic"}))
+        load_policy("no-such", gym.make("ShapeBall-v2", config={"backend": "analytic"}))
 
 
 def test_the_hardware_reset_drives_with_the_driver_it_is_given(monkeypatch):
@@ -133,5 +133,5 @@ def test_the_cli_finds_train_through_an_entry_point_not_an_import():
 
     assert all(module.startswith("shapeball_env.") for module in SUBCOMMANDS.values())
     assert "train" in COMMANDS.names()
-    args = build_parser().parse_args(["train", "--task", "ShapeBall-v1"])
+    args = build_parser().parse_args(["train", "--task", "ShapeBall-v2"])
     assert callable(args.func)

@@ -178,7 +178,7 @@ def test_a_display_dropped_without_close_frees_its_pybullet_client():
     import gymnasium as gym
     import pybullet as p
 
-    envs = [gym.make("ShapeBall-v1", config={"preset": "fast"}) for _ in range(5)]
+    envs = [gym.make("ShapeBall-v2", config={"preset": "fast"}) for _ in range(5)]
     clients = [e.unwrapped.display.client_id for e in envs]
     assert all(p.isConnected(physicsClientId=c) for c in clients)
     del envs

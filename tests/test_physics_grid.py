@@ -17,7 +17,7 @@ def test_each_point_scores_as_an_evaluation_with_those_physics_values():
     grid = {"damping_per_s": [0.05, 2.0], "latency_s": [0.0, 0.15]}
     result = physics_grid(
         ["apf", "zero"],
-        "ShapeBall-v1",
+        "ShapeBall-v2",
         grid,
         episodes=1,
         env_kwargs={"config": BASE},
@@ -33,7 +33,7 @@ def test_each_point_scores_as_an_evaluation_with_those_physics_values():
         "sensing": {"latency_s": 0.15},
     }
     direct = evaluate(
-        "apf", "ShapeBall-v1", 1, 0, env_kwargs={"config": cfg}, options=OPTIONS, max_steps=60, progress=False
+        "apf", "ShapeBall-v2", 1, 0, env_kwargs={"config": cfg}, options=OPTIONS, max_steps=60, progress=False
     ).summary["apf"]
     assert result.summaries[k]["apf"]["settling_error"] == direct["settling_error"]
     apf = [s["apf"]["settling_error"] for s in result.summaries]

@@ -34,12 +34,12 @@ def _worlds(obs, n):
 @pytest.mark.parametrize(
     "env_id, action",
     [
-        ("ShapeBall-v1", "raw"),
-        ("ShapeBall-v1", "dct"),
-        ("ShapeBall-v1", "repulsor"),
-        ("ShapeBallObstacle-v1", "residual"),
-        ("ShapeBallVelocityField-v1", "residual"),
-        ("ShapeBallMulti-v1", "repulsors"),
+        ("ShapeBall-v2", "raw"),
+        ("ShapeBall-v2", "dct"),
+        ("ShapeBall-v2", "repulsor"),
+        ("ShapeBallObstacle-v2", "residual"),
+        ("ShapeBallVelocityField-v2", "residual"),
+        ("ShapeBallMulti-v2", "repulsors"),
     ],
 )
 def test_batched_maps_equal_the_per_world_maps(env_id, action):
@@ -58,8 +58,8 @@ def test_batched_maps_equal_the_per_world_maps(env_id, action):
 
 def test_vec_spaces_match_the_single_env_with_the_same_wrappers():
     wrappers = [{"agents.wrappers.ActionMapWrapper": {"action": "repulsor"}}, "agents.wrappers.ScaleObservation"]
-    vec = make_analytic_vec_env("ShapeBallObstacle-v1", 4, NO_HEIGHTS, wrappers, seed=0)
-    single = ScaleObservation(ActionMapWrapper(gym.make("ShapeBallObstacle-v1", **NO_HEIGHTS), "repulsor"))
+    vec = make_analytic_vec_env("ShapeBallObstacle-v2", 4, NO_HEIGHTS, wrappers, seed=0)
+    single = ScaleObservation(ActionMapWrapper(gym.make("ShapeBallObstacle-v2", **NO_HEIGHTS), "repulsor"))
     assert vec.observation_space == single.observation_space and vec.action_space == single.action_space
     obs = vec.reset()
     assert all(single.observation_space[k].contains(v[0]) for k, v in obs.items())
@@ -79,9 +79,9 @@ def test_cli_trains_on_the_analytic_backend_and_the_model_runs_on_pybullet(tmp_p
     assert (run / "vecnormalize.pkl").exists()  # the YAML asks for VecNormalize (rewards only)
     assert (run / "monitor" / "train.monitor.csv").exists()
     assert zip_timesteps(run / "model.zip") >= 2048
-    env = gym.make("ShapeBall-v1")  # PyBullet, observes heights: the loader drops them
+    env = gym.make("ShapeBall-v2")  # PyBullet, observes heights: the loader drops them
     policy = load_agent(run, env)
-    ref = ScaleObservation(ActionMapWrapper(gym.make("ShapeBall-v1", **NO_HEIGHTS), "repulsor"))
+    ref = ScaleObservation(ActionMapWrapper(gym.make("ShapeBall-v2", **NO_HEIGHTS), "repulsor"))
     assert policy.model.observation_space == ref.observation_space
     assert policy.model.action_space == ref.action_space
     obs, _ = env.reset(seed=5)
@@ -95,7 +95,7 @@ def test_cli_trains_on_the_analytic_backend_and_the_model_runs_on_pybullet(tmp_p
 def test_untrained_residual_agent_is_exactly_the_apf_on_pybullet(tmp_path):
     spec = RunSpec(
         "ppo",
-        "ShapeBallObstacle-v1",
+        "ShapeBallObstacle-v2",
         seed=0,
         action="residual",
         action_kwargs={"scale_mm": 3.0},
@@ -111,7 +111,7 @@ def test_untrained_residual_agent_is_exactly_the_apf_on_pybullet(tmp_path):
 
     save_config(spec, run)
     model.save(run / "model.zip")
-    env = gym.make("ShapeBallObstacle-v1")
+    env = gym.make("ShapeBallObstacle-v2")
     policy, apf = load_agent(run, env), APFPolicy.from_env(env)
     obs, _ = env.reset(seed=11)
     for _ in range(40):
@@ -125,7 +125,7 @@ def test_untrained_residual_agent_is_exactly_the_apf_on_pybullet(tmp_path):
 def test_analytic_run_resumes_from_its_checkpoint(tmp_path):
     spec = RunSpec(
         "ppo",
-        "ShapeBallVelocityField-v1",
+        "ShapeBallVelocityField-v2",
         seed=1,
         n_timesteps=256,
         hyperparams_file=BATCHED,
@@ -192,7 +192,7 @@ def test_the_allow_list_covers_a_run_folders_vecnormalize_pickle(tmp_path):
     from shapeball_env.evaluation.policies import sha256_of
 
     spec = RunSpec(
-        "ppo", "ShapeBall-v1", hyperparams_file=BATCHED, backend="analytic", overrides={**TINY, "normalize": True}
+        "ppo", "ShapeBall-v2", hyperparams_file=BATCHED, backend="analytic", overrides={**TINY, "normalize": True}
     ).resolve()
     venv = make_analytic_env(spec, 16, 0, None)
     run = tmp_path / "run"
@@ -209,7 +209,7 @@ def test_the_allow_list_covers_a_run_folders_vecnormalize_pickle(tmp_path):
     (run / "vecnormalize.pkl").write_bytes(pickle.dumps(Payload()))
     allow = tmp_path / "SHA256SUMS"
     allow.write_text("".join(f"{sha256_of(run / f)}  {f}\n" for f in ("model.zip", "config.yml")))
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     try:
         with pytest.raises(ValueError, match="not in the allow-list"):
             load_policy(str(run), env, allow_list=allow)

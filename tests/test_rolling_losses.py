@@ -31,10 +31,13 @@ def test_a_coasting_ball_on_the_analytic_backend_loses_the_models_speed(backend)
 
 
 def test_pybullets_own_losses_grow_with_the_step_and_the_formula_does_not():
-    """The v0 loss model (PyBullet's rolling friction and damping) overshoots at the fast preset's step."""
-    native = loss_ratio("pybullet", "fast", Dissipation(model="pybullet"), 1.0, speed_px_s=-3.0, duration_s=1.0)
-    applied = loss_ratio("pybullet", "fast", Dissipation(model="applied"), 1.0, speed_px_s=-3.0, duration_s=1.0)
-    assert native > 1.05 and abs(applied - 1.0) < 0.02
+    """The v0 loss model (PyBullet's rolling friction and damping) overshoots at the v1 fast preset's step
+    (2080 Hz, 3 skin vertices per pixel) and meets the model at 8320 Hz; the applied formula meets it at both."""
+    for hz, native_off in ((2080.0, True), (8320.0, False)):
+        kw = dict(speed_px_s=-3.0, duration_s=1.0, skin_vertices_per_pixel=3, physics_hz=hz)
+        native = loss_ratio("pybullet", "fast", Dissipation(model="pybullet"), 1.0, **kw)
+        applied = loss_ratio("pybullet", "fast", Dissipation(model="applied"), 1.0, **kw)
+        assert (native > 1.05) == native_off and abs(applied - 1.0) < 0.02, hz
 
 
 def test_the_scalar_and_array_formulas_agree():
@@ -49,7 +52,7 @@ def test_the_scalar_and_array_formulas_agree():
 def test_the_v0_ids_keep_pybullets_own_losses_and_v1_applies_the_formula():
     with pytest.warns(DeprecationWarning):
         v0 = gym.make("ShapeBall-v0", config={"display": {"dissipation": {"damping_per_s": 0.2}}})
-    v1 = gym.make("ShapeBall-v1")
+    v1 = gym.make("ShapeBall-v2")
     assert v0.unwrapped.display.config.dissipation == Dissipation(0.05, 0.2, "pybullet")
     assert v1.unwrapped.display.config.dissipation.model == "applied"
     assert v0.unwrapped.display.config.ball_ball_friction == pytest.approx(0.64), "v0: Bullet's 0.8 x 0.8"

@@ -34,7 +34,7 @@ def recorded():
     }
     cfg = {"config": {"display": display, "sensing": {"latency_s": HIDDEN["latency_s"]}}}
     trajs = []
-    for task, opts in (("ShapeBallVelocityField-v1", {"speed": 5}), ("ShapeBall-v1", None)):
+    for task, opts in (("ShapeBallVelocityField-v2", {"speed": 5}), ("ShapeBall-v2", None)):
         trajs += evaluate("apf", task, 2, seed=3, options=opts, env_kwargs=cfg, progress=False).trajectories["apf"]
     return trajs
 
@@ -58,7 +58,7 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
     assert main(["sysid", "--trajectories", str(tmp_path / "rec"), "--out", str(out), "--window-steps", "8"]) == 0
     assert "damping_per_s" in capsys.readouterr().out
     cfg = json.loads(out.read_text())
-    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={**cfg, "backend": "analytic"})
     env.reset(seed=0)
     assert env.unwrapped.display.config.actuator_tau_s == pytest.approx(cfg["display"]["actuator_tau_s"])
     assert (tmp_path / "fit.json.fit.json").exists()
@@ -70,7 +70,7 @@ GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3
 
 
 def _record(
-    point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)), sensing=None
+    point, backend, episodes=(("ShapeBallVelocityField-v2", 2, {"speed": 5.0}), ("ShapeBall-v2", 1, None)), sensing=None
 ):
     b, c, tau, d, lat = point
     config = {
@@ -132,7 +132,7 @@ def test_the_fitted_config_names_its_backend_and_the_applied_losses():
     )
     cfg = SysIdResult({**values, "rolling_resistance_mm": 0.1, "damping_per_s": 0.2}, {}).config()
     assert cfg["backend"] == "analytic" and cfg["display"]["dissipation"]["model"] == "applied"
-    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "pybullet"})
+    env = gym.make("ShapeBall-v2", config={**cfg, "backend": "pybullet"})
     assert env.unwrapped.display.config.dissipation.model == "applied"
     env.close()
 
@@ -153,7 +153,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
         "analytic": {"physics_hz": rates["analytic_hz"]},
     }
     kwargs = {"options": {"speed": 5}, "env_kwargs": {"config": record}, "progress": False}
-    trajs = evaluate("apf", "ShapeBallVelocityField-v1", 2, seed=1, **kwargs).trajectories["apf"]
+    trajs = evaluate("apf", "ShapeBallVelocityField-v2", 2, seed=1, **kwargs).trajectories["apf"]
     assert trajs[0].meta["control_period_s"] == pytest.approx(period)
     r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32)
     assert r.values["actuator_tau_s"] == pytest.approx(0.05, rel=0.1)
@@ -161,7 +161,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
     cfg = r.config()
     assert cfg["display"]["control_period_s"] == pytest.approx(period) and cfg["analytic"]["physics_hz"] == 540.0
     for backend in ("analytic", "pybullet"):
-        env = gym.make("ShapeBallVelocityField-v1", config={**cfg, "backend": backend})
+        env = gym.make("ShapeBallVelocityField-v2", config={**cfg, "backend": backend})
         env.reset(seed=0)
         env.step(np.zeros((10, 10), np.float32))
         assert env.unwrapped.display.config.control_period_s == pytest.approx(period)
@@ -182,7 +182,7 @@ def filtered_recordings():
         "sensing": FILTERED,
     }
     kwargs = {"options": {"speed": 5.0}, "env_kwargs": {"config": config}, "progress": False}
-    return evaluate("apf", "ShapeBallVelocityField-v1", 2, seed=17, **kwargs).trajectories["apf"]
+    return evaluate("apf", "ShapeBallVelocityField-v2", 2, seed=17, **kwargs).trajectories["apf"]
 
 
 def test_recordings_say_how_their_ball_was_sensed(filtered_recordings):
@@ -191,7 +191,7 @@ def test_recordings_say_how_their_ball_was_sensed(filtered_recordings):
     meta = filtered_recordings[0].meta["sensing"]
     assert meta == {"velocities": "filtered", "camera_hz": 52.0, "latency_s": pytest.approx(3 * T), "noise_px": 0.01}
     assert not velocities_known(filtered_recordings)
-    assert velocities_known(_record(GRID[0], "analytic", (("ShapeBall-v1", 1, None),)))
+    assert velocities_known(_record(GRID[0], "analytic", (("ShapeBall-v2", 1, None),)))
 
 
 def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):

@@ -29,9 +29,9 @@ def _record(point, display=None, noise_px=0.01, positions=1, max_steps=None):
         "sensing": {"latency_s": lat * T, "noise_px": noise_px},
     }
     kwargs = {"env_kwargs": {"config": config}, "progress": False, "max_steps": max_steps}
-    trajs = evaluate("apf", "ShapeBallVelocityField-v1", 2, 17, options={"speed": 5.0}, **kwargs).trajectories["apf"]
+    trajs = evaluate("apf", "ShapeBallVelocityField-v2", 2, 17, options={"speed": 5.0}, **kwargs).trajectories["apf"]
     if positions:
-        trajs += evaluate("apf", "ShapeBall-v1", positions, 17, **kwargs).trajectories["apf"]
+        trajs += evaluate("apf", "ShapeBall-v2", positions, 17, **kwargs).trajectories["apf"]
     return trajs
 
 
@@ -44,12 +44,14 @@ def _replay_gap_px(display) -> float:
 
 
 def test_converged_pybullet_is_what_the_ball_fit_replays():
-    """The two backends' gap is PyBullet default's discretisation, not the losses: converged PyBullet
-    and the analytic model agree window by window (0.0008 pixel rms over two full episodes), PyBullet
-    default (4 skin vertex intervals per pixel, 2080 Hz) parts from them by its skin's facets (0.010)."""
+    """The two backends' gap is PyBullet's skin discretisation, not the losses: converged PyBullet and the
+    analytic model agree window by window (0.0018 pixel rms), the default preset's skin (10 vertices per
+    pixel) nearly so (0.0026), while the v1 ids' default skin (4 vertices per pixel at 2080 Hz) parts from
+    them by its facets."""
     converged, default = _replay_gap_px(CONVERGED), _replay_gap_px(None)
-    assert converged < 0.002
-    assert default > 3 * converged
+    coarse = _replay_gap_px({"skin_vertices_per_pixel": 4, "physics_hz": 2080.0})
+    assert converged < 0.002 and default < 1.6 * converged
+    assert coarse > 3 * converged
 
 
 # (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): points of sysid_grid.py,

@@ -33,7 +33,7 @@ def _starts(num_envs, seed, steps=36):
     """World 0's start positions over ``steps`` flat steps of 5-step episodes (autoresets), the other
     worlds also reset on their own (a partial reset every 7 steps)."""
     vec = gym.make_vec(
-        "ShapeBall-v1", num_envs=num_envs, vectorization_mode="vector_entry_point", max_episode_steps=5,
+        "ShapeBall-v2", num_envs=num_envs, vectorization_mode="vector_entry_point", max_episode_steps=5,
         config={"backend": "analytic"},
     )  # fmt: skip
     _, info = vec.reset(seed=seed)
@@ -58,7 +58,7 @@ def test_a_vector_world_draws_its_episodes_whatever_the_batch_size():
 
 
 def test_batched_draws_call_no_per_world_draw(monkeypatch):
-    vec = gym.make_vec("ShapeBallMultiObstacle-v1", num_envs=512, vectorization_mode="vector_entry_point")
+    vec = gym.make_vec("ShapeBallMultiObstacle-v2", num_envs=512, vectorization_mode="vector_entry_point")
 
     def refuse(*args, **kwargs):
         raise AssertionError("a built-in task drew one world at a time")
@@ -118,7 +118,7 @@ def test_a_seeded_reset_repeats_its_episodes_and_the_single_draw_is_the_batched_
     a, pa = t.draw(np.random.default_rng(3))
     b, pb = t.draw(np.random.default_rng(3))
     assert np.array_equal(a, b) and np.array_equal(pa["goals"], pb["goals"])
-    env = gym.make("ShapeBall-v1", config={"backend": "analytic"})
+    env = gym.make("ShapeBall-v2", config={"backend": "analytic"})
     first = env.reset(seed=5)[1]["ball_positions"]
     second = env.reset()[1]["ball_positions"]
     again = env.reset(seed=5)[1]["ball_positions"]

@@ -17,7 +17,7 @@ from typing import Any
 
 import yaml
 
-from shapeball_env import V0_ENV_IDS
+from shapeball_env import V0_ENV_IDS, V1_ENV_IDS
 
 HERE = Path(__file__).parent
 ALGOS = ("ppo", "sac", "tqc")
@@ -35,16 +35,16 @@ NON_ALGO_KEYS = (
 
 
 def load(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The raw YAML entry for ``env_id`` from ``path`` (default: this folder's ``<algo>.yml``); a ``-v0``
-    id (the previous PyBullet losses, same spaces and rewards) takes its ``-v1`` entry."""
+    """The raw YAML entry for ``env_id`` from ``path`` (default: this folder's ``<algo>.yml``); a ``-v1``
+    or ``-v0`` id (an earlier skin or PyBullet's own losses, same spaces and rewards) takes its ``-v2`` entry."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose one of {list(ALGOS)}")
     path = Path(path) if path is not None else HERE / f"{algo}.yml"
     with open(path) as f:
         table = yaml.safe_load(f) or {}
     key = env_id
-    if key not in table and env_id in V0_ENV_IDS:  # a v0 id trains with its v1 successor's entry
-        key = env_id.removesuffix("-v0") + "-v1"
+    if key not in table and (env_id in V1_ENV_IDS or env_id in V0_ENV_IDS):  # trains with its v2 successor's entry
+        key = env_id.rsplit("-", 1)[0] + "-v2"
     if key not in table:
         raise ValueError(f"{path} has no entry for {env_id!r}; it has {sorted(table)}")
     return copy.deepcopy(table[key])

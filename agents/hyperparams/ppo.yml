@@ -3,8 +3,8 @@
 # the ActionMapWrapper's arguments; ``--hyperparams key=value`` overrides any key.
 # Budget note: tuned to learn something in 2e4-3e4 steps on 2 CPU cores, not to the paper's level.
 # rl-zoo3 reads this file as it is (then ``shapeball evaluate --policy logs/ppo/ShapeBall-v1_1`` scores the run):
-#   python -m rl_zoo3.train --algo ppo --env ShapeBall-v1 --gym-packages shapeball_env -conf agents/hyperparams/ppo.yml -f logs
-ShapeBall-v1:
+#   python -m rl_zoo3.train --algo ppo --env ShapeBall-v2 --gym-packages shapeball_env -conf agents/hyperparams/ppo.yml -f logs
+ShapeBall-v2:
   n_timesteps: !!float 2e4
   policy: 'MultiInputPolicy'
   n_envs: 2
@@ -26,7 +26,7 @@ ShapeBall-v1:
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallObstacle-v1:
+ShapeBallObstacle-v2:
   n_timesteps: !!float 3e4
   policy: 'MultiInputPolicy'
   n_envs: 2
@@ -45,7 +45,7 @@ ShapeBallObstacle-v1:
   learning_rate: !!float 3e-4
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallVelocityField-v1:
+ShapeBallVelocityField-v2:
   n_timesteps: !!float 2e4
   policy: 'MlpPolicy'
   n_envs: 2
@@ -62,7 +62,7 @@ ShapeBallVelocityField-v1:
   learning_rate: !!float 3e-4
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallLimitCycle-v1:
+ShapeBallLimitCycle-v2:
   n_timesteps: !!float 3e4
   policy: 'MlpPolicy'
   n_envs: 2

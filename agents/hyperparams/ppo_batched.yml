@@ -1,10 +1,10 @@
 # PPO on the batched analytic backend (``shapeball train --backend analytic -f agents/hyperparams/ppo_batched.yml``),
 # rl-zoo3's format. 256 worlds x 64 steps = 16384 steps per update, 10 epochs of minibatches of 1024
-# (with 5 epochs of 4096, 16x fewer gradient steps, ShapeBall-v1 had 9 % success at 5M steps; this: 100 % by 1.3M).
+# (with 5 epochs of 4096, 16x fewer gradient steps, ShapeBall-v2 had 9 % success at 5M steps; this: 100 % by 1.3M).
 # Observations are scaled by fixed bounds (ScaleObservation); VecNormalize normalises the reward only, so a
 # trained model needs no statistics at inference. Budgets (n_timesteps) are what 1 shared CPU core allowed in
 # benchmarks/train_rl.py (see benchmarks/results/rl/).
-ShapeBall-v1: &goal
+ShapeBall-v2: &goal
   n_timesteps: !!float 3e6
   policy: 'MultiInputPolicy'
   n_envs: 256
@@ -27,9 +27,9 @@ ShapeBall-v1: &goal
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallObstacle-v1: *goal
+ShapeBallObstacle-v2: *goal
 
-ShapeBallVelocityField-v1: &field
+ShapeBallVelocityField-v2: &field
   n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 256
@@ -51,9 +51,9 @@ ShapeBallVelocityField-v1: &field
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
 
-ShapeBallLimitCycle-v1: *field
+ShapeBallLimitCycle-v2: *field
 
-ShapeBallMulti-v1: &multi
+ShapeBallMulti-v2: &multi
   n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 256
@@ -75,4 +75,4 @@ ShapeBallMulti-v1: &multi
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
 
-ShapeBallFormation-v1: *multi
+ShapeBallFormation-v2: *multi

@@ -2,7 +2,7 @@
 # env_wrapper entries are applied in order (first = innermost). ``shapeball train --her`` adds
 # HerReplayBuffer (goal envs); ``--action`` replaces the ActionMapWrapper's arguments.
 
-ShapeBall-v1:
+ShapeBall-v2:
   n_timesteps: !!float 2e4
   policy: 'MultiInputPolicy'
   n_envs: 1
@@ -26,7 +26,7 @@ ShapeBall-v1:
   use_sde: false
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-ShapeBallObstacle-v1:
+ShapeBallObstacle-v2:
   n_timesteps: !!float 3e4
   policy: 'MultiInputPolicy'
   n_envs: 1
@@ -50,7 +50,7 @@ ShapeBallObstacle-v1:
   use_sde: false
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-ShapeBallVelocityField-v1:
+ShapeBallVelocityField-v2:
   n_timesteps: !!float 2e4
   policy: 'MlpPolicy'
   n_envs: 1
@@ -73,7 +73,7 @@ ShapeBallVelocityField-v1:
   use_sde: false
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-ShapeBallLimitCycle-v1:
+ShapeBallLimitCycle-v2:
   n_timesteps: !!float 2e4
   policy: 'MlpPolicy'
   n_envs: 1

@@ -2,7 +2,7 @@
 # env_wrapper entries are applied in order (first = innermost). ``shapeball train --her`` adds
 # HerReplayBuffer (goal envs); ``--action`` replaces the ActionMapWrapper's arguments.
 
-ShapeBall-v1:
+ShapeBall-v2:
   n_timesteps: !!float 2e4
   policy: 'MultiInputPolicy'
   n_envs: 1
@@ -27,7 +27,7 @@ ShapeBall-v1:
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: "dict(net_arch=[128, 128], n_critics=2, n_quantiles=25)"
 
-ShapeBallObstacle-v1:
+ShapeBallObstacle-v2:
   n_timesteps: !!float 3e4
   policy: 'MultiInputPolicy'
   n_envs: 1
@@ -52,7 +52,7 @@ ShapeBallObstacle-v1:
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: "dict(net_arch=[128, 128], n_critics=2, n_quantiles=25)"
 
-ShapeBallVelocityField-v1:
+ShapeBallVelocityField-v2:
   n_timesteps: !!float 2e4
   policy: 'MlpPolicy'
   n_envs: 1
@@ -76,7 +76,7 @@ ShapeBallVelocityField-v1:
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: "dict(net_arch=[128, 128], n_critics=2, n_quantiles=25)"
 
-ShapeBallLimitCycle-v1:
+ShapeBallLimitCycle-v2:
   n_timesteps: !!float 2e4
   policy: 'MlpPolicy'
   n_envs: 1

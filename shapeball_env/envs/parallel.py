@@ -61,7 +61,7 @@ from .multi_ball import MultiBallCore, multi_ball_core
 
 
 class ShapeBallParallelEnv(ParallelEnv):
-    metadata = {"name": "shapeball_v1", "render_modes": RENDER_MODES, "render_fps": 26, "is_parallelizable": True}
+    metadata = {"name": "shapeball_v2", "render_modes": RENDER_MODES, "render_fps": 26, "is_parallelizable": True}
 
     def __init__(
         self,

@@ -1,14 +1,15 @@
-"""The v0 env ids: the same envs with PyBullet's own rolling friction and damping, and rubbing balls.
+"""The v0 env ids: the v1 envs with PyBullet's own rolling friction and damping, and rubbing balls.
 
-v1 (the default) applies the losses of ``models.rolling_losses`` on PyBullet as on the analytic
+v1 and v2 apply the losses of ``models.rolling_losses`` on PyBullet as on the analytic
 backend (``Dissipation(model="applied")``); v0 kept PyBullet's rolling-friction constraint and
 damping, whose deceleration grows with the physics step (1.05x the model at the default preset, 1.15x
 at ``fast`` on a 1 degree plane: benchmarks/results/coast_losses.md), and two balls rubbed with
 friction lateral_friction^2 where v1's contact is frictionless, like the analytic backend's (a head-on
 collision on PyBullet left both balls at 0.42 of the first one's speed, not the closed form's 0.5). The
-classes here build the v1 envs with ``display.dissipation.model = "pybullet"`` and
+classes here build the v1 envs (``envs.v1``: the coarser skins of the v1 presets) with
+``display.dissipation.model = "pybullet"`` and
 ``display.ball_ball_friction = lateral_friction ** 2`` (unless the config names them), and on the analytic
-backend ``analytic.ball_contact = "discs"`` (v1: balls touch in 3-D), so results of the v0 ids reproduce.
+backend ``analytic.ball_contact = "discs"`` (from v1: balls touch in 3-D), so results of the v0 ids reproduce.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from ..config import DISSIPATION_PRESETS, Dissipation, physics_preset
 from .env_config import EnvConfig, env_config
 from .multi_ball import MultiBallEnv
 from .single_ball import ShapeBallEnv, ShapeBallGoalEnv
+from .v1 import v1_presets
 from .vector import MultiBallVectorEnv, ShapeBallVectorEnv
 
 
@@ -45,14 +47,14 @@ class ShapeBallEnvV0(ShapeBallEnv):
     """``ShapeBallEnv`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(self, task: str = "position", config: EnvConfig | dict | None = None, **kwargs: Any):
-        super().__init__(task, pybullet_losses(config), **kwargs)
+        super().__init__(task, pybullet_losses(v1_presets(config)), **kwargs)
 
 
 class ShapeBallGoalEnvV0(ShapeBallGoalEnv):
     """``ShapeBallGoalEnv`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(self, task: str = "position", config: EnvConfig | dict | None = None, **kwargs: Any):
-        super().__init__(task, pybullet_losses(config), **kwargs)
+        super().__init__(task, pybullet_losses(v1_presets(config)), **kwargs)
 
 
 class MultiBallEnvV0(MultiBallEnv):
@@ -61,7 +63,7 @@ class MultiBallEnvV0(MultiBallEnv):
     def __init__(
         self, task: str = "position", n_balls: int | None = None, config: EnvConfig | dict | None = None, **kwargs: Any
     ):
-        super().__init__(task, n_balls, pybullet_losses(config), **kwargs)
+        super().__init__(task, n_balls, pybullet_losses(v1_presets(config)), **kwargs)
 
 
 class ShapeBallVectorEnvV0(ShapeBallVectorEnv):

@@ -2,7 +2,7 @@
 
 Example::
 
-    shapeball evaluate --policy apf --policy runs/sac.zip --task ShapeBall-v1 --episodes 10 --seed 0 --out eval/
+    shapeball evaluate --policy apf --policy runs/sac.zip --task ShapeBall-v2 --episodes 10 --seed 0 --out eval/
 
 writes ``eval/results.md``, ``results.csv`` (per episode), ``summary.csv``, ``results.json``, PNG
 plots and ``trajectories/*.npz`` (format: ``shapeball_env/evaluation/trajectory.py``).
@@ -47,7 +47,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="apf, apf:table2, random, zero, path.zip, algo:path.zip or a run folder (repeatable); "
         "model files are code: load only files you trust",
     )
-    p.add_argument("--task", default="ShapeBall-v1", help="a registered env id (default ShapeBall-v1)")
+    p.add_argument("--task", default="ShapeBall-v2", help="a registered env id (default ShapeBall-v2)")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     p.add_argument("--out", default="evaluation", help="output folder")

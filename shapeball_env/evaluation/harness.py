@@ -4,7 +4,7 @@
 Stable entry point::
 
     from shapeball_env.evaluation import evaluate
-    result = evaluate(["apf", "runs/sac.zip", my_policy], "ShapeBall-v1", episodes=10, seed=0)
+    result = evaluate(["apf", "runs/sac.zip", my_policy], "ShapeBall-v2", episodes=10, seed=0)
     result.summary["apf"]["time_to_goal"]      # mean over episodes
     result.save("out/")                        # results.md, results.csv, summary.csv, results.json, plots
 

@@ -234,17 +234,17 @@ def experiments(
     }
     return {
         "step": Experiment(
-            "step", "ShapeBallVelocityField-v1", "velocity_field", 1, STEP_S, tuple(step_groups), _measure_step
+            "step", "ShapeBallVelocityField-v2", "velocity_field", 1, STEP_S, tuple(step_groups), _measure_step
         ),
         "position": Experiment(
-            "position", "ShapeBall-v1", "position", 1, goal_s, goal_groups["position"], _measure_goal
+            "position", "ShapeBall-v2", "position", 1, goal_s, goal_groups["position"], _measure_goal
         ),
         "obstacle": Experiment(
-            "obstacle", "ShapeBallObstacle-v1", "obstacle", 1, goal_s, goal_groups["obstacle"], _measure_goal
+            "obstacle", "ShapeBallObstacle-v2", "obstacle", 1, goal_s, goal_groups["obstacle"], _measure_goal
         ),
         "limit_cycle": Experiment(
             "limit_cycle",
-            "ShapeBallLimitCycle-v1",
+            "ShapeBallLimitCycle-v2",
             "limit_cycle",
             1,
             orbit_s,
@@ -253,7 +253,7 @@ def experiments(
         ),
         "formation": Experiment(
             "formation",
-            "ShapeBallFormation-v1",
+            "ShapeBallFormation-v2",
             "formation",
             3,
             formation_s,

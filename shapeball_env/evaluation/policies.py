@@ -287,8 +287,8 @@ ZOO_FILES = (RUN_CONFIG_FILE, "args.yml")  # what rl-zoo3 writes into <log folde
 
 def zoo_run(path: str | Path) -> tuple[Path, Path] | None:
     """(params folder, model zip) of an rl-zoo3 log folder (``logs/ppo/ShapeBall-v1_1``), of a model
-    zip in it (``ShapeBall-v1.zip``, ``best_model.zip``, ``rl_model_<n>_steps.zip``) or of its params
-    folder (``ShapeBall-v1/``, holding ``config.yml`` and ``args.yml``); None for anything else. A
+    zip in it (``ShapeBall-v2.zip``, ``best_model.zip``, ``rl_model_<n>_steps.zip``) or of its params
+    folder (``ShapeBall-v2/``, holding ``config.yml`` and ``args.yml``); None for anything else. A
     folder without a model gives a ``FileNotFoundError``. The folder's final model is preferred."""
     p = Path(path)
 

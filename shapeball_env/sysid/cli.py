@@ -2,9 +2,9 @@
 
 Example::
 
-    shapeball evaluate --policy apf --task ShapeBallVelocityField-v1 --episodes 6 --out rec/   # or a recording
+    shapeball evaluate --policy apf --task ShapeBallVelocityField-v2 --episodes 6 --out rec/   # or a recording
     shapeball sysid --trajectories rec/trajectories --out my.json
-    python -c "import gymnasium as gym, json; gym.make('ShapeBall-v1', config=json.load(open('my.json')))"
+    python -c "import gymnasium as gym, json; gym.make('ShapeBall-v2', config=json.load(open('my.json')))"
 
 Prints each fitted parameter with its 1-sigma uncertainty and the residuals; writes the config to
 ``--out`` and the fit (values, sigma, residuals) beside it as ``<out>.fit.json`` (each atomically).

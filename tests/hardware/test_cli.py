@@ -147,7 +147,7 @@ def test_core_package_and_cli_work_without_the_hardware_extra():
         "import sys; sys.modules['cv2'] = None; sys.modules['serial'] = None\n"
         "import gymnasium as gym, shapeball_env\n"
         "from shapeball_env.cli import main\n"
-        "env = gym.make('ShapeBall-v1'); env.reset(seed=0); env.close()\n"
+        "env = gym.make('ShapeBall-v2'); env.reset(seed=0); env.close()\n"
         "assert gym.spec('ShapeBallHardware-v0').nondeterministic\n"
         "sys.exit(main(['emulate', '--seconds', '0']))\n"
     )

@@ -51,7 +51,7 @@ def test_single_ball_position_control_reaches_goal_in_real_time(make_emulator, e
         config={"task_params": {"start": [start], "goal": [goal]}},
     )
     try:
-        sim = gym.make("ShapeBall-v1")
+        sim = gym.make("ShapeBall-v2")
         assert env.observation_space == sim.observation_space and env.action_space == sim.action_space
         sim.close()
         obs, info = env.reset(seed=0)

@@ -20,7 +20,7 @@ from baselines.apf.multi_policy import CentralAPFPolicy  # noqa: E402
 def test_untrained_residual_model_is_the_apf_on_the_hardware_env(make_emulator, emulator_host_config):
     spec = MARLSpec(action="apf_residual", n_worlds=2, n_steps=16, batch_size=32)
     vec = gym.make_vec(
-        "ShapeBallMulti-v1", num_envs=2, vectorization_mode="vector_entry_point", n_balls=2, config=spec.env_config()
+        "ShapeBallMulti-v2", num_envs=2, vectorization_mode="vector_entry_point", n_balls=2, config=spec.env_config()
     )
     base = vec.unwrapped
     agent_map = make_agent_map("apf_residual", base.observation_spec, Geometry.of(base.core.cfg))
