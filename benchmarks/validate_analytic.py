@@ -19,6 +19,10 @@ runs. Also the steps per second of each backend over all its runs (one process; 
 
     python benchmarks/validate_analytic.py                  # resumable: runs cached per backend and experiment
     python benchmarks/validate_analytic.py --backends analytic "pybullet default"
+    python benchmarks/validate_analytic.py --experiments obstacle formation   # those rows only
+
+``--experiments`` takes names or their first words (``obstacle`` picks both obstacle runs); a subset
+writes analytic_validation_<words>.md and .json beside the full table.
 
 Writes benchmarks/results/analytic_validation.md and .json (the runs are cached in ``--cache``,
 default runs/validate/).
@@ -46,6 +50,10 @@ BACKENDS: dict[str, dict] = {
     "pybullet fast": {"backend": "pybullet", "preset": "fast"},
     "pybullet default": {"backend": "pybullet", "preset": "default"},
     "pybullet precise": {"backend": "pybullet", "preset": "precise"},
+    "pybullet default (10 vpp)": {
+        "backend": "pybullet",
+        "display": {"skin_vertices_per_pixel": 10, "physics_hz": 2080.0},
+    },
     "analytic": {"backend": "analytic"},
 }
 PAPER_RUN, RANDOM_RUNS, OBSTACLE = "position, paper's run", "position, 20 random runs", "obstacle, paper's layout"
@@ -115,9 +123,20 @@ def distances(a: list[np.ndarray], b: list[np.ndarray]) -> list[tuple[float, flo
     return out
 
 
+def pick(words: list[str] | None) -> list[str]:
+    """The experiments named, or whose name starts with one of ``words`` (all of them for None)."""
+    if not words:
+        return list(EXPERIMENTS)
+    out = [n for n in EXPERIMENTS if any(n == w or n.startswith(w) for w in words)]
+    if not out:
+        raise SystemExit(f"--experiments {words} names none of {list(EXPERIMENTS)}")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=list(BACKENDS))
+    ap.add_argument("--experiments", nargs="+", help="names or first words of the experiments to run (default all)")
     ap.add_argument("--cache", default="runs/validate")
     ap.add_argument(
         "--skin-updates",
@@ -127,24 +146,28 @@ def main(argv=None) -> int:
         "often (give it a --cache of its own: the cached reference runs are named by backend only)",
     )
     args = ap.parse_args(argv)
+    experiments = pick(args.experiments)
     suffix = "" if args.skin_updates == 1 else f"_updates{args.skin_updates}"
+    if args.experiments:
+        suffix += "_" + "_".join("".join(ch for ch in w if ch.isalnum()) for w in args.experiments)
     BACKENDS[REFERENCE]["display"]["skin_updates_per_step"] = args.skin_updates
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
     backends = [REFERENCE] + [b for b in args.backends if b != REFERENCE]
     found: dict[tuple[str, str], dict] = {}
     for b in backends:
-        for name in EXPERIMENTS:
+        for name in experiments:
             t0 = time.perf_counter()
             found[(b, name)] = run(b, name, cache)
             print(f"{b} | {name}: {time.perf_counter() - t0:.0f} s", flush=True)
     rows, speed = [], {}
     for b in backends:
-        steps = sum(found[(b, n)]["steps"] for n in EXPERIMENTS)
-        speed[b] = steps / sum(found[(b, n)]["wall_s"] for n in EXPERIMENTS)
+        steps = sum(found[(b, n)]["steps"] for n in experiments)
+        speed[b] = steps / sum(found[(b, n)]["wall_s"] for n in experiments)
         if b == REFERENCE:
             continue
-        for name, (*_, figure, counts) in EXPERIMENTS.items():
+        for name in experiments:
+            *_, figure, counts = EXPERIMENTS[name]
             d = distances(found[(b, name)]["paths"], found[(REFERENCE, name)]["paths"])
             fr, fb = found[(REFERENCE, name)]["figure"], found[(b, name)]["figure"]
             rows.append(
@@ -164,16 +187,45 @@ def main(argv=None) -> int:
     RESULTS.mkdir(exist_ok=True)
     out = {"reference": BACKENDS[REFERENCE], "target_px": TARGET_PX, "steps_per_s": speed, "rows": rows}
     (RESULTS / f"analytic_validation{suffix}.json").write_text(json.dumps(out, indent=1))
+    command = " ".join(
+        ["python benchmarks/validate_analytic.py"]
+        + ([f"--skin-updates {args.skin_updates}"] if args.skin_updates != 1 else [])
+        + ([f"--experiments {' '.join(args.experiments)}"] if args.experiments else [])
+    )
     md = [
         "# Every backend against the converged PyBullet reference (default physics, APF in the loop)",
         "",
-        f"`python benchmarks/validate_analytic.py{'' if not suffix else f' --skin-updates {args.skin_updates}'}`. "
-        "Reference: PyBullet at 8320 Hz with 16 skin vertices per pixel "
+        f"`{command}`. Reference: PyBullet at 8320 Hz with 16 skin vertices per pixel "
         f"(where doubling the rate moves a path < 0.02 pixel), {args.skin_updates} skin update(s) per control "
         "period. Same seeded episodes on every backend; path "
         "distance to the reference's run of each episode over their common steps. Target: within "
         f"{TARGET_PX} pixel on the paper's runs and the 20 random position runs.",
         "",
+    ]
+    if experiments == list(EXPERIMENTS):
+        md += _summary(backends, rows, found, speed)
+    md += [
+        "| experiment | backend | episodes | max path distance (pixel) | mean (pixel) | figure | reference "
+        "| backend's | steps/s (shared machine) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in experiments:
+        for r in (r for r in rows if r["experiment"] == name):
+            more = " ..." if r["episodes"] > 4 else ""
+            ref, val = (", ".join(_f(x) for x in r[k][:4]) + more for k in ("reference", "value"))
+            run_b = found[(r["backend"], name)]
+            md.append(
+                f"| {name} | {r['backend']} | {r['episodes']} | {r['max_path_px']:.3f} | {r['mean_path_px']:.3f} "
+                f"| {r['figure']} | {ref} | {val} | {run_b['steps'] / run_b['wall_s']:.0f} |"
+            )
+    (RESULTS / f"analytic_validation{suffix}.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+    return 0
+
+
+def _summary(backends: list[str], rows: list[dict], found: dict, speed: dict[str, float]) -> list[str]:
+    """The one-line-per-backend table of the full run."""
+    md = [
         "| backend | paper's position run (pixel) | 20 random runs: worst (pixel), within target | obstacle: path "
         "(pixel), clearance (reference: "
         f"{found[(REFERENCE, OBSTACLE)]['figure'][0]:.3f}) | 0.1 pixel off the line: path, clearance (reference: "
@@ -190,24 +242,7 @@ def main(argv=None) -> int:
             f"{obst['value'][0]:.3f} | {off['max_path_px']:.2f}, {off['value'][0]:.3f} "
             f"| {by['formation, Table II']['max_path_px']:.3f} | {speed[b]:.0f} |"
         )
-    md += [
-        f"| {REFERENCE} | – | – | – | – | – | {speed[REFERENCE]:.1f} |",
-        "",
-        "| experiment | backend | episodes | max path distance (pixel) | mean (pixel) | figure | reference "
-        "| backend's |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for name in EXPERIMENTS:
-        for r in (r for r in rows if r["experiment"] == name):
-            more = " ..." if r["episodes"] > 4 else ""
-            ref, val = (", ".join(_f(x) for x in r[k][:4]) + more for k in ("reference", "value"))
-            md.append(
-                f"| {name} | {r['backend']} | {r['episodes']} | {r['max_path_px']:.3f} | {r['mean_path_px']:.3f} "
-                f"| {r['figure']} | {ref} | {val} |"
-            )
-    (RESULTS / f"analytic_validation{suffix}.md").write_text("\n".join(md) + "\n")
-    print("\n".join(md))
-    return 0
+    return md + [f"| {REFERENCE} | – | – | – | – | – | {speed[REFERENCE]:.1f} |", ""]
 
 
 def _f(x: float) -> str:

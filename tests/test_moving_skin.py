@@ -99,3 +99,16 @@ def test_a_bump_passing_under_a_resting_ball_gives_it_only_the_work_the_skin_doe
     gained, work_done = np.array(rows).T
     assert np.max(np.abs(work_done)) > 50e-6, "the bump must lift the ball"
     assert np.max(np.abs(gained - work_done)) < 0.03 * np.max(np.abs(work_done))
+
+
+def test_the_first_skin_update_after_a_reset_carries_the_ball_up_without_a_sideways_push(display):
+    """A 5-degree slope rises 10 mm under a ball at rest at the first control step after the reset: the ball
+    rides it up and rolls (1/2) (3/5) g sin(theta) cos(theta) T^2 = 0.0063 pixel down it in that step. Were the
+    skin to rise through it (no contact found yet), the solver would push it out sideways, 0.019 pixel."""
+    deg, t = 5.0, display.config.control_period_s
+    display.reset(np.array([[5.0, 5.0]]), seed=0)
+    display.command(plane_mm(deg, 10.0, pivot_px=5.0))
+    moved = display.advance().positions[0] - 5.0
+    rolled = 0.5 * 0.6 * G * math.sin(math.radians(deg)) * math.cos(math.radians(deg)) * t**2 / units.mm_to_m(PITCH_MM)
+    np.testing.assert_allclose(moved, [-rolled, 0.0], atol=5e-4)
+    assert display.ball_heights_mm()[0] == pytest.approx(10.0 + 20.0 * (1 / math.cos(math.radians(deg)) - 1), abs=0.1)

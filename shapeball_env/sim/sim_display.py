@@ -138,6 +138,10 @@ class SimDisplay(Display):
         self._step_count = 0
         self._build_world(positions_px)
         self._replace_skin()
+        # The balls' contacts with the skin now, not at the first step: the first skin update carries them
+        # (``_ride_rising_skin`` reads the contact points), where it would rise through them and push them out
+        # sideways along its normal (1 mm on an APF's first bump).
+        p.performCollisionDetection(physicsClientId=self._cid)
         if self._camera is not None:
             true_p, true_v = self._true_state()
             self._camera.reset(np.random.default_rng(rng.integers(2**63)), 0.0, true_p, true_v)
