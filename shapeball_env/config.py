@@ -371,9 +371,9 @@ class SimConfig(DisplayConfig):
     from the env's seed). Skin: a heightfield with ``skin_vertices_per_pixel`` vertex intervals per
     pixel, replaced in place ``skin_updates_per_step`` times per control period. Physics at
     ``physics_hz`` (Hz, a multiple of the control rate). Ball of ``ball_mass_g`` (g), Coulomb
-    ``lateral_friction`` on the skin, ``ball_ball_friction`` between two balls (PyBullet only; 0, the
-    default, is the analytic backend's frictionless contact: a rolling ball's spin then cannot brake it
-    in a collision), ``ball_restitution`` (dimensionless, [0, 1]) of a ball-ball impact (both backends;
+    ``lateral_friction`` on the skin, ``ball_ball_friction`` between two balls (both backends; the analytic
+    one's disc contact stays frictionless; 0, the default, is frictionless: a rolling ball's spin then
+    cannot brake it in a collision), ``ball_restitution`` (dimensionless, [0, 1]) of a ball-ball impact (both backends;
     0, the default, is inelastic; PyBullet's elastic impacts match the closed form at the default
     2080 Hz only: they end inelastic at 8320 Hz and grow with the skin's friction) and
     ``dissipation``; ``rim``: walls ``rim_height_mm`` (mm) high around the surface; PyBullet's

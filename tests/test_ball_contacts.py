@@ -22,10 +22,11 @@ SPEED_PX_S = 2.0
 RADIUS_PX = 20.0 / 60.0
 
 
-def collide(cls, offset_px: float, **fields) -> np.ndarray:
-    """Both balls' velocities (2, 2) pixel/s 2 s after ball 0 was launched at ball 1, ``offset_px`` to its side."""
+def collide(cls, offset_px: float, analytic: dict | None = None, **fields) -> np.ndarray:
+    """Both balls' velocities (2, 2) pixel/s 2 s after ball 0 was launched at ball 1, ``offset_px`` to its side
+    (``analytic``: the analytic backend's settings)."""
     cfg = display_config("default", actuator_tau_s=0.0, dissipation=NO_DISSIPATION, **fields)
-    d = cls(cfg, [BallSpec(), BallSpec()])
+    d = cls(cfg, [BallSpec(), BallSpec()], **({} if analytic is None else {"analytic": analytic}))
     d.reset(np.array([[3.0, 5.0], [4.5, 5.0 + offset_px]]), seed=0)
     d.advance()  # at rest on the skin
     d.set_ball_velocities_px_s(np.array([[SPEED_PX_S, 0.0], [0.0, 0.0]]))
@@ -98,10 +99,11 @@ def test_the_v0_ids_keep_the_disc_contact_on_the_analytic_backend():
         AnalyticDisplay(display_config("default"), [BallSpec()], analytic={"ball_contact": "spheres"})
 
 
-def test_numba_contacts_in_3d_with_restitution_agree_with_numpy():
+@pytest.mark.parametrize("friction", [0.0, 0.3], ids=["frictionless", "friction"])
+def test_numba_contacts_in_3d_with_restitution_agree_with_numpy(friction):
     pytest.importorskip("numba")
     balls = [BallSpec(), BallSpec("blue"), BallSpec(static=True)]
-    cfg = display_config("default", ball_restitution=0.9)
+    cfg = display_config("default", ball_restitution=0.9, ball_ball_friction=friction)
     paths = []
     for backend in ("numpy", "numba"):
         b = AnalyticBatch(4, cfg, balls, analytic={"backend": backend})
@@ -115,6 +117,65 @@ def test_numba_contacts_in_3d_with_restitution_agree_with_numpy():
 def test_ball_restitution_must_be_in_0_1():
     with pytest.raises(ValueError, match=r"display.ball_restitution must be in \[0, 1\], got 1.5"):
         display_config("default", ball_restitution=1.5)
+
+
+def closed_form_with_friction(offset_px: float, restitution: float, friction: float) -> np.ndarray:
+    """Ball 0 rolling at u into ball 1 at rest, Coulomb friction mu between them, restitution e, flat skin.
+
+    n = (cos phi, sin phi) from ball 0 to ball 1, u_n = u cos phi. Impact of free balls (the skin acts after
+    it): normal impulse J1 = (1 + e) M u_n / 2. Ball 0 spins as it rolls (omega = z x v / r), so where they
+    touch its surface slides past ball 1's at s = u (sin^2 phi, -sin phi cos phi, -cos phi), |s| = u; the
+    friction impulse -F s / |s| on ball 0 (+ on ball 1) is at most mu J1 and at most M |s| / 5, which stops
+    the sliding (each free ball's surface gives way at 1/M + r^2/I = 5/(2M); I = (2/3) M r^2). The skin
+    then turns spin and speed into rolling, keeping each ball's angular momentum about its skin contact
+    (the impulse P at the point r m from the centre changes the rolling velocity by (3/5) (P_h - m P_z) / M,
+    m = n for ball 0, -n for ball 1): the normal parts as in ``closed_form``, the rolling impulse
+    J = (5/6) (1 + e_r) M u_n (= J1 for e >= 2/3; below, the balls stay pressed together and the rest,
+    J - J1, slides: F = min(mu J1, M u / 5) + mu (J - J1)), and the friction adds
+    -(3/5) F / M (1, 0) to ball 0 and -(3/5) F / M (cos 2 phi, sin 2 phi) to ball 1: it brakes both balls,
+    and turns ball 1 toward ball 0's line."""
+    c, s = np.sqrt((2 * RADIUS_PX) ** 2 - offset_px**2) / (2 * RADIUS_PX), offset_px / (2 * RADIUS_PX)
+    u, un = SPEED_PX_S, SPEED_PX_S * c
+    total = (5 / 6) * (1 + rolling_restitution(restitution)) * un
+    impact = min((1 + restitution) * un / 2, total)
+    f = min(friction * impact, u / 5) + friction * (total - impact)
+    v = closed_form(offset_px, restitution)
+    return v - 0.6 * f * np.array([[1.0, 0.0], [c * c - s * s, 2 * s * c]])
+
+
+@pytest.mark.parametrize("offset_px", [0.0, 0.4], ids=["head-on", "glancing"])
+@pytest.mark.parametrize(
+    "restitution, friction",
+    [(1.0, 0.1), (1.0, 0.64), (0.0, 0.1), (0.0, 0.64)],
+    ids=["elastic-sliding", "elastic-stopped", "inelastic-sliding", "inelastic-stopped-then-sliding"],
+)
+def test_friction_between_rolling_balls_ends_as_the_closed_form_on_the_analytic_backend(
+    offset_px, restitution, friction
+):
+    """Elastic, mu = 0.1, head-on: 0.34 u and 0.54 u (frictionless: 0.4 u and 0.6 u); inelastic, mu = 0.64,
+    head-on: 0.252 u both (the impact's sliding stops, F = M u / 5, then the pressed balls slide on)."""
+    v = collide(AnalyticDisplay, offset_px, ball_restitution=restitution, ball_ball_friction=friction)
+    expected = closed_form_with_friction(offset_px, restitution, friction)
+    np.testing.assert_allclose(v, expected, atol=0.005)
+    assert np.abs(expected - closed_form(offset_px, restitution)).max() > 0.05  # the friction shows
+
+
+@pytest.mark.parametrize("offset_px", [0.0, 0.4], ids=["head-on", "glancing"])
+def test_friction_between_balls_is_alike_on_both_backends(offset_px):
+    """mu = 0.1, inelastic: head-on both backends leave both balls at 0.45 u (PyBullet 0.4495 / 0.4505 u). Glancing,
+    PyBullet's friction pushes more across the normal (0.04 pixel/s more on ball 1's side speed and less on ball
+    2's forward speed, at 4 or 10 skin vertices per pixel, 2080 or 8320 Hz, 10 or 50 solver iterations alike)."""
+    bullet = collide(SimDisplay, offset_px, ball_ball_friction=0.1)
+    analytic = collide(AnalyticDisplay, offset_px, ball_ball_friction=0.1)
+    np.testing.assert_allclose(analytic, bullet, atol=0.03 if offset_px == 0 else 0.05)
+    assert np.abs(analytic - collide(AnalyticDisplay, offset_px)).max() > 0.05  # the friction shows
+
+
+def test_the_disc_contact_stays_frictionless():
+    """The ``-v0`` ids' disc contact (their analytic results reproduce) ignores ``ball_ball_friction``."""
+    discs = {"ball_contact": "discs"}
+    v = collide(AnalyticDisplay, 0.4, ball_ball_friction=0.64, analytic=discs)
+    np.testing.assert_array_equal(v, collide(AnalyticDisplay, 0.4, analytic=discs))
 
 
 def test_friction_between_balls_brakes_a_head_on_collision_on_pybullet():

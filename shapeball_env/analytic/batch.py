@@ -68,7 +68,9 @@ class AnalyticBatch(BatchDisplay):
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
         self.edges = Edges((c.rows * self._pitch_m, c.cols * self._pitch_m), self.ball.r, c.rim)
-        self.contacts = BallContacts(nd, ns, self.ball.r, c.ball_restitution, a.ball_contact == "3d")
+        self.contacts = BallContacts(
+            nd, ns, self.ball.r, c.ball_restitution, a.ball_contact == "3d", c.ball_ball_friction
+        )
         self._offsets = self.sampler.world_offsets(np.repeat(np.arange(num_worlds), nd))
         self._p = np.zeros((2, num_worlds * nd))  # dynamic balls (x, y; world-major), m
         self._v = np.zeros((2, num_worlds * nd))  # m/s
@@ -113,6 +115,8 @@ class AnalyticBatch(BatchDisplay):
                 rolling_restitution(c.ball_restitution),
                 a.ball_contact == "3d",
                 *self.ball.law,
+                ball_friction=self.contacts.mu,
+                ball_restitution=c.ball_restitution,
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():

@@ -20,12 +20,13 @@ from typing import NamedTuple
 from numba import njit, prange
 
 from ..models.rolling_losses import speed_scale
-from .contacts import centre_above, pair_response
+from .contacts import centre_above, friction_response, pair_response
 
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2, "domed": 3, "membrane": 4}
 _speed_scale = njit(cache=True, inline="always")(speed_scale)  # the rolling-resistance formula PyBullet applies too
 _centre_above = njit(cache=True, inline="always")(centre_above)  # the numpy path's formulas, compiled
 _pair_response = njit(cache=True, inline="always")(pair_response)
+_friction_response = njit(cache=True, inline="always")(friction_response)
 PARALLEL_MIN_WORLDS = 64  # smaller batches run on the calling thread: a parallel launch costs more than it saves
 
 
@@ -53,6 +54,9 @@ class Physics(NamedTuple):
     inv_u_slow: float = 0.0
     k_rest: float = 0.0
     u_rest: float = 0.0
+    # friction between the balls (``contacts.friction_response``; 3-D contact only) and their restitution e
+    ball_friction: float = 0.0
+    ball_restitution: float = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -259,11 +263,24 @@ def resolve_pair(p, v, a, b, dx, dy, dz, gax, gay, gbx, gby, c):
         p[0, b] -= share * ov * ex
         p[1, b] -= share * ov * ey
     lam = -(1.0 + c.restitution) * min(rate, 0.0) / k if k > 0 else 0.0
+    dvax = dvay = dvbx = dvby = 0.0
+    if c.ball_friction > 0.0:
+        vbx, vby = (v[0, b], v[1, b]) if dynamic else (0.0, 0.0)
+        dvax, dvay, dvbx, dvby = _friction_response(
+            nx, ny, nz, gax, gay, gbx, gby, v[0, a], v[1, a], vbx, vby, 1.0 if dynamic else 0.0, lam, min(rate, 0.0),
+            c.ball_restitution, c.ball_friction,
+        )  # fmt: skip
     v[0, a] += lam * uax
     v[1, a] += lam * uay
     if dynamic:
         v[0, b] -= lam * ubx
         v[1, b] -= lam * uby
+    if c.ball_friction > 0.0:
+        v[0, a] += dvax
+        v[1, a] += dvay
+        if dynamic:
+            v[0, b] += dvbx
+            v[1, b] += dvby
 
 
 @njit(cache=True, inline="always")
