@@ -2,8 +2,8 @@
 
 The same seeded episodes (the same starts, goals and fields) on the reference (PyBullet at the rate and
 skin where it converged, benchmarks/results/pybullet_convergence.md: 16 skin vertices per pixel,
-8320 Hz), on PyBullet ``fast``, ``default`` and ``precise`` and on the analytic backend, default
-physics, through the evaluation harness; per experiment and backend the path distance to the
+8320 Hz), on PyBullet ``fast``, ``default`` and ``precise`` (and at 10 skin vertices per pixel, 2080 Hz)
+and on the analytic backend (with and without its flight), default physics, through the evaluation harness; per experiment and backend the path distance to the
 reference's run of each episode (max and mean over its steps, pixel) and the experiment's own figure:
 
   position      the paper's run (2, 8) -> (8, 2) and 20 random ones, 10 s: time to goal (s)
@@ -55,6 +55,7 @@ BACKENDS: dict[str, dict] = {
         "display": {"skin_vertices_per_pixel": 10, "physics_hz": 2080.0},
     },
     "analytic": {"backend": "analytic"},
+    "analytic, no flight": {"backend": "analytic", "analytic": {"flight": False}},
 }
 PAPER_RUN, RANDOM_RUNS, OBSTACLE = "position, paper's run", "position, 20 random runs", "obstacle, paper's layout"
 OFF_LINE = "obstacle, 0.1 pixel off the line"

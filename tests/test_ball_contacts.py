@@ -184,9 +184,9 @@ def test_friction_between_balls_brakes_a_head_on_collision_on_pybullet():
     assert v[0, 0] < 0.9 * 0.5 * SPEED_PX_S and abs(v[0, 0] - v[1, 0]) < 0.05
 
 
-def obstacle_pass(backend: str, start_px) -> tuple[float, float]:
+def obstacle_pass(config: dict, start_px) -> tuple[float, float]:
     """(least clearance pixel, side x + y - 10 there) of 60 APF steps from ``start_px`` to (8, 2) around the
-    static ball at (5, 5)."""
+    static ball at (5, 5), on the backend ``config``."""
     from shapeball_env.evaluation import evaluate
 
     res = evaluate(
@@ -195,7 +195,7 @@ def obstacle_pass(backend: str, start_px) -> tuple[float, float]:
         1,
         0,
         options={"start": [start_px], "goal": [[8.0, 2.0]]},
-        env_kwargs={"config": {"backend": backend}},
+        env_kwargs={"config": config},
         max_steps=60,
         progress=False,
     )
@@ -206,10 +206,13 @@ def obstacle_pass(backend: str, start_px) -> tuple[float, float]:
 
 def test_an_obstacle_run_passes_the_obstacle_alike_on_both_backends():
     """Started 0.1 pixel off the line through the obstacle, the ball passes on the same side within 0.05 pixel
-    of the same clearance on both backends (0.747 / 0.725 pixel; the balls never touch). On the line itself
-    (the paper's layout) the run balances on the obstacle's ridge: the analytic run keeps its symmetry and
-    stalls in front of the obstacle, while PyBullet's triangulated skin turns it aside (its drift off the line
-    shrinks 5-fold from 4 to 16 skin vertices per pixel, whatever the solver's rate or iterations)."""
-    analytic, bullet = obstacle_pass("analytic", [2.0, 8.1]), obstacle_pass("pybullet", [2.0, 8.1])
+    of the same clearance on both backends (analytic 0.740, PyBullet at 10 skin vertices per pixel and 2080 Hz
+    0.718, the converged reference 0.702 pixel; the balls never touch). The run is sensitive: the APF's command
+    drops to a few mm at step 30, by how much depending on where the ball is, so 0.016 pixel of path there
+    become 0.04 pixel of clearance. On the line itself (the paper's layout) the run balances on the obstacle's
+    ridge: either backend may turn it either way (its drift off the line shrinks 5-fold from 4 to 16 skin
+    vertices per pixel on PyBullet, whatever the solver's rate or iterations)."""
+    pybullet = {"backend": "pybullet", "display": {"skin_vertices_per_pixel": 10, "physics_hz": 2080.0}}
+    analytic, bullet = obstacle_pass({"backend": "analytic"}, [2.0, 8.1]), obstacle_pass(pybullet, [2.0, 8.1])
     assert analytic[0] == pytest.approx(bullet[0], abs=0.05)
     assert analytic[1] > 0.05 and bullet[1] > 0.05  # both on the start's side

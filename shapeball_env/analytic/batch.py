@@ -31,6 +31,7 @@ from .camera import BatchCamera
 from .config import AnalyticConfig
 from .contacts import BallContacts, Edges, centre_above, rolling_restitution
 from .dynamics import HOLLOW_FACTOR, MIN_CONTACT_DET, RollingBall
+from .flight import AIRBORNE, HEIGHT, LIFT, STATE_ROWS
 from .surface import SurfaceSampler, kernel_shape, padded_heights
 
 
@@ -63,7 +64,7 @@ class AnalyticBatch(BatchDisplay):
         n, nd, ns = len(self.balls), len(self._dyn), len(self._sta)
         self.n_balls, self._nd = n, nd
 
-        self.ball = RollingBall(c, 1.0 / a.physics_hz, a.footprint_n)
+        self.ball = RollingBall(c, 1.0 / a.physics_hz, a.footprint_n, a.flight)
         self.sampler = SurfaceSampler(c.rows, c.cols, self._pitch_m, c.skin_interpolation, shape=kernel_shape(c))
         self.randomization = c.randomization
         self.actuators = Actuators(num_worlds, c)
@@ -82,7 +83,9 @@ class AnalyticBatch(BatchDisplay):
         self._damp_world = np.full(num_worlds, self.ball.damp)
         self.sampler.transition_px = 1.0 / self._inv_w  # per point: the balls' worlds' edges
         self._w_skin = np.zeros(num_worlds * nd)  # skin vertical velocity under each ball (push option)
-        self._g_prev = np.full((2, num_worlds * nd), np.nan)  # footprint contact: the last substep's slope
+        # the contact's slope at the last substep and the flight (``flight``), NaN where not yet known
+        self._ball_state = np.full((STATE_ROWS, num_worlds * nd), np.nan)
+        self._ball_state[AIRBORNE] = 0.0
         self._static_p = np.zeros((num_worlds, ns, 2))
         # Skin heights (m, padded) now and at the previous update (for the skin push): flat views of two buffers.
         self._pad3, self._pad3_old = padded_heights(self.actuators.actual), padded_heights(self.actuators.actual)
@@ -117,6 +120,7 @@ class AnalyticBatch(BatchDisplay):
                 *self.ball.law,
                 ball_friction=self.contacts.mu,
                 ball_restitution=c.ball_restitution,
+                flight=a.flight,
             )
         self.camera = None
         if self.sensing.enabled or "latency_s" in self.randomization.as_dict():
@@ -156,7 +160,8 @@ class AnalyticBatch(BatchDisplay):
         self._dt[balls] = self.ball.dt
         self._damp[balls] = np.repeat(self._damp_world[worlds], self._nd)
         self._w_skin[balls] = 0.0
-        self._g_prev[:, balls] = np.nan
+        self._ball_state[:, balls] = np.nan
+        self._ball_state[AIRBORNE, balls] = 0.0
         self.steps[worlds] = 0
         self._pad3[worlds] = self._pad3_old[worlds] = padded_heights(self.actuators.actual[worlds])
         if self.camera is not None and rngs is not None:
@@ -270,16 +275,18 @@ class AnalyticBatch(BatchDisplay):
 
     def ball_heights_mm(self) -> np.ndarray:
         """(N, n_dynamic) height of each dynamic ball's centre above the flat skin, mm:
-        h + r (sqrt(1 + |grad h|^2) - 1), to first order in r."""
+        h + r (sqrt(1 + |grad h|^2) - 1), to first order in r; in the air, its own (``flight``)."""
         h, hx, hy = self.sampler.evaluate(self._padded, self._offsets, self._p)[:3]
         z = h + self.ball.r * (np.sqrt(1.0 + hx * hx + hy * hy) - 1.0)
+        up = self._ball_state[AIRBORNE] > 0.0
+        z = np.where(up, self._ball_state[HEIGHT] - self.ball.r, z)
         return units.m_to_mm(z).reshape(-1, self._nd)
 
     def speed_along_surface(self) -> np.ndarray:
         """(N, n_dynamic) |velocity| of each dynamic ball's centre in 3-D, m/s (for energy checks)."""
         _, hx, hy, hxx, hxy, hyy = self.sampler.evaluate(self._padded, self._offsets, self._p)
         gx, gy = self.ball.offset_surface(hx, hy, hxx, hxy, hyy)[:2]
-        vz = gx * self._v[0] + gy * self._v[1]
+        vz = np.where(self._ball_state[AIRBORNE] > 0.0, self._ball_state[LIFT], gx * self._v[0] + gy * self._v[1])
         return np.sqrt((self._v * self._v).sum(axis=0) + vz * vz).reshape(-1, self._nd)
 
     def compiled_transition(
@@ -324,7 +331,7 @@ class AnalyticBatch(BatchDisplay):
         p, v = self._p, self._v
         for _ in range(n_sub):
             self.ball.substep(
-                p, v, self.sampler, self._padded, self._offsets, self._dt, self._damp, self._k_roll, self._g_prev
+                p, v, self.sampler, self._padded, self._offsets, self._dt, self._damp, self._k_roll, self._ball_state
             )
             left = self.edges.apply(p, v, self._moving)
             if left is not None:
@@ -355,7 +362,7 @@ class AnalyticBatch(BatchDisplay):
             self._padded,
             self._offsets,
             self._static_p,
-            self._g_prev,
+            self._ball_state,
             self._nd,
             n_sub,
             self._physics,

@@ -16,6 +16,11 @@ fused: with the numba backend, the vector env's whole step (validation, actuator
 ball_contact: "3d" (default): balls touch in 3-D, each centre at its height on the skin (``contacts``);
     "discs": as discs at one height, 2r apart horizontally (the ``-v0`` ids keep it, so their
     analytic results reproduce).
+flight: on (default), a ball leaves a skin that falls away faster than it can follow (an update that
+    drops the skin under it, a crest sharper than g / v^2) and lands again, its spin kept (``flight``), as
+    PyBullet's ball does; off: it rides the skin wherever it goes (the ``-v0`` and ``-v1`` ids' model).
+    On the APF obstacle run it brings the least clearance within 0.033 pixel of the converged PyBullet
+    reference (0.045 without; benchmarks/results/analytic_validation.md).
 skin_velocity_push: off by default, as the PyBullet display (a moving skin carries the ball
     vertically and leaves its horizontal velocity alone). On: a change of the skin's vertical
     velocity under the ball acts as a normal impulse (``dynamics.RollingBall.skin_push``).
@@ -45,6 +50,7 @@ class AnalyticConfig:
     contact: str = "offset"
     footprint_samples_per_radius: int = 4
     ball_contact: str = "3d"
+    flight: bool = True
 
     def __post_init__(self):
         if not self.physics_hz > 0:

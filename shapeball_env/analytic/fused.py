@@ -148,7 +148,7 @@ def count_lost(w, positions, rows, cols, lost, newly_lost):
 def step_world(w, heights, actuators, balls, c, steps, t, task, core, obs):
     """One control period of world ``w`` from its validated ``heights`` (``transition``'s tuples)."""
     gains, history, count, delay, lag, rate_step, actual, target, max_h = actuators
-    p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, n_dyn, pitch_m = balls
+    p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, pitch_m = balls
     n_updates, n_up = steps
     goal_dict, goals, speed, direction, obstacles = task
     positions, velocities, on, lost, newly, desired, reward, success, clearance, penalty, clear_px, coll = core
@@ -158,7 +158,7 @@ def step_world(w, heights, actuators, balls, c, steps, t, task, core, obs):
         lag_update(w, actual, target, lag, rate_step)
         pad_world(w, actual, padded, c.width)
         for _ in range(n_up):
-            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, w, n_dyn, c)
+            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, n_dyn, c)
     read_world(w, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on)
     count_lost(w, positions, c.rows, c.cols, lost, newly)
     n = lost.shape[1]
@@ -179,7 +179,7 @@ def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, 
     """One control period of every world; False (and nothing moved) where an action is not finite.
 
     ``actuators`` (gains, history, count, delay, lag, rate_step, actual, target, max_h), ``balls``
-    (p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, n_dyn, pitch_m), ``c``
+    (p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, pitch_m), ``c``
     (``kernel_numba.Physics``), ``steps`` (skin updates, substeps per update), ``t`` (``TaskParams``),
     ``task`` (goal_dict, goals, speed, direction, obstacles), ``core`` (outputs and penalties) and ``obs``
     (vector, achieved and desired goals, block kind, observe_heights, low, high) as tuples."""
@@ -243,7 +243,7 @@ class CompiledTransition:
             (act.gains, act._history, act._count, act.delay, act.lag, act.rate_step, act.actual, act._target,
              float(batch.config.max_height_mm)),
             (batch._p, batch._v, batch._moving, batch._dt, batch._damp, batch._k_roll, batch._inv_w, batch._padded,
-             batch._offsets, batch._static_p, batch._g_prev, batch._nd, batch._pitch_m),
+             batch._offsets, batch._static_p, batch._ball_state, batch._nd, batch._pitch_m),
             batch._physics,
             (batch.config.skin_updates_per_step, batch._steps_per_update),
             self.params,

@@ -3,7 +3,8 @@
 The same equations, in the same order, as the numpy path, one small function per step of it:
 ``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``roll_velocity`` and ``dissipate``
 (``dynamics.RollingBall.substep``), ``apply_edges`` (``contacts.Edges.apply``), ``ball_contacts``
-(``contacts.BallContacts.apply``, in 3-D: ``ball_centre``, ``resolve_pair``); ``substep_world`` runs
+(``contacts.BallContacts.apply``, in 3-D: ``ball_centre``, ``resolve_pair``), ``airborne`` and ``fly``
+(``flight``); ``substep_world`` runs
 one substep of one world with them and ``roll`` runs ``n_sub`` substeps of every world, worlds in
 parallel (``prange``; ``roll_serial`` the same on the calling thread, for batches under
 ``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same order whatever the batch size or
@@ -20,13 +21,17 @@ from typing import NamedTuple
 from numba import njit, prange
 
 from ..models.rolling_losses import speed_scale
+from . import flight
 from .contacts import centre_above, friction_response, pair_response
+from .flight import AIRBORNE, HEIGHT, LIFT, SLOPE, SPIN
 
 MODES = {"catmull-rom": 0, "bilinear": 1, "square": 2, "domed": 3, "membrane": 4}
 _speed_scale = njit(cache=True, inline="always")(speed_scale)  # the rolling-resistance formula PyBullet applies too
 _centre_above = njit(cache=True, inline="always")(centre_above)  # the numpy path's formulas, compiled
 _pair_response = njit(cache=True, inline="always")(pair_response)
 _friction_response = njit(cache=True, inline="always")(friction_response)
+_takeoff = njit(cache=True, inline="always")(flight.takeoff)
+_landing = njit(cache=True, inline="always")(flight.landing)
 PARALLEL_MIN_WORLDS = 64  # smaller batches run on the calling thread: a parallel launch costs more than it saves
 
 
@@ -57,6 +62,7 @@ class Physics(NamedTuple):
     # friction between the balls (``contacts.friction_response``; 3-D contact only) and their restitution e
     ball_friction: float = 0.0
     ball_restitution: float = 0.0
+    flight: bool = False  # the ball leaves a skin that falls away (``flight``; ``AnalyticConfig.flight``)
 
 
 @njit(cache=True, inline="always")
@@ -139,14 +145,14 @@ from . import footprint  # noqa: E402  (imports _weights above: after it is defi
 
 @njit(cache=True, inline="always")
 def surface_derivatives(padded, offset, px, py, c, inv_w):
-    """(hx, hy, hxx, hxy, hyy) at (px, py) m on the padded heights from ``offset``, as SurfaceSampler.evaluate."""
+    """(h, hx, hy, hxx, hxy, hyy) at (px, py) m on the padded heights from ``offset``, as SurfaceSampler.evaluate."""
     inv_pitch, width = c.inv_pitch, c.width
     sx, sy = px * inv_pitch - 0.5, py * inv_pitch - 0.5
     ix, iy = min(max(math.floor(sx), -1.0), c.rows - 1.0), min(max(math.floor(sy), -1.0), c.cols - 1.0)
     wx = _weights(sx - ix, c.mode, inv_w, c.shape)
     wy = _weights(sy - iy, c.mode, inv_w, c.shape)
     start = offset + (int(ix) + 1) * width + (int(iy) + 1)
-    hx = hy = hxx = hxy = hyy = 0.0
+    h = hx = hy = hxx = hxy = hyy = 0.0
     for i in range(4):
         b = start + i * width
         g0, g1, g2, g3 = padded[b], padded[b + 1], padded[b + 2], padded[b + 3]
@@ -154,8 +160,9 @@ def surface_derivatives(padded, offset, px, py, c, inv_w):
         a1 = g0 * wy[4] + g1 * wy[5] + g2 * wy[6] + g3 * wy[7]
         a2 = g0 * wy[8] + g1 * wy[9] + g2 * wy[10] + g3 * wy[11]
         if i == 0:
-            hx, hy, hxx, hxy, hyy = wx[4] * a0, wx[0] * a1, wx[8] * a0, wx[4] * a1, wx[0] * a2
+            h, hx, hy, hxx, hxy, hyy = wx[0] * a0, wx[4] * a0, wx[0] * a1, wx[8] * a0, wx[4] * a1, wx[0] * a2
         else:
+            h += wx[i] * a0
             hx += wx[4 + i] * a0
             hy += wx[i] * a1
             hxx += wx[8 + i] * a0
@@ -163,7 +170,7 @@ def surface_derivatives(padded, offset, px, py, c, inv_w):
             hyy += wx[i] * a2
     k1 = inv_pitch
     k2 = inv_pitch * inv_pitch
-    return hx * k1, hy * k1, hxx * k2, hxy * k2, hyy * k2
+    return h, hx * k1, hy * k1, hxx * k2, hxy * k2, hyy * k2
 
 
 @njit(cache=True, inline="always")
@@ -180,34 +187,42 @@ def dissipate(vx, vy, damp, k_roll, vkv, s, dt, c):
 
 @njit(cache=True, inline="always")
 def contact_surface(padded, offset, px, py, c, inv_w):
-    """(grad H x, y; Hess H xx, xy, yy) of the surface a centre at (px, py) m rides
-    (RollingBall.contact_surface): the footprint contact (``footprint.contact``) or the offset surface."""
+    """(Z m; grad H x, y; Hess H xx, xy, yy) of the surface a centre at (px, py) m rides
+    (RollingBall.contact_surface): the footprint contact (``footprint.contact``) or the offset surface; Z the
+    offset surface's height (``contacts.centre_above``), computed only where the ball may fly (else 0)."""
     if c.footprint_n > 0:
-        return footprint.contact(
+        gx, gy, kxx, kxy, kyy = footprint.contact(
             padded, offset, px, py, c.r, c.footprint_n, c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w,
             c.shape, c.min_det,
         )  # fmt: skip
-    hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offset, px, py, c, inv_w)
+        z = 0.0
+        if c.flight:
+            h, hx, hy = surface_derivatives(padded, offset, px, py, c, inv_w)[:3]
+            z = h + c.r * math.sqrt(1.0 + hx * hx + hy * hy)
+        return z, gx, gy, kxx, kxy, kyy
+    h, hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offset, px, py, c, inv_w)
     r = c.r
-    q = r / math.sqrt(1.0 + hx * hx + hy * hy)
+    s = math.sqrt(1.0 + hx * hx + hy * hy)
+    q = r / s
     gx = hx + q * (hxx * hx + hxy * hy)
     gy = hy + q * (hxy * hx + hyy * hy)
     det_k = hxx * hyy - hxy * hxy
     inv_det = 1.0 / max(1.0 - r * (hxx + hyy) + r * r * det_k, c.min_det)
-    return gx, gy, (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
+    return h + r * s, gx, gy, (hxx - r * det_k) * inv_det, hxy * inv_det, (hyy - r * det_k) * inv_det
 
 
 @njit(cache=True, inline="always")
-def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, g_prev, m, c):
+def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, state, m, c):
     """One substep's velocity on the contact surface (RollingBall.substep): gravity and the centripetal
     term along grad H (with the footprint contact, the rolling transfer from the last substep's plane
-    instead of the centripetal term; ``g_prev`` (2, M) updated), then ``dissipate``."""
+    instead of the centripetal term; the slope rows of ``state`` (``flight.STATE_ROWS``, M) updated), then
+    ``dissipate``."""
     vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
     s = 1.0 + gx * gx + gy * gy
     if c.footprint_n > 0:
         if dt > 0.0:
-            vx, vy = footprint.transfer(vx, vy, g_prev[0, m], g_prev[1, m], gx, gy)
-        g_prev[0, m], g_prev[1, m] = gx, gy
+            vx, vy = footprint.transfer(vx, vy, state[0, m], state[1, m], gx, gy)
+        state[0, m], state[1, m] = gx, gy
         f = c.hollow * c.g / s * dt
     else:
         f = (c.hollow * c.g + vkv) / s * dt
@@ -307,24 +322,64 @@ def ball_contacts(p, v, moving, static_p, w, n_dyn, padded, offsets, inv_w, c):
 
 
 @njit(cache=True, inline="always")
-def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, w, n_dyn, c):
-    """One substep of world ``w``: each dynamic ball rolls (contact, velocity, edges), then the contacts."""
+def airborne(state, v, m, z, gx, gy, dt, c):
+    """Whether ball ``m`` is in the air this substep (``flight``): an airborne ball lands where the contact
+    surface's height ``z`` m reaches its centre (its velocity then the landing's, ``flight.landing``); a rolling
+    one takes off where the surface fell more than g dt^2 / 2 below its centre (``flight.takeoff``)."""
+    if dt <= 0.0:
+        return False
+    if state[AIRBORNE, m] > 0.0:
+        if z < state[HEIGHT, m]:
+            return True
+        v[0, m], v[1, m] = _landing(
+            v[0, m], v[1, m], state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m], gx, gy
+        )
+        state[AIRBORNE, m], state[SLOPE, m], state[SLOPE + 1, m] = 0.0, gx, gy
+        return False
+    if z < state[HEIGHT, m] - 0.5 * c.g * dt * dt:
+        w, sx, sy, sz = _takeoff(v[0, m], v[1, m], state[SLOPE, m], state[SLOPE + 1, m])
+        state[AIRBORNE, m], state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m] = 1.0, w, sx, sy, sz
+        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def fly(p, v, moving, dt, damp, state, m, c):
+    """One substep of ball ``m`` in the air: damping only, gravity on its vertical velocity, then the edges."""
+    d, t = damp[m], dt[m]
+    vx, vy = v[0, m] * d, v[1, m] * d
+    state[LIFT, m] = state[LIFT, m] * d - c.g * t
+    for k in range(SPIN, SPIN + 3):
+        state[k, m] *= d
+    state[HEIGHT, m] += state[LIFT, m] * t
+    apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * t, p[1, m] + vy * t, vx, vy, c)
+
+
+@njit(cache=True, inline="always")
+def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, n_dyn, c):
+    """One substep of world ``w``: each dynamic ball rolls (contact, velocity, edges) or flies, then the
+    contacts."""
     for j in range(n_dyn):
         m = w * n_dyn + j
-        gx, gy, kxx, kxy, kyy = contact_surface(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
-        vx, vy = roll_velocity(v[0, m], v[1, m], gx, gy, kxx, kxy, kyy, dt[m], damp[m], k_roll[m], g_prev, m, c)
+        z, gx, gy, kxx, kxy, kyy = contact_surface(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
+        if c.flight and airborne(state, v, m, z, gx, gy, dt[m], c):
+            fly(p, v, moving, dt, damp, state, m, c)
+            continue
+        vx, vy = roll_velocity(v[0, m], v[1, m], gx, gy, kxx, kxy, kyy, dt[m], damp[m], k_roll[m], state, m, c)
+        if c.flight:  # where the centre will be: the next substep's takeoff test
+            state[HEIGHT, m], state[SLOPE, m], state[SLOPE + 1, m] = z + (gx * vx + gy * vy) * dt[m], gx, gy
         apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * dt[m], p[1, m] + vy * dt[m], vx, vy, c)
     ball_contacts(p, v, moving, static_p, w, n_dyn, padded, offsets, inv_w, c)
 
 
-def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, n_dyn, n_sub, c):
+def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, n_sub, c):
     """``n_sub`` substeps of every world in place: p, v (2, M) m, m/s (M = worlds x n_dyn, world-major);
     moving, dt, damp (M,) updated when a ball leaves; k_roll (M,) the rolling-resistance factor and
-    inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m; g_prev
-    (2, M) the footprint contact's slope at the last substep (NaN: none yet)."""
+    inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m; state
+    (``flight.STATE_ROWS``, M) the contact's slope at the last substep (NaN: none yet) and the flight."""
     for w in prange(p.shape[1] // n_dyn):
         for _ in range(n_sub):
-            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, g_prev, w, n_dyn, c)
+            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, n_dyn, c)
 
 
 def serial_twin(func):
