@@ -3,8 +3,9 @@
 The same seeded episodes (the same starts, goals and fields) on the reference (PyBullet at the rate and
 skin where it converged, benchmarks/results/pybullet_convergence.md: 16 skin vertices per pixel,
 8320 Hz), on PyBullet ``fast``, ``default`` and ``precise`` (and at 10 skin vertices per pixel, 2080 Hz)
-and on the analytic backend (with and without its flight), default physics, through the evaluation harness; per experiment and backend the path distance to the
-reference's run of each episode (max and mean over its steps, pixel) and the experiment's own figure:
+and on the analytic backend (with and without its flight), default physics, through the evaluation
+harness; per experiment and backend the path distance to the reference's run of each episode (max and
+mean over its steps, pixel) and the experiment's own figure:
 
   position      the paper's run (2, 8) -> (8, 2) and 20 random ones, 10 s: time to goal (s)
   field         uniform field v = 2..8 pixel/s (n_theta = 0), 4 s: steady speed u_ss / v
