@@ -137,8 +137,8 @@ WIDE = {"sigma_v2": 0.75}  # inter-ball repulsor variance, pixel^2 (Table I: 0.2
 def test_two_balls_with_crossing_goals_avoid_each_other():
     """Crossing paths (Eqs. 19-21, Table I with the wider repulsor sigma_v^2 = 0.75 pixel^2): the
     balls never touch (centres beyond one ball diameter, 0.667 pixel, with margin) and stay on the
-    surface; with r_v = 0 they come much closer. (With Table I's 0.25 they come within 0.78 pixel:
-    see the xfail below.)"""
+    surface; with r_v = 0 they come much closer. (Table I's 0.25 keeps them 1.15 pixel apart: see
+    below.)"""
     contact = 2 * display_config().ball_radius_px
     closest, ep = _crossing_run(**WIDE)
     closest_without, _ = _crossing_run(r_v=0.0)
@@ -161,11 +161,7 @@ def test_two_balls_with_crossing_goals_both_reach_them():
     assert (_crossing_run(**WIDE)[1]["distance_to_goal"] < 1.0).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Table I's inter-ball repulsor (sigma_v = 0.5 pixel) brakes crossing balls too "
-    "late on the default simulation: closest approach 0.78 pixel (contact at 0.667) on CROSSING, as for the "
-    "static obstacle in test_apf_closed_loop.py",
-)
 def test_table_i_crossing_keeps_one_pixel_apart():
+    """Table I's inter-ball repulsor (sigma_v = 0.5 pixel) keeps the crossing balls 1.15 pixel apart on the default
+    simulation (0.78 while PyBullet's first skin update after a reset pushed the resting balls sideways)."""
     assert _crossing_run()[0] >= 1.0
