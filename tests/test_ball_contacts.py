@@ -81,7 +81,7 @@ def closest_on_slope(cls, offset_px: float, **kwargs) -> float:
 @pytest.mark.parametrize("offset_px", [0.0, 0.25], ids=["head-on", "glancing"])
 def test_balls_at_different_heights_touch_in_3d_on_both_backends(offset_px):
     """Touching 2r apart in 3-D, the balls come 0.019 pixel nearer than 2r horizontally, alike on both backends
-    (PyBullet 0.6473 / 0.6471, the analytic 0.6468 / 0.6473 pixel head-on / glancing; discs: 0.6667)."""
+    (PyBullet 0.6466 / 0.6471, the analytic 0.6468 / 0.6473 pixel head-on / glancing; discs: 0.6667)."""
     bullet, analytic = closest_on_slope(SimDisplay, offset_px), closest_on_slope(AnalyticDisplay, offset_px)
     assert analytic < 2 * RADIUS_PX - 0.015
     assert analytic == pytest.approx(bullet, abs=0.002)

@@ -18,8 +18,8 @@ ball_contact: "3d" (default): balls touch in 3-D, each centre at its height on t
     analytic results reproduce).
 flight: on (default), a ball leaves a skin that falls away faster than it can follow (an update that
     drops the skin under it, a crest sharper than g / v^2) and lands again, its spin kept (``flight``), as
-    PyBullet's ball does; off: it rides the skin wherever it goes (the ``-v0`` and ``-v1`` ids' model).
-    On the APF obstacle run it brings the least clearance within 0.033 pixel of the converged PyBullet
+    PyBullet's ball does; off: it rides the skin wherever it goes (the model before this setting).
+    On the APF obstacle run it brings the least clearance within 0.038 pixel of the converged PyBullet
     reference (0.045 without; benchmarks/results/analytic_validation.md).
 skin_velocity_push: off by default, as the PyBullet display (a moving skin carries the ball
     vertically and leaves its horizontal velocity alone). On: a change of the skin's vertical
