@@ -80,10 +80,9 @@ _VECTOR_ENTRY = {
     "ShapeBallEnv": "shapeball_env.envs.vector:ShapeBallVectorEnv",
     "ShapeBallGoalEnv": "shapeball_env.envs.vector:ShapeBallVectorEnv",
     "MultiBallEnv": "shapeball_env.envs.vector:MultiBallVectorEnv",
-    # the analytic backend has no skin mesh: v1's vector envs are v2's
-    "ShapeBallEnvV1": "shapeball_env.envs.vector:ShapeBallVectorEnv",
-    "ShapeBallGoalEnvV1": "shapeball_env.envs.vector:ShapeBallVectorEnv",
-    "MultiBallEnvV1": "shapeball_env.envs.vector:MultiBallVectorEnv",
+    "ShapeBallEnvV1": "shapeball_env.envs.v1:ShapeBallVectorEnvV1",
+    "ShapeBallGoalEnvV1": "shapeball_env.envs.v1:ShapeBallVectorEnvV1",
+    "MultiBallEnvV1": "shapeball_env.envs.v1:MultiBallVectorEnvV1",
     "ShapeBallEnvV0": "shapeball_env.envs.v0:ShapeBallVectorEnvV0",
     "ShapeBallGoalEnvV0": "shapeball_env.envs.v0:ShapeBallVectorEnvV0",
     "MultiBallEnvV0": "shapeball_env.envs.v0:MultiBallVectorEnvV0",

@@ -52,9 +52,9 @@ def test_a_skin_the_config_names_is_kept_on_the_v1_ids():
     env.close()
 
 
-def test_v1_and_v2_differ_on_pybullet_and_agree_on_the_analytic_backend():
-    """The same seeded episode under the same bump: PyBullet's finer v2 skin moves the ball differently; the
-    analytic backend (no skin mesh) gives the same path bit for bit."""
+def test_v1_and_v2_differ_on_pybullet_and_on_the_analytic_backend_by_the_flight_alone():
+    """The same seeded episode under the same bump: PyBullet's finer v2 skin moves the ball differently; on the
+    analytic backend (no skin mesh) v2 without the ball's flight gives v1's path bit for bit."""
 
     def path(env_id, config):
         env = make(env_id, config=config)
@@ -73,8 +73,13 @@ def test_v1_and_v2_differ_on_pybullet_and_agree_on_the_analytic_backend():
 
     bullet = np.abs(path("ShapeBall-v2", None) - path("ShapeBall-v1", None)).max()
     assert bullet > 1e-4, "the skins differ, so the paths do"
-    analytic = path("ShapeBall-v2", {"backend": "analytic"}) - path("ShapeBall-v1", {"backend": "analytic"})
-    assert np.abs(analytic).max() == 0.0
+    no_flight = {"backend": "analytic", "analytic": {"flight": False}}
+    assert np.abs(path("ShapeBall-v2", no_flight) - path("ShapeBall-v1", {"backend": "analytic"})).max() == 0.0
+    for env_id in ("ShapeBall-v1", "ShapeBall-v0"):
+        assert make(env_id, config={"backend": "analytic"}).unwrapped.config.analytic["flight"] is False
+    vec = gym.make_vec("ShapeBall-v1", 2, vectorization_mode="vector_entry_point")
+    assert vec.unwrapped.config.analytic["flight"] is False
+    vec.close()
 
 
 def test_an_old_id_trains_with_its_v2_hyperparameters():

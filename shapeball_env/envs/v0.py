@@ -70,7 +70,7 @@ class ShapeBallVectorEnvV0(ShapeBallVectorEnv):
     """``ShapeBallVectorEnv`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(self, num_envs: int = 1, task: str = "position", config: EnvConfig | dict | None = None, **kwargs):
-        super().__init__(num_envs, task, pybullet_losses(config), **kwargs)
+        super().__init__(num_envs, task, pybullet_losses(v1_presets(config)), **kwargs)
 
 
 class MultiBallVectorEnvV0(MultiBallVectorEnv):
@@ -84,4 +84,4 @@ class MultiBallVectorEnvV0(MultiBallVectorEnv):
         config: EnvConfig | dict | None = None,
         **kwargs: Any,
     ):
-        super().__init__(num_envs, task, n_balls, pybullet_losses(config), **kwargs)
+        super().__init__(num_envs, task, n_balls, pybullet_losses(v1_presets(config)), **kwargs)
