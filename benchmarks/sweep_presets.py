@@ -47,8 +47,8 @@ CANDIDATES: tuple[tuple[int, float, int, int], ...] = (
     (3, 2080.0, 1, 5),
     (10, 2080.0, 1, 5),
     (8, 2080.0, 1, 5),
-    (10, 4160.0, 1, 10),  # the default preset
-    (10, 4160.0, 1, 5),  # the fast preset
+    (10, 4160.0, 1, 10),  # the default and fast presets
+    (10, 4160.0, 1, 5),
     (12, 4160.0, 1, 10),
 )  # not below 2080 Hz: a ball on a moving slope is 4-8 % off there (bench_fidelity.py); at 2080 Hz a skin of
 # 10 or more vertices per pixel puts a coasting ball's losses 3-7 % off the model (coast_losses.py)

@@ -519,11 +519,12 @@ class SensingConfig:
 # to the converged PyBullet reference (8320 Hz, 16 vertices per pixel) and cost: benchmarks/results/
 # preset_sweep.md. The skin's facets set the error below 10 vertices per pixel (4: 0.33 pixel on the worst
 # validation run), and at 2080 Hz a finer skin's contact jitters enough to put a coasting ball's losses 3-7 %
-# off the model (coast_losses.md), so every preset is at least 10 vertices per pixel at 4160 Hz: "fast" the
-# cheapest setting found within 0.1 pixel and 2 % (fewer solver iterations), "default" the same skin and
-# rate with the solver's default, "precise" the reference's skin at half its rate (within 0.04 pixel of it).
+# off the model (coast_losses.md), so "default" is 10 vertices per pixel at 4160 Hz, the cheapest setting
+# found within 0.1 pixel of the reference on every validation run and within 2 % on the coasting runs. No
+# cheaper setting meets both (5 solver iterations instead of 10: 0.104 pixel on one run), so "fast" is the
+# same setting, kept as a name; "precise" is the reference's skin at half its rate (within 0.04 pixel of it).
 PRESETS: dict[str, dict[str, Any]] = {
-    "fast": dict(skin_vertices_per_pixel=10, physics_hz=4160.0, solver_iterations=5),
+    "fast": dict(skin_vertices_per_pixel=10, physics_hz=4160.0, solver_iterations=10),
     "default": dict(skin_vertices_per_pixel=10, physics_hz=4160.0, solver_iterations=10),
     "precise": dict(skin_vertices_per_pixel=16, physics_hz=4160.0, solver_iterations=10),
 }
