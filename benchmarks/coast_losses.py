@@ -4,7 +4,8 @@
 1 degree plane, with and without the losses; measured / model speed loss (1 = the model of
 ``models.rolling_losses``). Both loss models of PyBullet (``Dissipation.model``): ``"applied"`` (the
 formula, the default) and ``"pybullet"`` (its own rolling friction and damping, the v0 env ids).
-Target: within 2 % of the model at every preset.
+Target: within 2 % of the model at every preset. Also three PyBullet settings that are not presets (a
+finer skin at 2080 Hz, the v1 ids' default), which show why the presets run at 4160 Hz.
 
     python benchmarks/coast_losses.py
 
@@ -27,6 +28,13 @@ TARGET = 0.02
 RUNS = [("pybullet", p, m) for m in ("applied", "pybullet") for p in ("fast", "default", "precise")] + [
     ("analytic", "default", "applied")
 ]
+# Settings that are not presets, for why the presets are what they are: PyBullet over the default preset.
+SETTINGS = {
+    "10 vertices per pixel, 2080 Hz": dict(skin_vertices_per_pixel=10, physics_hz=2080.0),
+    "12 vertices per pixel, 2080 Hz": dict(skin_vertices_per_pixel=12, physics_hz=2080.0),
+    "4 vertices per pixel, 2080 Hz (v1 default)": dict(skin_vertices_per_pixel=4, physics_hz=2080.0),
+}
+RUNS += [("pybullet", name, "applied") for name in SETTINGS]
 
 
 def main() -> None:
@@ -34,7 +42,16 @@ def main() -> None:
     for backend, preset, model in RUNS:
         for b, c in LOSSES:
             for slope in SLOPES_DEG:
-                r = loss_ratio(backend, preset, Dissipation(b, c, model), slope, speed_px_s=-3.0, duration_s=1.0)
+                fields = SETTINGS.get(preset, {})
+                r = loss_ratio(
+                    backend,
+                    "default" if fields else preset,
+                    Dissipation(b, c, model),
+                    slope,
+                    speed_px_s=-3.0,
+                    duration_s=1.0,
+                    **fields,
+                )
                 rows.append(
                     dict(backend=backend, preset=preset, model=model, b_mm=b, c_per_s=c, slope_deg=slope, ratio=r)
                 )
@@ -49,7 +66,7 @@ def main() -> None:
         "down a 1 degree plane; measured / model speed lost to the losses (the lossless run of the same backend "
         f"subtracted). Target: within {100 * TARGET:.0f} % of 1.",
         "",
-        "| backend | preset | losses applied by | b (mm), c (1/s) | flat | 1 degree | within 2 % |",
+        "| backend | preset or settings | losses applied by | b (mm), c (1/s) | flat | 1 degree | within 2 % |",
         "|---|---|---|---|---|---|---|",
     ]
     for i in range(0, len(rows), 2):
