@@ -53,8 +53,22 @@ GRID = [
     (0.15, 0.8, 0.06, 2, 2),
 ]
 NOISE_PX = 0.01
-EPISODES = (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None))
+# The episodes recorded per grid point (env id, count, reset options), by name (--design). At one steady
+# speed u the damping's c u and the rolling resistance's constant deceleration act alike (only their sum
+# is seen); fields at two speeds tell them apart.
+DESIGNS = {
+    "two_speeds": (
+        ("ShapeBallVelocityField-v1", 1, {"speed": 2.0}),
+        ("ShapeBallVelocityField-v1", 1, {"speed": 7.0}),
+        ("ShapeBall-v1", 1, None),
+    ),
+    "three_speeds": tuple(("ShapeBallVelocityField-v1", 1, {"speed": v}) for v in (2.0, 5.0, 8.0)),
+    "one_speed": (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)),
+}
 SEED = 17
+# The default preset's settings (skin vertices per pixel, PyBullet rate), named here so that the recordings
+# stay the same whatever a later preset says.
+DEFAULT_PRESET_DISPLAY = {"skin_vertices_per_pixel": 10, "physics_hz": 2080.0}
 CONVERGED = {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}  # validate_analytic.py's reference
 FITTED = ("rolling_resistance_mm", "damping_per_s", "actuator_tau_s")
 REL_TARGET = 0.15
@@ -72,9 +86,10 @@ def hidden_config(point, velocity_filter: bool = True) -> dict:
     }
 
 
-def record(config: dict) -> list:
+def record(config: dict, design: str = "two_speeds") -> list:
+    """The design's APF episodes under ``config`` (seed SEED, each run of episodes from it)."""
     trajs = []
-    for env_id, n, options in EPISODES:
+    for env_id, n, options in DESIGNS[design]:
         r = evaluate("apf", env_id, n, SEED, options=options, env_kwargs={"config": config}, progress=False)
         trajs += r.trajectories["apf"]
     return trajs
@@ -87,35 +102,44 @@ def path_error_px(a: list, b: list) -> float:
     )
 
 
+def recordings(
+    k: int, design: str = "two_speeds", converged: bool = False, velocity_filter: bool = True, cache: Path | None = None
+) -> list:
+    """Grid point k's PyBullet recordings (kept under ``cache``/point<k>_recordings when given): the
+    default preset's settings (``DEFAULT_PRESET_DISPLAY``) or, ``converged``, ``CONVERGED``."""
+    kept = cache / f"point{k}_recordings" if cache is not None else None
+    if kept is not None and (kept / "done").exists():
+        return load_all(kept)
+    hidden = hidden_config(GRID[k], velocity_filter)
+    hidden["display"].update(CONVERGED if converged else DEFAULT_PRESET_DISPLAY)
+    trajs = record({"backend": "pybullet", **hidden}, design)
+    if kept is not None:
+        kept.mkdir(parents=True, exist_ok=True)
+        save_all(trajs, kept, "episode")
+        (kept / "done").write_text("")
+    return trajs
+
+
 def run_point(
     k: int,
-    backend: str = "pybullet",
-    preset: str = "default",
+    design: str = "two_speeds",
     converged: bool = False,
     cache: Path | None = None,
     velocity_filter: bool = True,
 ) -> dict:
-    """One grid point: record (kept under ``cache``/point<k>_recordings when given), fit, rerun."""
+    """One grid point: record (``recordings``), fit, rerun the fitted config on the backend it names."""
     point = GRID[k]
     t0 = time.perf_counter()
-    hidden = hidden_config(point, velocity_filter)
-    if converged:
-        hidden["display"].update(CONVERGED)
-    kept = cache / f"point{k}_recordings" if cache is not None else None
-    if kept is not None and (kept / "done").exists():
-        trajs = load_all(kept)
-    else:
-        trajs = record({"backend": backend, "preset": preset, **hidden})
-        if kept is not None:
-            kept.mkdir(parents=True, exist_ok=True)
-            save_all(trajs, kept, "episode")
-            (kept / "done").write_text("")
+    trajs = recordings(k, design, converged, velocity_filter, cache)
+    t_fit = time.perf_counter()
     r = fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64)
+    fit_s = time.perf_counter() - t_fit
     cfg = r.config()
     cfg["sensing"].update(noise_px=NOISE_PX, velocity_filter=velocity_filter)  # the same camera and seeds
-    again = record(cfg)
+    again = record(cfg, design)
     return {
         "point": k,
+        "design": design,
         "hidden": dict(
             zip(("rolling_resistance_mm", "damping_per_s", "actuator_tau_s", "delay_steps", "latency_steps"), point)
         ),
@@ -125,6 +149,7 @@ def run_point(
         "velocity_filter": velocity_filter,
         "backend": cfg.get("backend"),
         "path_error_px": path_error_px(trajs, again),
+        "fit_s": fit_s,
         "wall_s": time.perf_counter() - t0,
     }
 
@@ -133,19 +158,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, nargs="+", default=list(range(len(GRID))))
     ap.add_argument("--cache", default="runs/sysid_grid")
-    ap.add_argument("--record-backend", default="pybullet", help="where the recordings are made (pybullet)")
-    ap.add_argument("--preset", default="default", help="the recordings' fidelity preset (default)")
+    ap.add_argument("--design", default="two_speeds", choices=sorted(DESIGNS), help="the episodes recorded per point")
     ap.add_argument("--converged", action="store_true", help="record on PyBullet at 8320 Hz, 16 vertices per pixel")
     ap.add_argument("--true-velocities", action="store_true", help="record the true velocities (no filter)")
     args = ap.parse_args(argv)
-    suffix = ("_converged" if args.converged else "") + ("_true_velocities" if args.true_velocities else "")
+    suffix = (
+        ("" if args.design == "two_speeds" else f"_{args.design}")
+        + ("_converged" if args.converged else "")
+        + ("_true_velocities" if args.true_velocities else "")
+    )
     cache = Path(args.cache + suffix)
     cache.mkdir(parents=True, exist_ok=True)
     rows = []
     for k in args.points:
         f = cache / f"point{k}.json"
         if not f.exists():
-            row = run_point(k, args.record_backend, args.preset, args.converged, cache, not args.true_velocities)
+            row = run_point(k, args.design, args.converged, cache, not args.true_velocities)
             f.write_text(json.dumps(row, indent=1))
         rows.append(json.loads(f.read_text()))
         print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)

@@ -483,12 +483,14 @@ def fit(
     evals: int = 100,
     progress: bool = False,
     fit_start_velocity: bool | None = None,
+    max_windows: int = MAX_WINDOWS,
 ) -> SysIdResult:
     """Both stages on ``trajs`` (one display geometry); ``base`` the display the recordings came from
     (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height).
     ``recordings.check_recordings`` checks them first (RecordingError, a ValueError, naming what is
     wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried;
-    ``fit_start_velocity`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``)."""
+    ``fit_start_velocity`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``);
+    ``max_windows`` the ball windows kept at most (fewer: a cheaper fit, a wider sigma)."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
     check_recordings(trajs, max_steps=sys.maxsize)  # the size bound is the CLI's (--max-steps)
@@ -511,6 +513,7 @@ def fit(
             max_shift_steps,
             evals,
             tick=lambda: bar and bar.update(),
+            max_windows=max_windows,
             fit_start_velocity=fit_start_velocity,
         )
     finally:
