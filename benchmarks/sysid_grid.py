@@ -2,13 +2,18 @@
 
 For each of 8 hidden combinations (rolling resistance 0.03-0.5 mm, damping 0.05-2 /s, actuator lag
 0.01-0.1 s, actuator delay 0-3 periods, camera latency 0-4 periods) three APF episodes are recorded on
-PyBullet (default preset, v1 physics; camera noise 0.01 pixel at 260 Hz, velocities from the paper's
-filter of the camera samples, Eqs. 26-28, as a camera tracker gives them; a uniform field v = 5 twice
-and a position run, seed 17), ``shapeball_env.sysid.fit`` fits them (each window's start velocity
-fitted, as the recordings' metadata says the velocities are filtered), and the fitted config is run
-again on the backend it names, the same seeded episodes, for the path error. Per parameter: the fitted
-value, its 1-sigma and (value - hidden) / sigma. Targets: delays exact; lag, rolling resistance and
-damping within 15 %; the hidden value within 3 sigma in at least 90 % of the cases.
+PyBullet (the default preset's settings, ``DEFAULT_PRESET_DISPLAY``: 10 skin vertices per pixel at
+2080 Hz; v1 physics; camera noise 0.01 pixel at 260 Hz, velocities from the paper's filter of the
+camera samples, Eqs. 26-28, as a camera tracker gives them; seed 17), ``shapeball_env.sysid.fit`` fits
+them (each window's start velocity fitted, as the recordings' metadata says the velocities are
+filtered), and the fitted config is run again on the backend it names, the same seeded episodes, for
+the path error. Per parameter: the fitted value, its 1-sigma and (value - hidden) / sigma. Targets:
+delays exact; lag, rolling resistance and damping within 15 %; the hidden value within 3 sigma in at
+least 90 % of the cases.
+
+The episodes (``--design``, ``DESIGNS``): ``three_speeds`` (default) a uniform velocity field at 2, 5
+and 8 pixel/s; ``two_speeds`` fields at 2 and 7 pixel/s and a position run; ``one_speed`` a field at
+5 pixel/s twice and a position run (the design before).
 
 With ``--converged`` the recordings come from PyBullet at its converged settings instead (8320 Hz,
 16 skin vertices per pixel: the reference of ``validate_analytic.py``), which tells the fit's own bias
@@ -18,11 +23,12 @@ from them).
 
     python benchmarks/sysid_grid.py                  # resumable: each grid point cached in --cache
     python benchmarks/sysid_grid.py --points 0 1
+    python benchmarks/sysid_grid.py --design one_speed  # cached in --cache + "_one_speed"
     python benchmarks/sysid_grid.py --converged      # cached in --cache + "_converged"
     python benchmarks/sysid_grid.py --true-velocities  # cached in --cache + "_true_velocities"
 
-Writes benchmarks/results/sysid_grid.md and .json (``--converged`` adds "_converged" to the name,
-``--true-velocities`` "_true_velocities").
+Writes benchmarks/results/sysid_grid.md and .json (a design other than the default adds "_<design>" to
+the name, ``--converged`` "_converged", ``--true-velocities`` "_true_velocities").
 """
 
 from __future__ import annotations
@@ -53,9 +59,10 @@ GRID = [
     (0.15, 0.8, 0.06, 2, 2),
 ]
 NOISE_PX = 0.01
-# The episodes recorded per grid point (env id, count, reset options), by name (--design). At one steady
-# speed u the damping's c u and the rolling resistance's constant deceleration act alike (only their sum
-# is seen); fields at two speeds tell them apart.
+# The episodes recorded per grid point (env id, count, reset options), by name (--design), and what they are.
+# At one steady speed u the damping's c u and the rolling resistance's constant deceleration act alike (only
+# their sum is seen); fields at several speeds tell them apart. A position run's windows (the ball held near
+# its goal, below 1 pixel/s half the time) put the rolling resistance 10-40 % high on PyBullet.
 DESIGNS = {
     "two_speeds": (
         ("ShapeBallVelocityField-v1", 1, {"speed": 2.0}),
@@ -65,6 +72,12 @@ DESIGNS = {
     "three_speeds": tuple(("ShapeBallVelocityField-v1", 1, {"speed": v}) for v in (2.0, 5.0, 8.0)),
     "one_speed": (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)),
 }
+DESIGN_TEXT = {
+    "three_speeds": "a uniform velocity field at 2, 5 and 8 pixel/s, one episode each",
+    "two_speeds": "a uniform velocity field at 2 and at 7 pixel/s and a position run",
+    "one_speed": "a uniform velocity field at 5 pixel/s twice and a position run",
+}
+DEFAULT_DESIGN = "three_speeds"
 SEED = 17
 # The default preset's settings (skin vertices per pixel, PyBullet rate), named here so that the recordings
 # stay the same whatever a later preset says.
@@ -86,7 +99,7 @@ def hidden_config(point, velocity_filter: bool = True) -> dict:
     }
 
 
-def record(config: dict, design: str = "two_speeds") -> list:
+def record(config: dict, design: str = DEFAULT_DESIGN) -> list:
     """The design's APF episodes under ``config`` (seed SEED, each run of episodes from it)."""
     trajs = []
     for env_id, n, options in DESIGNS[design]:
@@ -103,7 +116,11 @@ def path_error_px(a: list, b: list) -> float:
 
 
 def recordings(
-    k: int, design: str = "two_speeds", converged: bool = False, velocity_filter: bool = True, cache: Path | None = None
+    k: int,
+    design: str = DEFAULT_DESIGN,
+    converged: bool = False,
+    velocity_filter: bool = True,
+    cache: Path | None = None,
 ) -> list:
     """Grid point k's PyBullet recordings (kept under ``cache``/point<k>_recordings when given): the
     default preset's settings (``DEFAULT_PRESET_DISPLAY``) or, ``converged``, ``CONVERGED``."""
@@ -122,7 +139,7 @@ def recordings(
 
 def run_point(
     k: int,
-    design: str = "two_speeds",
+    design: str = DEFAULT_DESIGN,
     converged: bool = False,
     cache: Path | None = None,
     velocity_filter: bool = True,
@@ -158,12 +175,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, nargs="+", default=list(range(len(GRID))))
     ap.add_argument("--cache", default="runs/sysid_grid")
-    ap.add_argument("--design", default="two_speeds", choices=sorted(DESIGNS), help="the episodes recorded per point")
+    ap.add_argument("--design", default=DEFAULT_DESIGN, choices=sorted(DESIGNS), help="the episodes recorded per point")
     ap.add_argument("--converged", action="store_true", help="record on PyBullet at 8320 Hz, 16 vertices per pixel")
     ap.add_argument("--true-velocities", action="store_true", help="record the true velocities (no filter)")
     args = ap.parse_args(argv)
     suffix = (
-        ("" if args.design == "two_speeds" else f"_{args.design}")
+        ("" if args.design == DEFAULT_DESIGN else f"_{args.design}")
         + ("_converged" if args.converged else "")
         + ("_true_velocities" if args.true_velocities else "")
     )
@@ -177,12 +194,12 @@ def main(argv=None) -> int:
             f.write_text(json.dumps(row, indent=1))
         rows.append(json.loads(f.read_text()))
         print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)
-    write(rows, suffix)
+    write(rows, suffix, args.design)
     return 0
 
 
-def write(rows: list, suffix: str = "") -> None:
-    """benchmarks/results/sysid_grid<suffix>.md and .json (suffix "_converged", "_true_velocities")."""
+def write(rows: list, suffix: str = "", design: str = DEFAULT_DESIGN) -> None:
+    """benchmarks/results/sysid_grid<suffix>.md and .json (suffix "_<design>", "_converged", "_true_velocities")."""
     converged, filtered = "_converged" in suffix, "_true_velocities" not in suffix
     cases, within, lines = 0, 0, []
     for r in rows:
@@ -214,7 +231,11 @@ def write(rows: list, suffix: str = "") -> None:
     }
     RESULTS.mkdir(exist_ok=True)
     name = "sysid_grid" + suffix
-    where = "converged: 8320 Hz, 16 skin vertices per pixel" if converged else "default preset"
+    where = (
+        "converged: 8320 Hz, 16 skin vertices per pixel"
+        if converged
+        else "default preset: 10 skin vertices per pixel, 2080 Hz"
+    )
     velocities = (
         "velocities from the paper's filter of the camera samples (Eqs. 26-28), each window's start velocity fitted"
         if filtered
@@ -225,9 +246,9 @@ def write(rows: list, suffix: str = "") -> None:
         f"# System identification over a grid of hidden physics (PyBullet {where.split(':')[0]}, camera noise"
         f"{', filtered velocities' if filtered else ', true velocities'})",
         "",
-        f"`python benchmarks/sysid_grid.py{' --converged' if converged else ''}"
-        f"{'' if filtered else ' --true-velocities'}`: per grid point 3 APF episodes on "
-        f"PyBullet ({where}, camera "
+        f"`python benchmarks/sysid_grid.py{'' if design == DEFAULT_DESIGN else ' --design ' + design}"
+        f"{' --converged' if converged else ''}{'' if filtered else ' --true-velocities'}`: per grid point 3 APF "
+        f"episodes ({DESIGN_TEXT[design]}) on PyBullet ({where}, camera "
         f"noise {NOISE_PX} pixel, {velocities}), fitted by `shapeball sysid`'s `fit`; the fitted config run "
         "again (same seeds) for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma "
         "(error, error in sigma).",

@@ -13,54 +13,25 @@ from shapeball_env.evaluation.trajectory import save_all
 from shapeball_env.sysid import fit
 
 T = 1 / 26
-HIDDEN = {
-    "actuator_delay_s": 2 * T,
-    "actuator_tau_s": 0.06,
-    "rolling_resistance_mm": 0.15,
-    "damping_per_s": 0.8,
-    "latency_s": 2 * T,
-}
+# The episodes the sysid docs advise recording (benchmarks/sysid_grid.py's design): a uniform velocity field at
+# 2, 5 and 8 pixel/s, one episode each, seed 17.
+FIELDS = tuple(("ShapeBallVelocityField-v1", 1, {"speed": v}) for v in (2.0, 5.0, 8.0))
 
 
-@pytest.fixture(scope="module")
-def recorded():
-    # the skin resolved (16 vertices per pixel): PyBullet default's 15 mm facets bias the losses by up
-    # to 25 % (benchmarks/results/sysid_backend_gap.md), which this test's tolerance cannot absorb
-    display = {
-        "skin_vertices_per_pixel": 16,
-        "actuator_delay_s": HIDDEN["actuator_delay_s"],
-        "actuator_tau_s": HIDDEN["actuator_tau_s"],
-        "dissipation": {"rolling_resistance_mm": HIDDEN["rolling_resistance_mm"], "damping_per_s": 0.8},
-    }
-    cfg = {"config": {"display": display, "sensing": {"latency_s": HIDDEN["latency_s"]}}}
-    trajs = []
-    for task, opts in (("ShapeBallVelocityField-v1", {"speed": 5}), ("ShapeBall-v1", None)):
-        trajs += evaluate("apf", task, 2, seed=3, options=opts, env_kwargs=cfg, progress=False).trajectories["apf"]
-    return trajs
-
-
-@pytest.mark.slow
-def test_recovers_hidden_parameters(recorded):
-    r = fit(recorded, max_delay_steps=3, max_shift_steps=3, evals=48)
-    assert r.values["actuator_delay_s"] == pytest.approx(HIDDEN["actuator_delay_s"])
-    assert r.values["latency_s"] == pytest.approx(HIDDEN["latency_s"])
-    assert r.values["actuator_tau_s"] == pytest.approx(HIDDEN["actuator_tau_s"], rel=0.05)
-    assert r.values["rolling_resistance_mm"] == pytest.approx(HIDDEN["rolling_resistance_mm"], rel=0.25)
-    assert r.values["damping_per_s"] == pytest.approx(HIDDEN["damping_per_s"], rel=0.25)
-    assert r.values["actuator_max_rate_mm_s"] == 0.0  # no rate limit hidden: none seen
-    assert all(np.isfinite(r.sigma[k]) for k in ("actuator_tau_s", "rolling_resistance_mm", "damping_per_s"))
-
-
-@pytest.mark.slow
-def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
-    save_all(recorded[:2], tmp_path / "rec", "ep")
+def test_cli_writes_a_config_gym_accepts(tmp_path, capsys):
+    config = {"backend": "analytic", "display": {"actuator_tau_s": 0.05}}
+    kwargs = {"options": {"speed": 5.0}, "env_kwargs": {"config": config}, "progress": False, "max_steps": 40}
+    save_all(evaluate("apf", "ShapeBallVelocityField-v1", 1, 17, **kwargs).trajectories["apf"], tmp_path / "rec", "ep")
     out = tmp_path / "fit.json"
-    assert main(["sysid", "--trajectories", str(tmp_path / "rec"), "--out", str(out), "--window-steps", "8"]) == 0
+    argv = ["sysid", "--trajectories", str(tmp_path / "rec"), "--out", str(out), "--window-steps", "8", "--no-progress"]
+    assert main(argv) == 0
     assert "damping_per_s" in capsys.readouterr().out
     cfg = json.loads(out.read_text())
-    env = gym.make("ShapeBall-v1", config={**cfg, "backend": "analytic"})
+    assert cfg["display"]["actuator_tau_s"] == pytest.approx(0.05, rel=0.05)
+    env = gym.make("ShapeBall-v1", config=cfg)
     env.reset(seed=0)
     assert env.unwrapped.display.config.actuator_tau_s == pytest.approx(cfg["display"]["actuator_tau_s"])
+    env.close()
     assert (tmp_path / "fit.json.fit.json").exists()
 
 
@@ -69,9 +40,7 @@ def test_cli_writes_a_config_gym_accepts(recorded, tmp_path, capsys):
 GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3), (0.09, 1.5, 0.08, 0, 4)]
 
 
-def _record(
-    point, backend, episodes=(("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)), sensing=None
-):
+def _record(point, backend, episodes=FIELDS, sensing=None):
     b, c, tau, d, lat = point
     config = {
         "backend": backend,
@@ -100,28 +69,23 @@ def _check_point(r, point, within_15_percent=("rolling_resistance_mm", "damping_
 
 
 @pytest.mark.parametrize(
-    "point,within",
-    [pytest.param(GRID[1], ("rolling_resistance_mm", "damping_per_s"), marks=pytest.mark.slow), (GRID[0], ())],
-    ids=["large losses", "small losses"],
+    "point",
+    [GRID[0], *(pytest.param(p, marks=pytest.mark.slow) for p in GRID[1:])],
+    ids=["small losses", "large losses", "slow actuator", "high damping"],
 )
-def test_the_fit_gives_back_hidden_values_of_its_own_model_with_honest_sigma(point, within):
-    """Analytic recordings with camera noise (the model the ball fit replays). Losses as small as
-    0.03 mm and 0.05 /s barely move the ball within a 0.5 s window: there only the sigma is checked
-    (it was 0.045 +- 0.011 mm and 0.026 +- 0.12 /s)."""
-    r = fit(_record(point, "analytic"), max_delay_steps=point[3] + 1, max_shift_steps=point[4] + 1, evals=48)
-    _check_point(r, point, within)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "point,within",
-    [(GRID[2], ("rolling_resistance_mm", "damping_per_s")), (GRID[3], ("damping_per_s",))],
-    ids=["slow actuator", "high damping"],
-)
-def test_the_fit_gives_back_hidden_values_of_its_own_model_at_more_grid_points(point, within):
-    """At 1.5 /s damping the rolling resistance is hard to tell from it: 0.09 mm came back 0.110 +- 0.015."""
-    trajs = _record(point, "analytic")
-    _check_point(fit(trajs, max_delay_steps=4, max_shift_steps=5, evals=64), point, within)
+def test_the_fit_gives_back_hidden_values_of_its_own_model_with_honest_sigma(point):
+    """Analytic recordings with camera noise (the model the ball fit replays), the three fields: delays
+    exact, the lag and both losses within 15 %, each hidden value within 3 sigma; a budget of 24
+    evaluations per search and 128 windows (the search's resolution widens the sigma: 0.03 mm and
+    0.05 /s came back 0.031 +- 0.040 and 0.047 +- 0.085)."""
+    r = fit(
+        _record(point, "analytic"),
+        max_delay_steps=point[3] + 1,
+        max_shift_steps=point[4] + 1,
+        evals=24,
+        max_windows=128,
+    )
+    _check_point(r, point)
 
 
 def test_the_fitted_config_names_its_backend_and_the_applied_losses():
@@ -210,14 +174,17 @@ def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
 
 @pytest.mark.slow
 def test_the_whole_fit_gives_back_filtered_recordings():
-    """Three analytic episodes at a grid point with the paper's filter at 260 Hz and camera noise: delays
+    """The three fields on the analytic backend at a grid point, the paper's filter at 260 Hz and camera noise: delays
     exact, the lag within 15 %, the losses within 3 sigma (the damping within 15 %), the windows' paths
     at the camera noise; started from the recorded (filtered, noisy) velocities they part by far more."""
+    from shapeball_env.config import SimConfig
+    from shapeball_env.sysid.fit import fit_ball
+
     point = GRID[1]
     trajs = _record(point, "analytic", sensing={"velocity_filter": True})
-    r = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48)
+    r = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48, max_windows=128)
     assert r.residuals["start_velocities_fitted"] == 1.0
     _check_point(r, point, ("damping_per_s",))
     assert r.residuals["positions_rms_px"] < 0.015  # camera noise 0.01 pixel
-    old = fit(trajs, max_delay_steps=3, max_shift_steps=2, evals=48, fit_start_velocity=False)
+    old = fit_ball(trajs, SimConfig(), 13, 2, 24, max_windows=128, fit_start_velocity=False)
     assert old.residuals["positions_rms_px"] > 2 * r.residuals["positions_rms_px"]

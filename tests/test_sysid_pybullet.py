@@ -11,12 +11,13 @@ from shapeball_env.sysid.fit import _BallData
 
 T = 1 / 26
 CONVERGED = {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}  # validate_analytic.py's reference
-RESOLVED = {"skin_vertices_per_pixel": 16}  # the skin's facets resolved (default's bias the losses by up to 25 %)
+DEFAULT_PRESET_DISPLAY = {"skin_vertices_per_pixel": 10, "physics_hz": 2080.0}  # the default preset's settings
+SPEEDS = (2.0, 5.0, 8.0)  # pixel/s: the velocity fields the sysid docs advise recording, one episode each
 
 
-def _record(point, display=None, noise_px=0.01, positions=1, max_steps=None):
-    """APF episodes on PyBullet under a grid point's hidden physics: two on a v = 5 field, then
-    ``positions`` position runs (seed 17, as benchmarks/sysid_grid.py)."""
+def _record(point, display=None, noise_px=0.01, speeds=SPEEDS, max_steps=None, episodes=1):
+    """APF episodes on PyBullet under a grid point's hidden physics: ``episodes`` on a uniform field at
+    each of ``speeds`` (pixel/s; seeds from 17, as benchmarks/sysid_grid.py)."""
     b, c, tau, d, lat = point
     config = {
         "backend": "pybullet",
@@ -29,16 +30,17 @@ def _record(point, display=None, noise_px=0.01, positions=1, max_steps=None):
         "sensing": {"latency_s": lat * T, "noise_px": noise_px},
     }
     kwargs = {"env_kwargs": {"config": config}, "progress": False, "max_steps": max_steps}
-    trajs = evaluate("apf", "ShapeBallVelocityField-v1", 2, 17, options={"speed": 5.0}, **kwargs).trajectories["apf"]
-    if positions:
-        trajs += evaluate("apf", "ShapeBall-v1", positions, 17, **kwargs).trajectories["apf"]
+    trajs = []
+    for v in speeds:
+        run = evaluate("apf", "ShapeBallVelocityField-v1", episodes, 17, options={"speed": v}, **kwargs)
+        trajs += run.trajectories["apf"]
     return trajs
 
 
 def _replay_gap_px(display) -> float:
     """RMS distance (pixel) of lossless PyBullet episodes from the ball fit's replay of them at the true
     (zero) losses: 13-step windows on the analytic model from the recorded state, under the recorded skin."""
-    trajs = _record((0.0, 0.0, 0.06, 0, 0), display, noise_px=0.0, positions=0, max_steps=30)
+    trajs = _record((0.0, 0.0, 0.06, 0, 0), display, noise_px=0.0, speeds=(5.0,), max_steps=30, episodes=2)
     data = _BallData(trajs, SimConfig(), 13, 0, 1)
     return float(np.sqrt(np.mean(data.residual([0.0, 0.0]) ** 2)))
 
@@ -53,25 +55,30 @@ def test_converged_pybullet_is_what_the_ball_fit_replays():
 
 
 # (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): points of sysid_grid.py,
-# with the losses that come back within 15 % there (beside 1.5 /s damping, 0.09 mm came back 0.107 +- 0.013).
+# whose results table (benchmarks/results/sysid_grid.md) has all 8: 22 of 24 values within 15 %, all within 3 sigma.
 GRID = {
-    "high losses": ((0.2, 1.0, 0.06, 2, 1), ("rolling_resistance_mm", "damping_per_s")),
-    # 0.6 /s damping came back 0.50 here (-17 %): within 3 sigma, not 15 % (the grid: 20 of 24 within 15 %)
-    "slow actuator, long delay": ((0.3, 0.6, 0.02, 3, 0), ("rolling_resistance_mm",)),
-    "high damping, long latency": ((0.09, 1.5, 0.08, 0, 4), ("damping_per_s",)),
+    "high losses": (0.2, 1.0, 0.06, 2, 1),
+    "slow actuator, long delay": (0.3, 0.6, 0.02, 3, 0),
+    "high damping, long latency": (0.09, 1.5, 0.08, 0, 4),
+    "both latencies": (0.15, 0.8, 0.06, 2, 2),
 }
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("point,within", list(GRID.values()), ids=list(GRID))
-def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point, within):
-    """PyBullet with camera noise on a resolved skin (16 vertices per pixel; 3 episodes): delays exact, the
-    lag and the losses named within 15 %, every hidden value within 3 sigma. On the default skin the
-    fit is biased by its facets (benchmarks/results/sysid_grid_true_velocities.md: 19 of 24 within 15 %)."""
+@pytest.mark.parametrize("point", list(GRID.values()), ids=list(GRID))
+def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point):
+    """PyBullet at the default preset's settings with camera noise, the three fields: delays exact, the lag
+    and both losses within 15 %, every hidden value within 3 sigma (a budget of 48 evaluations per search
+    and 192 windows, where the benchmark takes 64 and 512)."""
     b, c, tau, d, lat = point
-    r = fit(_record(point, RESOLVED), max_delay_steps=d + 1, max_shift_steps=lat + 1, evals=48)
+    r = fit(
+        _record(point, DEFAULT_PRESET_DISPLAY),
+        max_delay_steps=d + 1,
+        max_shift_steps=lat + 1,
+        evals=48,
+        max_windows=192,
+    )
     assert r.values["actuator_delay_s"] == pytest.approx(d * T) and r.values["latency_s"] == pytest.approx(lat * T)
     for name, hidden in (("actuator_tau_s", tau), ("rolling_resistance_mm", b), ("damping_per_s", c)):
-        if name == "actuator_tau_s" or name in within:
-            assert r.values[name] == pytest.approx(hidden, rel=0.15), name
+        assert r.values[name] == pytest.approx(hidden, rel=0.15), name
         assert abs(r.values[name] - hidden) <= 3 * r.sigma[name], f"{name}: hidden value beyond 3 sigma"
