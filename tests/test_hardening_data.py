@@ -262,6 +262,8 @@ BAD_SYSID = [
     ("nan position seen", spoil("positions", (9, 0, 1), np.nan), [], r"positions holds 1 non-finite.*step 9"),
     ("window 0", good, ["--window-steps", "0"], "--window-steps must be >= 1"),
     ("window too long", good, ["--window-steps", "500"], "no window of 500 steps"),
+    ("negative delay range", good, ["--max-delay-steps", "-1"], "--max-delay-steps must be >= 0"),
+    ("too few evaluations", good, ["--evals", "2"], "--evals must be >= 8"),
     ("config not JSON", good, ["--config", "{preset"], "--config"),
     ("config unknown key", good, ["--config", '{"nope": 1}'], "--config"),
     ("config a list", good, ["--config", "[1]"], "--config: must be a JSON object"),

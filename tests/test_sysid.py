@@ -24,6 +24,7 @@ def test_cli_writes_a_config_gym_accepts(tmp_path, capsys):
     save_all(evaluate("apf", "ShapeBallVelocityField-v1", 1, 17, **kwargs).trajectories["apf"], tmp_path / "rec", "ep")
     out = tmp_path / "fit.json"
     argv = ["sysid", "--trajectories", str(tmp_path / "rec"), "--out", str(out), "--window-steps", "8", "--no-progress"]
+    argv += ["--max-delay-steps", "1", "--max-shift-steps", "1", "--evals", "16"]
     assert main(argv) == 0
     assert "damping_per_s" in capsys.readouterr().out
     cfg = json.loads(out.read_text())

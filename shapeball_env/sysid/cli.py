@@ -42,6 +42,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="JSON env config the recordings ran under (skin kernel, size)")
     p.add_argument("--window-steps", type=int, default=13, help="replay window of the ball fit (control steps)")
     p.add_argument(
+        "--max-delay-steps", type=int, default=6, help="longest actuator delay tried (control periods, default 6)"
+    )
+    p.add_argument(
+        "--max-shift-steps", type=int, default=8, help="longest camera latency tried (control periods, default 8)"
+    )
+    p.add_argument(
+        "--evals",
+        type=int,
+        default=100,
+        help="objective evaluations per search (default 100; fewer: a faster fit, a wider sigma)",
+    )
+    p.add_argument(
         "--max-steps",
         type=int,
         default=MAX_STEPS,
@@ -74,6 +86,13 @@ def run(args) -> int:
         return fail(f"--window-steps must be >= 1 control step, got {args.window_steps}")
     if args.max_steps < 1:
         return fail(f"--max-steps must be >= 1, got {args.max_steps}")
+    for flag, value, low in (
+        ("--max-delay-steps", args.max_delay_steps, 0),
+        ("--max-shift-steps", args.max_shift_steps, 0),
+        ("--evals", args.evals, 8),
+    ):
+        if value < low:
+            return fail(f"{flag} must be >= {low}, got {value}")
     if not args.max_mib > 0:
         return fail(f"--max-mib must be > 0, got {args.max_mib}")
     try:
@@ -109,7 +128,16 @@ def run(args) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             fit_v = {"auto": None, "fitted": True, "recorded": False}[args.start_velocity]
-            result = fit(trajs, base, args.window_steps, progress=not args.no_progress, fit_start_velocity=fit_v)
+            result = fit(
+                trajs,
+                base,
+                args.window_steps,
+                args.max_delay_steps,
+                args.max_shift_steps,
+                args.evals,
+                progress=not args.no_progress,
+                fit_start_velocity=fit_v,
+            )
     except KeyboardInterrupt:
         return fail("interrupted; nothing written", 130)
     except (ValueError, TypeError) as e:
