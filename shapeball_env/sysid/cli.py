@@ -1,10 +1,20 @@
 """``shapeball sysid``: fit the physical model to recorded episodes and write an env config.
 
-Example::
+Example: record the APF on a uniform velocity field at 2, 5 and 8 pixel/s (one episode each: speeds
+that far apart tell the damping, which grows with the speed, from the rolling resistance, which does
+not; a position run, whose ball sits near its goal, biases the rolling resistance up), then fit::
 
-    shapeball evaluate --policy apf --task ShapeBallVelocityField-v1 --episodes 6 --out rec/   # or a recording
-    shapeball sysid --trajectories rec/trajectories --out my.json
+    mkdir rec
+    for v in 2 5 8; do
+        shapeball evaluate --policy apf --task ShapeBallVelocityField-v1 --episodes 1 --options '{"speed": '$v'}' --out ev$v
+        cp ev$v/trajectories/apf_000.npz rec/v$v.npz
+    done
+    shapeball sysid --trajectories rec --out my.json
     python -c "import gymnasium as gym, json; gym.make('ShapeBall-v1', config=json.load(open('my.json')))"
+
+On a display: ``shapeball run --hardware cal.json --policy apf --task velocity_field --task-params
+'{"speed": 2}' --episodes 1 --record hw2`` and likewise at 5 and 8, then the three ``episode_000.npz`` copied
+into one folder under distinct names.
 
 Prints each fitted parameter with its 1-sigma uncertainty and the residuals; writes the config to
 ``--out`` and the fit (values, sigma, residuals) beside it as ``<out>.fit.json`` (each atomically).
