@@ -46,12 +46,13 @@ def _replay_gap_px(display) -> float:
 
 
 def test_converged_pybullet_is_what_the_ball_fit_replays():
-    """The two backends' gap is PyBullet default's discretisation, not the losses: converged PyBullet
-    and the analytic model agree window by window (0.0008 pixel rms over two full episodes), PyBullet
-    default (4 skin vertex intervals per pixel, 2080 Hz) parts from them by its skin's facets (0.010)."""
-    converged, default = _replay_gap_px(CONVERGED), _replay_gap_px(None)
+    """The two backends' gap is PyBullet's skin discretisation, not the losses: converged PyBullet and
+    the analytic model agree window by window (0.0018 pixel rms over these 30 steps), a skin of 4 vertex
+    intervals per pixel at 2080 Hz parts from them by its facets (0.015); 10 per pixel, the default
+    preset's settings, by 0.0027."""
+    converged, coarse = _replay_gap_px(CONVERGED), _replay_gap_px({"skin_vertices_per_pixel": 4, "physics_hz": 2080.0})
     assert converged < 0.002
-    assert default > 3 * converged
+    assert coarse > 3 * converged
 
 
 # (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): points of sysid_grid.py,

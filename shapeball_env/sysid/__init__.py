@@ -20,6 +20,11 @@
    26-28, and carries its noise; recordings that do not say) each window's start velocity is fitted
    too, a nuisance parameter eliminated by variable projection (``fit.fit_ball``).
 
+What to record: the APF on velocity fields at speeds far apart (2, 5 and 8 pixel/s, one episode each):
+at one steady speed u the damping's deceleration c u and the rolling resistance's constant one are
+seen only as their sum, and a position run's ball, near rest at its goal, biases the rolling
+resistance up on PyBullet (benchmarks/results/sysid_grid.md and its ``_two_speeds``, ``_one_speed``).
+
 Recordings are checked first (``recordings.check_recordings``: one geometry, at least one step,
 finite values). Long recordings cost a bounded time per objective evaluation: stage 1 replays episodes
 longer than ``fit.CHUNK_STEPS`` in chunks side by side, each started from the recorded heights a few

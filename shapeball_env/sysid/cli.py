@@ -6,7 +6,8 @@ not; a position run, whose ball sits near its goal, biases the rolling resistanc
 
     mkdir rec
     for v in 2 5 8; do
-        shapeball evaluate --policy apf --task ShapeBallVelocityField-v1 --episodes 1 --options '{"speed": '$v'}' --out ev$v
+        shapeball evaluate --policy apf --task ShapeBallVelocityField-v1 --episodes 1 \\
+            --options '{"speed": '$v'}' --out ev$v
         cp ev$v/trajectories/apf_000.npz rec/v$v.npz
     done
     shapeball sysid --trajectories rec --out my.json
