@@ -12,8 +12,8 @@ delays exact; lag, rolling resistance and damping within 15 %; the hidden value 
 least 90 % of the cases.
 
 The episodes (``--design``, ``DESIGNS``): ``three_speeds`` (default) a uniform velocity field at 2, 5
-and 8 pixel/s; ``two_speeds`` fields at 2 and 7 pixel/s and a position run; ``one_speed`` a field at
-5 pixel/s twice and a position run (the design before).
+and 8 pixel/s; ``two_speeds`` fields at 2 and 7 pixel/s and a position run; ``two_fields`` those two
+fields alone; ``one_speed`` a field at 5 pixel/s twice and a position run (the design before).
 
 With ``--converged`` the recordings come from PyBullet at its converged settings instead (8320 Hz,
 16 skin vertices per pixel: the reference of ``validate_analytic.py``), which tells the fit's own bias
@@ -62,7 +62,7 @@ NOISE_PX = 0.01
 # The episodes recorded per grid point (env id, count, reset options), by name (--design), and what they are.
 # At one steady speed u the damping's c u and the rolling resistance's constant deceleration act alike (only
 # their sum is seen); fields at several speeds tell them apart. A position run's windows (the ball held near
-# its goal, below 1 pixel/s half the time) put the rolling resistance 10-40 % high on PyBullet.
+# its goal, below 1 pixel/s half the time) put the rolling resistance up to 50 % high on PyBullet.
 DESIGNS = {
     "two_speeds": (
         ("ShapeBallVelocityField-v1", 1, {"speed": 2.0}),
@@ -70,11 +70,13 @@ DESIGNS = {
         ("ShapeBall-v1", 1, None),
     ),
     "three_speeds": tuple(("ShapeBallVelocityField-v1", 1, {"speed": v}) for v in (2.0, 5.0, 8.0)),
+    "two_fields": (("ShapeBallVelocityField-v1", 1, {"speed": 2.0}), ("ShapeBallVelocityField-v1", 1, {"speed": 7.0})),
     "one_speed": (("ShapeBallVelocityField-v1", 2, {"speed": 5.0}), ("ShapeBall-v1", 1, None)),
 }
 DESIGN_TEXT = {
     "three_speeds": "a uniform velocity field at 2, 5 and 8 pixel/s, one episode each",
     "two_speeds": "a uniform velocity field at 2 and at 7 pixel/s and a position run",
+    "two_fields": "a uniform velocity field at 2 and at 7 pixel/s",
     "one_speed": "a uniform velocity field at 5 pixel/s twice and a position run",
 }
 DEFAULT_DESIGN = "three_speeds"
@@ -247,7 +249,7 @@ def write(rows: list, suffix: str = "", design: str = DEFAULT_DESIGN) -> None:
         f"{', filtered velocities' if filtered else ', true velocities'})",
         "",
         f"`python benchmarks/sysid_grid.py{'' if design == DEFAULT_DESIGN else ' --design ' + design}"
-        f"{' --converged' if converged else ''}{'' if filtered else ' --true-velocities'}`: per grid point 3 APF "
+        f"{' --converged' if converged else ''}{'' if filtered else ' --true-velocities'}`: per grid point APF "
         f"episodes ({DESIGN_TEXT[design]}) on PyBullet ({where}, camera "
         f"noise {NOISE_PX} pixel, {velocities}), fitted by `shapeball sysid`'s `fit`; the fitted config run "
         "again (same seeds) for the largest path distance to the recordings. Hidden -> fitted ± 1 sigma "

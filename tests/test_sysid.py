@@ -1,4 +1,5 @@
-"""System identification: episodes recorded on PyBullet with hidden physics are fitted back (identifiability)."""
+"""System identification: analytic episodes with hidden physics fitted back (identifiability), the CLI, the
+recordings' sensing metadata; PyBullet recordings in test_sysid_pybullet.py."""
 
 import json
 
