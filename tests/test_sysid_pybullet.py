@@ -57,17 +57,19 @@ def test_converged_pybullet_is_what_the_ball_fit_replays():
 
 # (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): points of sysid_grid.py,
 # whose results table (benchmarks/results/sysid_grid.md) has all 8: 22 of 24 values within 15 %, all within 3 sigma.
+# Beside each, whether the fit reports no top speed (none is hidden): at 0.02 s lag this budget's search puts one
+# at 343 mm/s, within 1.2x of the fastest recorded motion (the benchmark's 64 evaluations report none).
 GRID = {
-    "high losses": (0.2, 1.0, 0.06, 2, 1),
-    "slow actuator, long delay": (0.3, 0.6, 0.02, 3, 0),
-    "high damping, long latency": (0.09, 1.5, 0.08, 0, 4),
-    "both latencies": (0.15, 0.8, 0.06, 2, 2),
+    "high losses": ((0.2, 1.0, 0.06, 2, 1), True),
+    "slow actuator, long delay": ((0.3, 0.6, 0.02, 3, 0), False),
+    "high damping, long latency": ((0.09, 1.5, 0.08, 0, 4), True),
+    "both latencies": ((0.15, 0.8, 0.06, 2, 2), True),
 }
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("point", list(GRID.values()), ids=list(GRID))
-def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point):
+@pytest.mark.parametrize("point,no_top_speed", list(GRID.values()), ids=list(GRID))
+def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point, no_top_speed):
     """PyBullet at the default preset's settings with camera noise, the three fields: delays exact, the lag
     and both losses within 15 %, every hidden value within 3 sigma (a budget of 48 evaluations per search
     and 192 windows, where the benchmark takes 64 and 512)."""
@@ -83,3 +85,5 @@ def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point):
     for name, hidden in (("actuator_tau_s", tau), ("rolling_resistance_mm", b), ("damping_per_s", c)):
         assert r.values[name] == pytest.approx(hidden, rel=0.15), name
         assert abs(r.values[name] - hidden) <= 3 * r.sigma[name], f"{name}: hidden value beyond 3 sigma"
+    if no_top_speed:
+        assert r.values["actuator_max_rate_mm_s"] == 0.0  # none hidden: none seen
