@@ -1,10 +1,21 @@
 """``shapeball sysid``: fit the physical model to recorded episodes and write an env config.
 
-Example::
+Example: record the APF on a uniform velocity field at 2, 5 and 8 pixel/s (one episode each: speeds
+that far apart tell the damping, which grows with the speed, from the rolling resistance, which does
+not; a position run, whose ball sits near its goal, biases the rolling resistance up), then fit::
 
-    shapeball evaluate --policy apf --task ShapeBallVelocityField-v2 --episodes 6 --out rec/   # or a recording
-    shapeball sysid --trajectories rec/trajectories --out my.json
+    mkdir rec
+    for v in 2 5 8; do
+        shapeball evaluate --policy apf --task ShapeBallVelocityField-v2 --episodes 1 \\
+            --options '{"speed": '$v'}' --out ev$v
+        cp ev$v/trajectories/apf_000.npz rec/v$v.npz
+    done
+    shapeball sysid --trajectories rec --out my.json
     python -c "import gymnasium as gym, json; gym.make('ShapeBall-v2', config=json.load(open('my.json')))"
+
+On a display: ``shapeball run --hardware cal.json --policy apf --task velocity_field --task-params
+'{"speed": 2}' --episodes 1 --record hw2`` and likewise at 5 and 8, then the three ``episode_000.npz`` copied
+into one folder under distinct names.
 
 Prints each fitted parameter with its 1-sigma uncertainty and the residuals; writes the config to
 ``--out`` and the fit (values, sigma, residuals) beside it as ``<out>.fit.json`` (each atomically).
@@ -42,6 +53,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="JSON env config the recordings ran under (skin kernel, size)")
     p.add_argument("--window-steps", type=int, default=13, help="replay window of the ball fit (control steps)")
     p.add_argument(
+        "--max-delay-steps", type=int, default=6, help="longest actuator delay tried (control periods, default 6)"
+    )
+    p.add_argument(
+        "--max-shift-steps", type=int, default=8, help="longest camera latency tried (control periods, default 8)"
+    )
+    p.add_argument(
+        "--evals",
+        type=int,
+        default=100,
+        help="objective evaluations per search (default 100; fewer: a faster fit, a wider sigma)",
+    )
+    p.add_argument(
         "--max-steps",
         type=int,
         default=MAX_STEPS,
@@ -74,6 +97,13 @@ def run(args) -> int:
         return fail(f"--window-steps must be >= 1 control step, got {args.window_steps}")
     if args.max_steps < 1:
         return fail(f"--max-steps must be >= 1, got {args.max_steps}")
+    for flag, value, low in (
+        ("--max-delay-steps", args.max_delay_steps, 0),
+        ("--max-shift-steps", args.max_shift_steps, 0),
+        ("--evals", args.evals, 8),
+    ):
+        if value < low:
+            return fail(f"{flag} must be >= {low}, got {value}")
     if not args.max_mib > 0:
         return fail(f"--max-mib must be > 0, got {args.max_mib}")
     try:
@@ -109,7 +139,16 @@ def run(args) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             fit_v = {"auto": None, "fitted": True, "recorded": False}[args.start_velocity]
-            result = fit(trajs, base, args.window_steps, progress=not args.no_progress, fit_start_velocity=fit_v)
+            result = fit(
+                trajs,
+                base,
+                args.window_steps,
+                args.max_delay_steps,
+                args.max_shift_steps,
+                args.evals,
+                progress=not args.no_progress,
+                fit_start_velocity=fit_v,
+            )
     except KeyboardInterrupt:
         return fail("interrupted; nothing written", 130)
     except (ValueError, TypeError) as e:
