@@ -387,8 +387,8 @@ class SimConfig(DisplayConfig):
     actuator_delay_s: float = 0.0
     actuator_max_rate_mm_s: float = 0.0
     gain_spread: float = 0.0
-    physics_hz: float = 2080.0
-    skin_vertices_per_pixel: int = 4
+    physics_hz: float = 4160.0  # the "default" fidelity preset's rate and skin
+    skin_vertices_per_pixel: int = 10
     skin_updates_per_step: int = 1
     ball_mass_g: float = 2.7
     lateral_friction: float = 0.8
@@ -572,12 +572,12 @@ def display_config(preset: str = "default", **overrides) -> SimConfig:
 
 
 def rates_for_period(
-    control_period_s: float, camera_hz: float = 260.0, physics_hz: float = 2080.0, analytic_hz: float = 520.0
+    control_period_s: float, camera_hz: float = 260.0, physics_hz: float = 4160.0, analytic_hz: float = 520.0
 ) -> dict[str, float]:
     """Simulation rates (Hz) for a display controlled every ``control_period_s``: the camera rate
     nearest ``camera_hz`` that is a whole multiple of the control rate, and the PyBullet and analytic
     physics rates nearest ``physics_hz`` / ``analytic_hz`` that are whole multiples of that camera
-    rate (so every rate validates: 260 / 2080 / 520 Hz at 1/26 s, 270 / 2160 / 540 Hz at 1/30 s)."""
+    rate (so every rate validates: 260 / 4160 / 520 Hz at 1/26 s, 270 / 4050 / 540 Hz at 1/30 s)."""
     control = 1.0 / check_number("control_period_s", control_period_s, 0, MAX_CONTROL_PERIOD_S, low_open=True)
     camera = control * max(1, round(camera_hz / control))
     return {

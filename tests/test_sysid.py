@@ -104,13 +104,13 @@ def test_the_fitted_config_names_its_backend_and_the_applied_losses():
 
 
 def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
-    """A 30 Hz display: 2080 Hz and 520 Hz are no whole multiples of it; sysid picks rates that are
+    """A 30 Hz display: 4160 Hz and 520 Hz are no whole multiples of it; sysid picks rates that are
     (config.rates_for_period) and writes them into the config it returns."""
     from shapeball_env.config import rates_for_period
 
     period = 1 / 30
     rates = rates_for_period(period)
-    assert rates == {"camera_hz": 270.0, "physics_hz": 2160.0, "analytic_hz": 540.0}
+    assert rates == {"camera_hz": 270.0, "physics_hz": 4050.0, "analytic_hz": 540.0}
     hidden = {"actuator_tau_s": 0.05, "dissipation": {"rolling_resistance_mm": 0.2, "damping_per_s": 0.5}}
     record = {
         "backend": "analytic",
