@@ -1,7 +1,7 @@
 """``shapeball train``: train PPO / SAC / TQC on a shapeball env, or resume a run.
 
   shapeball train --algo sac --task ShapeBall-v2 --timesteps 20000 --seed 0 [--action dct] [--her]
-  shapeball train --resume runs/sac_ShapeBall-v1_repulsor_s0 [--timesteps 30000]
+  shapeball train --resume runs/sac_ShapeBall-v2_repulsor_s0 [--timesteps 30000]
   shapeball train --algo ppo --task position --backend analytic --n-envs 256 --timesteps 2000000
 
 ``--task`` takes an env id (``ShapeBall-v2``) or a task name (position, obstacle, velocity_field,

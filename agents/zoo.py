@@ -1,11 +1,11 @@
-"""rl-zoo3 runs as policies on the unwrapped shapeball env: ``shapeball evaluate --policy logs/ppo/ShapeBall-v1_1``.
+"""rl-zoo3 runs as policies on the unwrapped shapeball env: ``shapeball evaluate --policy logs/ppo/ShapeBall-v2_1``.
 
 rl-zoo3 trains on the project's YAML as it is::
 
     python -m rl_zoo3.train --algo ppo --env ShapeBall-v2 --gym-packages shapeball_env \\
         -conf agents/hyperparams/ppo.yml -f logs
 
-and writes a log folder ``logs/ppo/ShapeBall-v1_1/`` with the model (``ShapeBall-v2.zip``;
+and writes a log folder ``logs/ppo/ShapeBall-v2_1/`` with the model (``ShapeBall-v2.zip``;
 ``best_model.zip`` with evaluation, ``rl_model_<n>_steps.zip`` checkpoints) and a params folder
 ``ShapeBall-v2/``: ``config.yml`` (the hyperparameters, an OrderedDict dumped by PyYAML),
 ``args.yml`` (its command line) and, with ``normalize``, ``vecnormalize.pkl``. The model acts through

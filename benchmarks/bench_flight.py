@@ -1,6 +1,6 @@
 """The cost of the analytic ball's flight (``AnalyticConfig.flight``): a vector env's step with it on and off.
 
-``ShapeBall-v1`` on the analytic backend, 256 worlds, the fused numba step on one thread, the two envs
+``ShapeBall-v2`` on the analytic backend, 256 worlds, the fused numba step on one thread, the two envs
 stepped in turn (6 rounds of 100 steps, the first left out as warm-up; the median per step). Two command
 streams: "random" (every actuator uniform in 0-20 mm each step, so the skin drops under the balls and they
 fly often) and "smooth" (a 15 mm Gaussian bump circling the centre, as an APF raises, where they stay on
@@ -41,7 +41,7 @@ def commands() -> dict[str, np.ndarray]:
 def main() -> int:
     envs = {
         flight: gym.make_vec(
-            "ShapeBall-v1",
+            "ShapeBall-v2",
             num_envs=WORLDS,
             vectorization_mode="vector_entry_point",
             config={"backend": "analytic", "analytic": {"flight": flight}},
@@ -67,7 +67,7 @@ def main() -> int:
     md = [
         "# The cost of the analytic ball's flight",
         "",
-        f"`python benchmarks/bench_flight.py`. `ShapeBall-v1`, analytic backend, {WORLDS} worlds, fused numba "
+        f"`python benchmarks/bench_flight.py`. `ShapeBall-v2`, analytic backend, {WORLDS} worlds, fused numba "
         "step on one thread; median time per step (shared machine: the ratio is the figure).",
         "",
         "| commands | flight (ms/step) | no flight (ms/step) | ratio |",

@@ -55,7 +55,7 @@ def zoo_run(tmp_path_factory):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    run = tmp / "logs" / "ppo" / "ShapeBall-v1_1"
+    run = tmp / "logs" / "ppo" / "ShapeBall-v2_1"
     assert (run / "ShapeBall-v2.zip").is_file() and (run / "ShapeBall-v2" / "vecnormalize.pkl").is_file()
     return run
 
@@ -68,7 +68,7 @@ def test_shapeball_evaluate_scores_a_zoo_trained_agent(zoo_run, what, tmp_path, 
     assert main(args) == 0, capsys.readouterr().err
     rows = json.loads((tmp_path / "eval" / "results.json").read_text())["episodes_detail"]
     assert len(rows) == 2 and all(np.isfinite(r["return"]) for r in rows)
-    assert {r["policy"] for r in rows} == {"ShapeBall-v1_1"}  # the run's name, for the folder and its zip alike
+    assert {r["policy"] for r in rows} == {"ShapeBall-v2_1"}  # the run's name, for the folder and its zip alike
 
 
 def test_the_harness_acts_as_the_zoo_does(zoo_run):
@@ -142,7 +142,7 @@ def test_the_zoo_layout_is_found_from_any_of_its_paths(zoo_run, tmp_path):
 
     from shapeball_env.evaluation.policies import zoo_run as find
 
-    run = tmp_path / "ShapeBall-v1_1"
+    run = tmp_path / "ShapeBall-v2_1"
     shutil.copytree(zoo_run, run)
     params, final = run / "ShapeBall-v2", run / "ShapeBall-v2.zip"
     for name in ("best_model.zip", "rl_model_512_steps.zip", "mine.zip"):

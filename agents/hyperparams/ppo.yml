@@ -2,7 +2,7 @@
 # env_wrapper entries are applied in order (first = innermost). ``shapeball train --action`` replaces
 # the ActionMapWrapper's arguments; ``--hyperparams key=value`` overrides any key.
 # Budget note: tuned to learn something in 2e4-3e4 steps on 2 CPU cores, not to the paper's level.
-# rl-zoo3 reads this file as it is (then ``shapeball evaluate --policy logs/ppo/ShapeBall-v1_1`` scores the run):
+# rl-zoo3 reads this file as it is (then ``shapeball evaluate --policy logs/ppo/ShapeBall-v2_1`` scores the run):
 #   python -m rl_zoo3.train --algo ppo --env ShapeBall-v2 --gym-packages shapeball_env -conf agents/hyperparams/ppo.yml -f logs
 ShapeBall-v2:
   n_timesteps: !!float 2e4

@@ -8,7 +8,7 @@
   paper's controller, provided by the baselines package (Table I; on a multi-ball env the centralised
   APF, Table II on formation), or whatever another installed package provides.
 - a run folder of ``shapeball train`` (or a zip with ``config.yml`` beside it or one folder up), or
-  an rl-zoo3 log folder (``logs/ppo/ShapeBall-v1_1``, or a model zip in it: ``zoo_run``): the
+  an rl-zoo3 log folder (``logs/ppo/ShapeBall-v2_1``, or a model zip in it: ``zoo_run``): the
   "train" loader of ``plugins.RUN_LOADERS`` (agents), which replays the run's observation scaling,
   action map and VecNormalize.
 - ``"path/to/model.zip"``: a Stable-Baselines3 / sb3-contrib model; the algorithm is read from the
@@ -286,7 +286,7 @@ ZOO_FILES = (RUN_CONFIG_FILE, "args.yml")  # what rl-zoo3 writes into <log folde
 
 
 def zoo_run(path: str | Path) -> tuple[Path, Path] | None:
-    """(params folder, model zip) of an rl-zoo3 log folder (``logs/ppo/ShapeBall-v1_1``), of a model
+    """(params folder, model zip) of an rl-zoo3 log folder (``logs/ppo/ShapeBall-v2_1``), of a model
     zip in it (``ShapeBall-v2.zip``, ``best_model.zip``, ``rl_model_<n>_steps.zip``) or of its params
     folder (``ShapeBall-v2/``, holding ``config.yml`` and ``args.yml``); None for anything else. A
     folder without a model gives a ``FileNotFoundError``. The folder's final model is preferred."""

@@ -11,7 +11,11 @@ from agents.sim2real_cli import add_parser
 from shapeball_env.evaluation.trajectory import Trajectory
 
 pytestmark = pytest.mark.slow
-HIDDEN = {"display": {"gain_spread": 0.1}, "sensing": {"latency_s": 2 / 26}}
+# the display: its own actuator gains, camera latency and skin (coarser than the simulators default: cheaper)
+HIDDEN = {
+    "display": {"gain_spread": 0.1, "skin_vertices_per_pixel": 4, "physics_hz": 2080.0},
+    "sensing": {"latency_s": 2 / 26},
+}
 TINY = [
     *("--record-episodes 2 --record-s 2 --fit-evals 8 --timesteps 256 --n-envs 8 --trials 2 --trial-s 2".split()),
 ]
