@@ -47,7 +47,7 @@ def pytest_runtest_protocol(item, nextitem):
 
 def pytest_sessionstart(session):
     """Under pytest-xdist, on the controller before the workers start: compile the analytic kernels
-    (``warm_kernels.py``: the serial and parallel step and the staged physics, at once). On a cold
+    (``warm_kernels.py``: the serial and parallel step and staged physics, at once). On a cold
     numba cache each worker and each example subprocess would otherwise compile its own copy
     (40-95 s of CPU each)."""
     if os.environ.get("PYTEST_XDIST_WORKER") or session.config.getoption("dist", "no") == "no":
@@ -55,7 +55,7 @@ def pytest_sessionstart(session):
     if importlib.util.find_spec("numba") is None:
         return
     script = Path(__file__).with_name("warm_kernels.py")
-    kinds = ("serial", "parallel", "staged")
+    kinds = ("serial", "parallel", "staged", "staged_parallel")
     print("conftest: compiling the analytic kernels once, before the workers start", file=sys.stderr)
     procs = [subprocess.Popen([sys.executable, str(script), k], stdout=subprocess.DEVNULL) for k in kinds]
     for kind, p in zip(kinds, procs):

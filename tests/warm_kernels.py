@@ -1,5 +1,5 @@
 """Compile (into numba's on-disk cache) the analytic backend's kernels that nearly every test process
-steps: ``python tests/warm_kernels.py serial|parallel|staged``. The conftest runs the three at once
+steps: ``python tests/warm_kernels.py serial|parallel|staged|staged_parallel``. The conftest runs them at once
 before pytest-xdist starts its workers, so a cold cache is compiled once rather than by each worker
 and each example subprocess that steps first."""
 
@@ -9,12 +9,13 @@ import numpy as np
 
 from shapeball_env.envs.vector import ShapeBallVectorEnv
 
-WORLDS = {"serial": 1, "parallel": 64, "staged": 1}  # under / at PARALLEL_MIN_WORLDS (kernel_numba)
+# under / at PARALLEL_MIN_WORLDS (kernel_numba); sysid replays its windows as that many worlds or more
+WORLDS = {"serial": 1, "parallel": 64, "staged": 1, "staged_parallel": 64}
 
 
 def main(kind: str) -> None:
     config = {"backend": "analytic"}
-    if kind == "staged":  # camera sensing takes the staged path (kernel_numba's physics alone)
+    if kind.startswith("staged"):  # camera sensing takes the staged path (kernel_numba's physics alone)
         config["sensing"] = {"latency_s": 2 / 26}
     env = ShapeBallVectorEnv(WORLDS[kind], "position", config=config)
     env.reset(seed=0)
