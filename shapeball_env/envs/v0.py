@@ -19,10 +19,7 @@ from typing import Any
 
 from ..config import DISSIPATION_PRESETS, Dissipation, physics_preset
 from .env_config import EnvConfig, env_config
-from .multi_ball import MultiBallEnv
-from .single_ball import ShapeBallEnv, ShapeBallGoalEnv
-from .v1 import v1_presets
-from .vector import MultiBallVectorEnv, ShapeBallVectorEnv
+from .v1 import MultiBallEnvV1, MultiBallVectorEnvV1, ShapeBallEnvV1, ShapeBallGoalEnvV1, ShapeBallVectorEnvV1
 
 
 def pybullet_losses(config: EnvConfig | dict | None) -> EnvConfig:
@@ -43,38 +40,38 @@ def pybullet_losses(config: EnvConfig | dict | None) -> EnvConfig:
     return dataclasses.replace(cfg, display=display, analytic={"ball_contact": "discs", **cfg.analytic})
 
 
-class ShapeBallEnvV0(ShapeBallEnv):
-    """``ShapeBallEnv`` with PyBullet's own losses (the v0 ids)."""
+class ShapeBallEnvV0(ShapeBallEnvV1):
+    """``ShapeBallEnvV1`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(self, task: str = "position", config: EnvConfig | dict | None = None, **kwargs: Any):
-        super().__init__(task, pybullet_losses(v1_presets(config)), **kwargs)
+        super().__init__(task, pybullet_losses(config), **kwargs)
 
 
-class ShapeBallGoalEnvV0(ShapeBallGoalEnv):
-    """``ShapeBallGoalEnv`` with PyBullet's own losses (the v0 ids)."""
+class ShapeBallGoalEnvV0(ShapeBallGoalEnvV1):
+    """``ShapeBallGoalEnvV1`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(self, task: str = "position", config: EnvConfig | dict | None = None, **kwargs: Any):
-        super().__init__(task, pybullet_losses(v1_presets(config)), **kwargs)
+        super().__init__(task, pybullet_losses(config), **kwargs)
 
 
-class MultiBallEnvV0(MultiBallEnv):
-    """``MultiBallEnv`` with PyBullet's own losses (the v0 ids)."""
+class MultiBallEnvV0(MultiBallEnvV1):
+    """``MultiBallEnvV1`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(
         self, task: str = "position", n_balls: int | None = None, config: EnvConfig | dict | None = None, **kwargs: Any
     ):
-        super().__init__(task, n_balls, pybullet_losses(v1_presets(config)), **kwargs)
+        super().__init__(task, n_balls, pybullet_losses(config), **kwargs)
 
 
-class ShapeBallVectorEnvV0(ShapeBallVectorEnv):
-    """``ShapeBallVectorEnv`` with PyBullet's own losses (the v0 ids)."""
+class ShapeBallVectorEnvV0(ShapeBallVectorEnvV1):
+    """``ShapeBallVectorEnvV1`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(self, num_envs: int = 1, task: str = "position", config: EnvConfig | dict | None = None, **kwargs):
-        super().__init__(num_envs, task, pybullet_losses(v1_presets(config)), **kwargs)
+        super().__init__(num_envs, task, pybullet_losses(config), **kwargs)
 
 
-class MultiBallVectorEnvV0(MultiBallVectorEnv):
-    """``MultiBallVectorEnv`` with PyBullet's own losses (the v0 ids)."""
+class MultiBallVectorEnvV0(MultiBallVectorEnvV1):
+    """``MultiBallVectorEnvV1`` with PyBullet's own losses (the v0 ids)."""
 
     def __init__(
         self,
@@ -84,4 +81,4 @@ class MultiBallVectorEnvV0(MultiBallVectorEnv):
         config: EnvConfig | dict | None = None,
         **kwargs: Any,
     ):
-        super().__init__(num_envs, task, n_balls, pybullet_losses(v1_presets(config)), **kwargs)
+        super().__init__(num_envs, task, n_balls, pybullet_losses(config), **kwargs)
