@@ -261,6 +261,7 @@ BAD_SYSID = [
     ("nan height", spoil("heights_mm", (5, 0, 0), np.nan), [], r"heights_mm holds 1 non-finite.*step 5"),
     ("nan position seen", spoil("positions", (9, 0, 1), np.nan), [], r"positions holds 1 non-finite.*step 9"),
     ("window 0", good, ["--window-steps", "0"], "--window-steps must be >= 1"),
+    ("loss window 0", good, ["--loss-window-steps", "0"], "--loss-window-steps must be >= 1"),
     ("window too long", good, ["--window-steps", "500"], "no window of 500 steps"),
     ("negative delay range", good, ["--max-delay-steps", "-1"], "--max-delay-steps must be >= 0"),
     ("too few evaluations", good, ["--evals", "2"], "--evals must be >= 8"),

@@ -14,9 +14,15 @@ from shapeball_env.evaluation.trajectory import save_all
 from shapeball_env.sysid import fit
 
 T = 1 / 26
-# The episodes the sysid docs advise recording (benchmarks/sysid_grid.py's design): a uniform velocity field at
-# 2, 5 and 8 pixel/s, one episode each, seed 17.
-FIELDS = tuple(("ShapeBallVelocityField-v2", 1, {"speed": v}) for v in (2.0, 5.0, 8.0))
+# The episodes the sysid docs advise recording (benchmarks/sysid_grid.py's design), seed 17: (env id, count,
+# reset options, policy) the APF on a uniform velocity field at 5 pixel/s, and launched at 2 and 8 pixel/s
+# for 1 s, then coasting on a flat skin.
+FIELD = "ShapeBallVelocityField-v2"
+DESIGN = (
+    (FIELD, 1, {"speed": 5.0}, "apf"),
+    (FIELD, 1, {"speed": 2.0}, "apf-coast"),
+    (FIELD, 1, {"speed": 8.0}, "apf-coast"),
+)
 
 
 def test_cli_writes_a_config_gym_accepts(tmp_path, capsys):
@@ -34,7 +40,8 @@ def test_cli_writes_a_config_gym_accepts(tmp_path, capsys):
     env.reset(seed=0)
     assert env.unwrapped.display.config.actuator_tau_s == pytest.approx(cfg["display"]["actuator_tau_s"])
     env.close()
-    assert (tmp_path / "fit.json.fit.json").exists()
+    fitted = json.loads((tmp_path / "fit.json.fit.json").read_text())
+    assert fitted["residuals"]["start_velocities_fitted"] == 1.0  # by default, true velocities too
 
 
 # (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): grid points of
@@ -42,7 +49,7 @@ def test_cli_writes_a_config_gym_accepts(tmp_path, capsys):
 GRID = [(0.03, 0.05, 0.01, 0, 0), (0.2, 1.0, 0.06, 2, 1), (0.5, 0.1, 0.045, 1, 3), (0.09, 1.5, 0.08, 0, 4)]
 
 
-def _record(point, backend, episodes=FIELDS, sensing=None):
+def _record(point, backend, episodes=DESIGN, sensing=None):
     b, c, tau, d, lat = point
     config = {
         "backend": backend,
@@ -54,9 +61,9 @@ def _record(point, backend, episodes=FIELDS, sensing=None):
         "sensing": {"latency_s": lat * T, "noise_px": 0.01, **(sensing or {})},
     }
     trajs = []
-    for env_id, n, options in episodes:
+    for env_id, n, options, policy in episodes:
         kwargs = {"options": options, "env_kwargs": {"config": config}, "progress": False}
-        trajs += evaluate("apf", env_id, n, seed=17, **kwargs).trajectories["apf"]
+        trajs += evaluate(policy, env_id, n, seed=17, **kwargs).trajectories[policy]
     return trajs
 
 
@@ -76,17 +83,20 @@ def _check_point(r, point, within_15_percent=("rolling_resistance_mm", "damping_
     ids=["small losses", "large losses", "slow actuator", "high damping"],
 )
 def test_the_fit_gives_back_hidden_values_of_its_own_model_with_honest_sigma(point):
-    """Analytic recordings with camera noise (the model the ball fit replays), the three fields: delays
+    """Analytic recordings with camera noise (the model the ball fit replays), the advised design: delays
     exact, the lag and both losses within 15 %, each hidden value within 3 sigma; a budget of 24
-    evaluations per search and 128 windows (the search's resolution widens the sigma: 0.03 mm and
-    0.05 /s came back 0.031 +- 0.040 and 0.047 +- 0.085)."""
+    evaluations per search and 256 windows (the search's resolution widens the sigma: 0.03 mm and
+    0.05 /s came back 0.0325 +- 0.013 and 0.046 +- 0.040; 128 windows left the damping 15.4 % high).
+    Started from the recorded velocities, which are the model's own true ones here (``auto``)."""
     r = fit(
         _record(point, "analytic"),
         max_delay_steps=point[3] + 1,
         max_shift_steps=point[4] + 1,
         evals=24,
-        max_windows=128,
+        max_windows=256,
+        fit_start_velocity=None,
     )
+    assert r.residuals["start_velocities_fitted"] == 0.0
     _check_point(r, point)
 
 
@@ -121,7 +131,7 @@ def test_a_display_at_another_control_period_is_fitted_and_its_config_runs():
     kwargs = {"options": {"speed": 5}, "env_kwargs": {"config": record}, "progress": False}
     trajs = evaluate("apf", "ShapeBallVelocityField-v2", 2, seed=1, **kwargs).trajectories["apf"]
     assert trajs[0].meta["control_period_s"] == pytest.approx(period)
-    r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32)
+    r = fit(trajs, max_delay_steps=2, max_shift_steps=1, evals=32, fit_start_velocity=None)
     assert r.values["actuator_tau_s"] == pytest.approx(0.05, rel=0.1)
     assert r.values["actuator_delay_s"] == 0.0
     cfg = r.config()
@@ -157,7 +167,7 @@ def test_recordings_say_how_their_ball_was_sensed(filtered_recordings):
     meta = filtered_recordings[0].meta["sensing"]
     assert meta == {"velocities": "filtered", "camera_hz": 52.0, "latency_s": pytest.approx(3 * T), "noise_px": 0.01}
     assert not velocities_known(filtered_recordings)
-    assert velocities_known(_record(GRID[0], "analytic", (("ShapeBall-v2", 1, None),)))
+    assert velocities_known(_record(GRID[0], "analytic", (("ShapeBall-v2", 1, None, "apf"),)))
 
 
 def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
@@ -176,7 +186,7 @@ def test_filtered_velocities_no_longer_bias_the_ball_fit(filtered_recordings):
 
 @pytest.mark.slow
 def test_the_whole_fit_gives_back_filtered_recordings():
-    """The three fields on the analytic backend at a grid point, the paper's filter at 260 Hz and camera noise: delays
+    """The advised design on the analytic backend at a grid point, the paper's filter at 260 Hz and camera noise: delays
     exact, the lag within 15 %, the losses within 3 sigma (the damping within 15 %), the windows' paths
     at the camera noise; started from the recorded (filtered, noisy) velocities they part by far more."""
     from shapeball_env.config import SimConfig

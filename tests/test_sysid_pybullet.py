@@ -11,12 +11,14 @@ from shapeball_env.sysid.fit import _BallData
 
 T = 1 / 26
 CONVERGED = {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}  # validate_analytic.py's reference
-SPEEDS = (2.0, 5.0, 8.0)  # pixel/s: the velocity fields the sysid docs advise recording, one episode each
+# (field speed pixel/s, policy): the episodes the sysid docs advise recording, one each: the APF on a field at
+# 5 pixel/s, and launched at 2 and 8 pixel/s for 1 s, then coasting on a flat skin.
+DESIGN = ((5.0, "apf"), (2.0, "apf-coast"), (8.0, "apf-coast"))
 
 
-def _record(point, display=None, noise_px=0.01, speeds=SPEEDS, max_steps=None, episodes=1):
-    """APF episodes on PyBullet under a grid point's hidden physics: ``episodes`` on a uniform field at
-    each of ``speeds`` (pixel/s; seeds from 17, as benchmarks/sysid_grid.py)."""
+def _record(point, display=None, noise_px=0.01, design=DESIGN, max_steps=None, episodes=1):
+    """Episodes on PyBullet under a grid point's hidden physics: ``episodes`` of each (field speed,
+    policy) of ``design`` on a uniform field (seeds from 17, as benchmarks/sysid_grid.py)."""
     b, c, tau, d, lat = point
     config = {
         "backend": "pybullet",
@@ -30,16 +32,16 @@ def _record(point, display=None, noise_px=0.01, speeds=SPEEDS, max_steps=None, e
     }
     kwargs = {"env_kwargs": {"config": config}, "progress": False, "max_steps": max_steps}
     trajs = []
-    for v in speeds:
-        run = evaluate("apf", "ShapeBallVelocityField-v2", episodes, 17, options={"speed": v}, **kwargs)
-        trajs += run.trajectories["apf"]
+    for v, policy in design:
+        run = evaluate(policy, "ShapeBallVelocityField-v2", episodes, 17, options={"speed": v}, **kwargs)
+        trajs += run.trajectories[policy]
     return trajs
 
 
 def _replay_gap_px(display) -> float:
     """RMS distance (pixel) of lossless PyBullet episodes from the ball fit's replay of them at the true
     (zero) losses: 13-step windows on the analytic model from the recorded state, under the recorded skin."""
-    trajs = _record((0.0, 0.0, 0.06, 0, 0), display, noise_px=0.0, speeds=(5.0,), max_steps=30, episodes=2)
+    trajs = _record((0.0, 0.0, 0.06, 0, 0), display, noise_px=0.0, design=((5.0, "apf"),), max_steps=30, episodes=2)
     data = _BallData(trajs, SimConfig(), 13, 0, 1)
     return float(np.sqrt(np.mean(data.residual([0.0, 0.0]) ** 2)))
 
@@ -56,7 +58,7 @@ def test_converged_pybullet_is_what_the_ball_fit_replays():
 
 
 # (rolling resistance mm, damping 1/s, lag s, delay periods, camera latency periods): points of sysid_grid.py,
-# whose results table (benchmarks/results/sysid_grid.md) has all 8: 22 of 24 values within 15 %, all within 3 sigma.
+# whose results table (benchmarks/results/sysid_grid.md) has all 8: 24 of 24 values within 15 %, all within 3 sigma.
 # Beside each, whether the fit reports no top speed (none is hidden): at 0.02 s lag this budget's search puts one
 # at 343 mm/s, within 1.2x of the fastest recorded motion (the benchmark's 64 evaluations report none).
 GRID = {
@@ -70,7 +72,7 @@ GRID = {
 @pytest.mark.slow
 @pytest.mark.parametrize("point,no_top_speed", list(GRID.values()), ids=list(GRID))
 def test_the_fit_gives_back_pybullet_recordings_at_grid_points(point, no_top_speed):
-    """PyBullet at the default preset with camera noise, the three fields: delays exact, the lag
+    """PyBullet at the default preset with camera noise, the advised design: delays exact, the lag
     and both losses within 15 %, every hidden value within 3 sigma (a budget of 48 evaluations per search
     and 192 windows, where the benchmark takes 64 and 512)."""
     b, c, tau, d, lat = point

@@ -1,6 +1,8 @@
 """The APF as shapeball_env's "apf" plugins (entry points in pyproject.toml, ``shapeball_env.plugins``).
 
 - ``policy``: ``load_policy("apf[:preset]", env)``, on a multi-ball env the centralised APF;
+- ``coast_policy``: ``load_policy("apf-coast[:seconds]", env)``, the APF for the first seconds of each
+  episode (default 1 s), then a flat skin: recordings for ``shapeball sysid`` (``sysid.excitation``);
 - ``batched_policy``: the same on a batched analytic vector env (``evaluation.paper``);
 - ``reset_driver``: drives the balls to their starts on the hardware (reset mode "apf").
 """
@@ -13,6 +15,7 @@ import numpy as np
 
 from shapeball_env.envs.multi_ball import MultiBallCore
 from shapeball_env.envs.vector import MultiBallVectorEnv
+from shapeball_env.sysid.excitation import DEFAULT_LAUNCH_S, LaunchThenCoast
 
 from . import kpf
 from .batched import BatchedAPFPolicy, BatchedCentralAPFPolicy
@@ -33,6 +36,17 @@ def policy(env, preset: str | None = None, **kwargs):
     if isinstance(getattr(env.unwrapped, "core", None), MultiBallCore):
         return CentralAPFPolicy.from_env(env, params=preset, **kwargs)
     return APFPolicy.from_env(env, params=preset or "table1", **kwargs)
+
+
+def coast_policy(env, arg: str | None = None, **kwargs):
+    """``policy(env)`` for ``arg`` seconds (default ``DEFAULT_LAUNCH_S``) of each episode, then the
+    action space's low bound (a flat skin): ``sysid.excitation.LaunchThenCoast``."""
+    try:
+        launch_s = DEFAULT_LAUNCH_S if arg is None else float(arg)
+    except ValueError:
+        raise ValueError(f"apf-coast takes the launch time in seconds (apf-coast:1.0), got {arg!r}") from None
+    period = env.unwrapped.display.config.control_period_s
+    return LaunchThenCoast(policy(env, **kwargs), launch_s, period, env.action_space.low)
 
 
 def batched_policy(vector_env):

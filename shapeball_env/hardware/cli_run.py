@@ -48,7 +48,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--hardware", required=True, help="hardware config JSON (port, camera, calibration, colours)")
-    p.add_argument("--policy", default="apf", help="apf, a shapeball train run folder, or an SB3 model zip")
+    p.add_argument(
+        "--policy",
+        default="apf",
+        help="apf, apf-coast (sysid recordings), a shapeball train run folder, or an SB3 model zip",
+    )
     p.add_argument(
         "--task", default="position", help="task name (position, obstacle, velocity_field, limit_cycle, ...)"
     )

@@ -12,7 +12,8 @@
    rolling-resistance arm (mm) and damping rate (1/s) are fitted by least squares of the predicted
    positions, for each camera latency L (whole control periods, scanned: a delayed camera shifts the
    positions against the heights that moved the ball), keeping the best, on windows every half window;
-   the losses are then fitted again at that shift on windows starting at every step. A window that
+   the losses are then fitted again at that shift on windows of ``loss_window_steps`` (26, 1 s) starting
+   at every step. A window that
    reads a sample where the ball was not visible (the tracker held its last position) or lost is left out.
    A window starts from the recorded position and, where the recordings' velocities are the true ones
    (``meta["sensing"]["velocities"] == "true"``: a simulator without the velocity filter), the recorded
@@ -20,10 +21,13 @@
    26-28, and carries its noise; recordings that do not say) each window's start velocity is fitted
    too, a nuisance parameter eliminated by variable projection (``fit.fit_ball``).
 
-What to record: the APF on velocity fields at speeds far apart (2, 5 and 8 pixel/s, one episode each):
-at one steady speed u the damping's deceleration c u and the rolling resistance's constant one are
-seen only as their sum, and a position run's ball, near rest at its goal, biases the rolling
-resistance up on PyBullet (benchmarks/results/sysid_grid.md and its ``_two_speeds``, ``_one_speed``).
+What to record: the APF on a velocity field at 5 pixel/s, and ``apf-coast`` (``sysid.excitation``: the
+APF for 1 s, then a flat skin on which the ball coasts, decelerated by the losses alone) on fields at 2
+and 8 pixel/s, one episode each: at one steady speed u the damping's deceleration c u and the rolling
+resistance's constant one are seen only as their sum, under a driving skin the losses are read from its
+push (twenty times the smallest losses), and a position run's ball, near rest at its goal, biases the
+rolling resistance up on PyBullet (benchmarks/results/sysid_grid.md and its ``_three_speeds``,
+``_two_speeds``, ``_one_speed``).
 
 Recordings are checked first (``recordings.check_recordings``: one geometry, at least one step,
 finite values). Long recordings cost a bounded time per objective evaluation: stage 1 replays episodes

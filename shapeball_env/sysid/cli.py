@@ -1,21 +1,23 @@
 """``shapeball sysid``: fit the physical model to recorded episodes and write an env config.
 
-Example: record the APF on a uniform velocity field at 2, 5 and 8 pixel/s (one episode each: speeds
-that far apart tell the damping, which grows with the speed, from the rolling resistance, which does
-not; a position run, whose ball sits near its goal, biases the rolling resistance up), then fit::
+Example: record the APF on a uniform velocity field at 5 pixel/s, and ``apf-coast`` (the APF for 1 s,
+then a flat skin on which the ball coasts, decelerated by the losses alone) on fields at 2 and 8 pixel/s,
+one episode each (speeds far apart tell the damping, which grows with the speed, from the rolling
+resistance, which does not), then fit::
 
     mkdir rec
-    for v in 2 5 8; do
-        shapeball evaluate --policy apf --task ShapeBallVelocityField-v2 --episodes 1 \\
-            --options '{"speed": '$v'}' --out ev$v
-        cp ev$v/trajectories/apf_000.npz rec/v$v.npz
+    for run in "apf 5" "apf-coast 2" "apf-coast 8"; do
+        set -- $run
+        shapeball evaluate --policy $1 --task ShapeBallVelocityField-v2 --episodes 1 \\
+            --options '{"speed": '$2'}' --out ev_$1_$2
+        cp ev_$1_$2/trajectories/$1_000.npz rec/$1_$2.npz
     done
     shapeball sysid --trajectories rec --out my.json
     python -c "import gymnasium as gym, json; gym.make('ShapeBall-v2', config=json.load(open('my.json')))"
 
 On a display: ``shapeball run --hardware cal.json --policy apf --task velocity_field --task-params
-'{"speed": 2}' --episodes 1 --record hw2`` and likewise at 5 and 8, then the three ``episode_000.npz`` copied
-into one folder under distinct names.
+'{"speed": 5}' --episodes 1 --record hw5``, likewise ``--policy apf-coast`` at 2 and 8, then the three
+``episode_000.npz`` copied into one folder under distinct names.
 
 Prints each fitted parameter with its 1-sigma uncertainty and the residuals; writes the config to
 ``--out`` and the fit (values, sigma, residuals) beside it as ``<out>.fit.json`` (each atomically).
@@ -38,6 +40,7 @@ import warnings
 from pathlib import Path
 
 from ..atomic_file import write_text_atomically
+from .fit import LOSS_WINDOW_STEPS
 from .recordings import MAX_BYTES, MAX_STEPS
 
 
@@ -51,7 +54,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--trajectories", required=True, help="folder of recorded episodes (*.npz)")
     p.add_argument("--out", required=True, help="the env config to write (JSON)")
     p.add_argument("--config", default=None, help="JSON env config the recordings ran under (skin kernel, size)")
-    p.add_argument("--window-steps", type=int, default=13, help="replay window of the ball fit (control steps)")
+    p.add_argument(
+        "--window-steps", type=int, default=13, help="replay window of the camera-latency scan (control steps)"
+    )
+    p.add_argument(
+        "--loss-window-steps",
+        type=int,
+        default=LOSS_WINDOW_STEPS,
+        help=f"replay window the losses are fitted on (control steps, default {LOSS_WINDOW_STEPS})",
+    )
     p.add_argument(
         "--max-delay-steps", type=int, default=6, help="longest actuator delay tried (control periods, default 6)"
     )
@@ -79,9 +90,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--start-velocity",
         choices=("auto", "fitted", "recorded"),
-        default="auto",
-        help="each ball window's start velocity: fitted (a tracker's filtered or estimated velocities), "
-        "recorded (a simulator's true ones), or auto: recorded only where the recordings say they are true",
+        default="fitted",
+        help="each ball window's start velocity: fitted (default: a tracker's filtered velocities lag the ball, a "
+        "simulator's true ones jitter on the skin's contacts), recorded, or auto: recorded only where the "
+        "recordings say they are true (cheaper; for recordings of the analytic model itself)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
@@ -93,8 +105,9 @@ def run(args) -> int:
         print(f"shapeball sysid: {message}", file=sys.stderr)
         return code
 
-    if args.window_steps < 1:
-        return fail(f"--window-steps must be >= 1 control step, got {args.window_steps}")
+    for flag, steps in (("--window-steps", args.window_steps), ("--loss-window-steps", args.loss_window_steps)):
+        if steps < 1:
+            return fail(f"{flag} must be >= 1 control step, got {steps}")
     if args.max_steps < 1:
         return fail(f"--max-steps must be >= 1, got {args.max_steps}")
     for flag, value, low in (
@@ -148,6 +161,7 @@ def run(args) -> int:
                 args.evals,
                 progress=not args.no_progress,
                 fit_start_velocity=fit_v,
+                loss_window_steps=args.loss_window_steps,
             )
     except KeyboardInterrupt:
         return fail("interrupted; nothing written", 130)

@@ -33,6 +33,7 @@ WARM_STEPS = 16  # control steps replayed before a chunk, beyond the delay, to s
 # correlate at -0.95 in a 0.5 s window, and PyBullet default's skin facets part its paths from the model's most on
 # a fast-moving skin: a few windows move the fit along that valley; benchmarks/results/sysid_backend_gap.md).
 MAX_WINDOWS = 512
+LOSS_WINDOW_STEPS = 26  # control steps of the windows the losses are fitted on (``fit_ball``)
 VELOCITY_STEP = 0.01  # pixel/s: the finite difference of a window's replay in its start velocity
 VELOCITY_ITERATIONS = 3  # Gauss-Newton steps of the start velocities at a fixed (b, c) (refine)
 
@@ -400,22 +401,30 @@ def fit_ball(
     evals: int = 80,
     tick: Callable[[], None] = lambda: None,
     max_windows: int = MAX_WINDOWS,
-    fit_start_velocity: bool | None = None,
+    fit_start_velocity: bool | None = True,
+    loss_window_steps: int = LOSS_WINDOW_STEPS,
 ) -> SysIdResult:
     """Stage 2; ``tick`` is called once per camera shift tried (progress). ``fit_start_velocity``: fit
-    each window's start velocity (``_BallData``) instead of starting from the recorded one; None: where
-    the recordings do not say their velocities are true (``velocities_known``). The same 13-step windows
-    then: on PyBullet default recordings 26 steps brought one point's losses closer (0.160 mm, 0.80 /s
-    for 0.15 and 0.8, where 13 gave 0.198 and 0.74) but put the camera latency a period long at 2 of 5
-    points of benchmarks/sysid_grid.py (the skin's facets part the paths more over 1 s). Warns (``UserWarning``)
-    with the number of samples where the ball was not visible and of the windows left out for them."""
-    if isinstance(window_steps, bool) or not isinstance(window_steps, (int, np.integer)) or window_steps < 1:
-        raise ValueError(f"window_steps must be a whole number of control steps >= 1, got {window_steps!r}")
+    each window's start velocity (``_BallData``) instead of starting from the recorded one; None: only
+    where the recordings do not say their velocities are true (``velocities_known``). Fitted by default,
+    true velocities too: a PyBullet ball's instantaneous velocity jitters on the skin's contacts, and
+    started from it the fit put 0.03 mm and 0.05 /s at -51 % and +39 % (fitted: -1 % and +13 %; all 24
+    grid values within 15 %, benchmarks/results/sysid_grid_true_velocities.md). The camera shift is
+    scanned on ``window_steps`` windows (13: on the skin's push 26 put the camera latency a period long at
+    2 of 5 points of benchmarks/sysid_grid.py), the losses then fitted at the chosen shift on windows of
+    ``loss_window_steps`` (26, 1 s: on recordings of a ball coasting on a flat skin, 13-step windows with
+    free start velocities put the rolling resistance 2 to 38 % high at all 8 grid points, 26 within
+    -2 to +6 %: the deceleration is seen over longer spans). Warns (``UserWarning``) with the number of
+    samples where the ball was not visible and of the windows left out for them."""
+    for name, steps in (("window_steps", window_steps), ("loss_window_steps", loss_window_steps)):
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise ValueError(f"{name} must be a whole number of control steps >= 1, got {steps!r}")
     fit_v = not velocities_known(trajs) if fit_start_velocity is None else bool(fit_start_velocity)
-    if fit_v and window_steps < 2:
+    if fit_v and min(window_steps, loss_window_steps) < 2:
         raise ValueError(
-            "window_steps must be >= 2 where each window's start velocity is fitted (the recordings' velocities "
-            "are a tracker's): one step's position fixes the velocity and leaves nothing for the losses"
+            "window_steps and loss_window_steps must be >= 2 where each window's start velocity is fitted (the "
+            "recordings' velocities are a tracker's): one step's position fixes the velocity and leaves nothing for "
+            "the losses"
         )
     hidden = sum(int((~np.asarray(t.visible[:, 0], bool)).sum()) for t in trajs)
     start = np.array([0.05, 0.2])
@@ -455,7 +464,7 @@ def fit_ball(
             "(record longer episodes or pass a smaller --window-steps)"
         )
     L, x0, _ = best  # the losses at that shift, from windows at every step
-    data = _BallData(trajs, base, window_steps, L, 1, max_windows, fit_v)
+    data = _BallData(trajs, base, loss_window_steps, L, 1, max_windows, fit_v)
     data.refine(x0)
     x, f, res = _minimise(lambda x: float(np.mean(data.residual(x) ** 2)), x0, *BALL_BOX, evals)
     data.refine(x)
@@ -482,14 +491,16 @@ def fit(
     max_shift_steps: int = 8,
     evals: int = 100,
     progress: bool = False,
-    fit_start_velocity: bool | None = None,
+    fit_start_velocity: bool | None = True,
     max_windows: int = MAX_WINDOWS,
+    loss_window_steps: int = LOSS_WINDOW_STEPS,
 ) -> SysIdResult:
     """Both stages on ``trajs`` (one display geometry); ``base`` the display the recordings came from
     (skin kernel, size; default ``SimConfig()`` with the recordings' rows, cols, period, max height).
     ``recordings.check_recordings`` checks them first (RecordingError, a ValueError, naming what is
     wrong); ``progress`` shows a bar (tqdm, stderr) over the delays and camera shifts tried;
-    ``fit_start_velocity`` as ``fit_ball`` (None: from the recordings' ``meta["sensing"]``);
+    ``fit_start_velocity``, ``window_steps`` and ``loss_window_steps`` as ``fit_ball`` (``fit_start_velocity``
+    None: from the recordings' ``meta["sensing"]``, True by default);
     ``max_windows`` the ball windows kept at most (fewer: a cheaper fit, a wider sigma)."""
     if not trajs:
         raise ValueError("sysid needs at least one recorded episode")
@@ -515,6 +526,7 @@ def fit(
             tick=lambda: bar and bar.update(),
             max_windows=max_windows,
             fit_start_velocity=fit_start_velocity,
+            loss_window_steps=loss_window_steps,
         )
     finally:
         if bar is not None:
