@@ -3,9 +3,11 @@
 Stages (``run_loop``; each skipped where its files are already in the folder, so an interrupted
 loop continues where it stopped):
 
-1. ``record/``: the APF on the display (the hardware env of the position task) for
-   ``record_episodes`` episodes of ``record_s`` s from spread starts to spread goals, saved as the
-   evaluation harness's trajectories (one ``.npz`` each, as ``shapeball run --hardware`` records them).
+1. ``record/``: the episodes ``shapeball sysid`` advises (``RECORD_DESIGN``), on the display (the
+   hardware env of the velocity-field task), ``record_episodes`` of each, at most ``record_s`` s long:
+   the APF on a field at 5 pixel/s, and ``apf-coast`` (the APF for 1 s, then a flat skin) launched at 2
+   and 8 pixel/s, each along a diagonal from a corner; saved as the evaluation harness's trajectories
+   (one ``.npz`` each, as ``shapeball run --hardware`` records them).
 2. ``fit/``: ``sysid.fit`` on them: ``config.json`` (the fitted env config), ``fit.json`` (values,
    1-sigma, residuals).
 3. ``train/``: PPO on the batched analytic backend (``agents/hyperparams/ppo_batched.yml``) under the
@@ -46,17 +48,21 @@ from shapeball_env.config import RANDOMIZABLE
 # the single-ball position task's ids, whatever their version
 ENV_ID = next(i for i, (_, kw, _) in ENV_IDS.items() if kw == {"task": "position"})
 HARDWARE_ENV_ID = next(i for i, (_, kw, _) in HARDWARE_ENV_IDS.items() if kw == {"task": "position"})
+RECORD_ENV_ID = next(i for i, (_, kw, _) in HARDWARE_ENV_IDS.items() if kw == {"task": "velocity_field"})
+# (field speed pixel/s, policy) of the recordings: sysid's advised design (benchmarks/results/sysid_grid.md)
+RECORD_DESIGN = ((5.0, "apf"), (2.0, "apf-coast"), (8.0, "apf-coast"))
 TASK_KEYS = ("observe_heights", "off_surface_penalty")  # of the training config, given to the display's env too
 
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Budgets of the loop: episodes (count) and their length (s) for the recording and the scoring,
+    """Budgets of the loop: episodes (count: of each kind in ``RECORD_DESIGN``) and their length (s) for
+    the recording, the scoring's trials and their length,
     the fit's objective evaluations per stage, PPO's env steps and worlds, the randomisation width
     (multiples of sigma) and the seed of everything."""
 
-    record_episodes: int = 8
-    record_s: float = 6.0
+    record_episodes: int = 1
+    record_s: float = 4.0
     fit_evals: int = 100
     window_steps: int = 13
     train_timesteps: int = 1_500_000
@@ -101,8 +107,11 @@ class PlaceAtStart(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def display_env(hardware, place_url: str | None = None, config: Mapping | None = None) -> gym.Env:
-    """The position task's hardware env on ``hardware`` (a config file, dict or HardwareConfig)."""
+def display_env(
+    hardware, place_url: str | None = None, config: Mapping | None = None, env_id: str = HARDWARE_ENV_ID
+) -> gym.Env:
+    """The hardware env ``env_id`` (default the position task's) on ``hardware`` (a config file, dict or
+    HardwareConfig)."""
     from shapeball_env.hardware.hardware_config import load_hardware_config
 
     hw = load_hardware_config(hardware)
@@ -110,7 +119,7 @@ def display_env(hardware, place_url: str | None = None, config: Mapping | None =
         d = hw.to_dict()
         d["reset"]["mode"] = "wait"
         hw = load_hardware_config(d)
-    env = gym.make(HARDWARE_ENV_ID, hardware=hw, config=dict(config or {}))
+    env = gym.make(env_id, hardware=hw, config=dict(config or {}))
     return PlaceAtStart(env, place_url) if place_url else env
 
 
@@ -133,34 +142,46 @@ def host_sensing(hardware) -> dict[str, Any]:
 
 
 # -- stage 1: record --------------------------------------------------------------------------------
-def spread_episodes(n: int, seed: int, rows: int = 10, cols: int = 10, margin_px: float = 1.5) -> list[dict]:
-    """``n`` reset options: starts and goals uniform on the surface ``margin_px`` in from the edge,
-    at least 3 pixel apart."""
-    rng = np.random.default_rng([seed, 0x5EC])
+def record_options(n: int, rows: int = 10, cols: int = 10, margin_px: float = 1.5) -> list[dict]:
+    """Reset options of ``n`` episodes of each kind in ``RECORD_DESIGN`` (kind-major): the field's
+    speed, and a start ``margin_px`` in from a corner with the field along the diagonal to the opposite
+    one (the longest path on the surface), the corners taken in turn."""
+    corners = [(0, 0), (1, 1), (0, 1), (1, 0)]
     out = []
-    while len(out) < n:
-        s, g = rng.uniform(margin_px, [rows - margin_px, cols - margin_px], (2, 2))
-        if np.linalg.norm(s - g) >= 3.0:
-            out.append({"start": [s.tolist()], "goal": [g.tolist()]})
+    for speed, _ in RECORD_DESIGN:
+        for i in range(n):
+            fx, fy = corners[i % 4]
+            start = np.array([margin_px + fx * (rows - 2 * margin_px), margin_px + fy * (cols - 2 * margin_px)])
+            to = np.array([rows, cols], float) - start
+            out.append(
+                {
+                    "speed": speed,
+                    "angle": float(np.arctan2(to[1] - start[1], to[0] - start[0])),
+                    "start": [start.tolist()],
+                }
+            )
     return out
 
 
 def record(env: gym.Env, folder: Path, cfg: LoopConfig, log: Callable[[str], None] = print) -> list[Path]:
-    """Stage 1: the APF's episodes, saved as ``folder/episode_XXX.npz`` (kept ones are not rerun)."""
+    """Stage 1: ``RECORD_DESIGN``'s episodes on ``env`` (a velocity-field env), saved as
+    ``folder/episode_XXX.npz`` (kept ones are not rerun)."""
     from shapeball_env.evaluation.harness import record_episode
     from shapeball_env.evaluation.policies import load_policy
 
     folder.mkdir(parents=True, exist_ok=True)
-    period = env.unwrapped.display.config.control_period_s
-    steps = max(1, round(cfg.record_s / period))
-    policy = load_policy("apf", env)
+    display = env.unwrapped.display.config
+    steps = max(1, round(cfg.record_s / display.control_period_s))
+    options = record_options(cfg.record_episodes, display.rows, display.cols)
+    kinds = [policy for _, policy in RECORD_DESIGN for _ in range(cfg.record_episodes)]
+    policies = {name: load_policy(name, env) for _, name in RECORD_DESIGN}
     paths = []
-    for i, options in enumerate(spread_episodes(cfg.record_episodes, cfg.seed)):
+    for i, (opts, name) in enumerate(zip(options, kinds)):
         path = folder / f"episode_{i:03d}.npz"
         if not path.exists():
-            traj = record_episode(env, policy, cfg.seed + i, options, max_steps=steps, meta={"policy": "apf"})
+            traj = record_episode(env, policies[name], cfg.seed + i, opts, max_steps=steps, meta={"policy": name})
             traj.save(path)
-            log(f"record: episode {i} ({traj.n_steps} steps) -> {path}")
+            log(f"record: episode {i} ({name}, field {opts['speed']:g} pixel/s, {traj.n_steps} steps) -> {path}")
         paths.append(path)
     return paths
 
@@ -336,7 +357,7 @@ def run_loop(
     write_text_atomically(out / "loop.json", json.dumps(meta, indent=1))
     times: dict[str, float] = {}
     t = time.monotonic()
-    env = display_env(hw, place_url)
+    env = display_env(hw, place_url, env_id=RECORD_ENV_ID)
     try:
         record(env, out / "record", cfg, log)
     finally:

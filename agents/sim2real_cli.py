@@ -37,8 +37,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the run folder")
     p.add_argument("--resume", action="store_true", help="continue the loop in a run folder that holds files")
     p.add_argument("--place-url", default=None, help="an emulator's /place URL: place the ball at each start")
-    p.add_argument("--record-episodes", type=POSITIVE_INT, default=8, help="APF episodes recorded for the fit")
-    p.add_argument("--record-s", type=POSITIVE, default=6.0, help="length of each recorded episode, s")
+    p.add_argument(
+        "--record-episodes",
+        type=POSITIVE_INT,
+        default=1,
+        help="episodes of each kind recorded for the fit (the APF on a field at 5 pixel/s, apf-coast at 2 and 8)",
+    )
+    p.add_argument("--record-s", type=POSITIVE, default=4.0, help="longest recorded episode, s")
     p.add_argument("--fit-evals", type=POSITIVE_INT, default=100, help="sysid objective evaluations per stage")
     p.add_argument("--timesteps", type=POSITIVE_INT, default=1_500_000, help="PPO env steps (after --init's)")
     p.add_argument(

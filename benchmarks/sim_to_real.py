@@ -42,8 +42,8 @@ MODELS = {
     "gain_spread": {"display": {"gain_spread": 0.15, "actuator_tau_s": 0.06}},
 }
 BUDGET = dict(
-    record_episodes=8,
-    record_s=6.0,
+    record_episodes=1,  # of each kind in agents.sim2real.RECORD_DESIGN
+    record_s=4.0,
     fit_evals=60,
     train_timesteps=500_000,  # on top of (b)'s 3M
     n_envs=256,
@@ -95,7 +95,7 @@ def run_model(name: str, steps: int, oracle: bool = False) -> None:
     try:
         hw = host_config(emu)
         t = time.monotonic()
-        env = S.display_env(hw, place_url)
+        env = S.display_env(hw, place_url, env_id=S.RECORD_ENV_ID)
         try:
             S.record(env, out / "record", cfg, log)
         finally:
@@ -233,7 +233,8 @@ def report() -> None:
         "The latency model's 0.115 s is under the APF's alpha (0.25 s): from a loop delay of 0.15 s on, the "
         "APF lost the ball on every paper trial we ran.",
         "",
-        f"Budgets: APF recording {BUDGET['record_episodes']} episodes x {BUDGET['record_s']:g} s; sysid with "
+        f"Budgets: APF recording {BUDGET['record_episodes']} episode of each kind of agents/sim2real.RECORD_DESIGN "
+        f"x {BUDGET['record_s']:g} s; sysid with "
         f"{BUDGET['fit_evals']} objective evaluations per delay / camera shift; PPO (repulsor action, "
         "agents/hyperparams/ppo_batched.yml, analytic backend, 256 worlds, seed 0, one seed per policy): (b) "
         "the kept default-physics model of benchmarks/results/rl (the best of its 3M-step run, at 2.1M steps), "

@@ -5,9 +5,10 @@ import argparse
 import json
 import math
 
+import numpy as np
 import pytest
 
-from agents.sim2real import LoopConfig, host_sensing, randomization_ranges, spread_episodes, train_config
+from agents.sim2real import RECORD_DESIGN, LoopConfig, host_sensing, randomization_ranges, record_options, train_config
 from agents.sim2real_cli import add_parser
 from shapeball_env.config import RANDOMIZABLE
 from shapeball_env.envs.env_config import env_config
@@ -45,12 +46,22 @@ def test_the_training_config_is_a_valid_env_config_of_the_fit_the_hosts_sensing_
     assert train_config(None, {}) == {"display": {}, "sensing": {}}
 
 
-def test_recorded_episodes_spread_over_the_surface_with_distant_goals():
-    eps = spread_episodes(20, seed=3)
-    assert eps == spread_episodes(20, seed=3)
+def test_the_recordings_are_sysids_design_each_along_a_diagonal_of_the_surface():
+    eps = record_options(2)
+    assert [(e["speed"], policy) for e, (_, policy) in zip(eps, [d for d in RECORD_DESIGN for _ in range(2)])] == [
+        (5.0, "apf"),
+        (5.0, "apf"),
+        (2.0, "apf-coast"),
+        (2.0, "apf-coast"),
+        (8.0, "apf-coast"),
+        (8.0, "apf-coast"),
+    ]
     for e in eps:
-        (s,), (g,) = e["start"], e["goal"]
-        assert all(1.5 <= v <= 8.5 for v in s + g) and math.dist(s, g) >= 3.0
+        (s,) = e["start"]
+        assert all(v in (1.5, 8.5) for v in s)
+        end = np.add(s, 7.0 * math.sqrt(2) * np.array([math.cos(e["angle"]), math.sin(e["angle"])]))
+        assert np.allclose(end, np.subtract(10.0, s))  # the field runs to the opposite corner
+    assert eps[0]["start"] != eps[1]["start"]
 
 
 @pytest.mark.parametrize(

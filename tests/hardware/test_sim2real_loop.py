@@ -17,7 +17,7 @@ HIDDEN = {
     "sensing": {"latency_s": 2 / 26},
 }
 TINY = [
-    *("--record-episodes 2 --record-s 2 --fit-evals 8 --timesteps 256 --n-envs 8 --trials 2 --trial-s 2".split()),
+    *("--record-episodes 1 --record-s 2 --fit-evals 8 --timesteps 256 --n-envs 8 --trials 2 --trial-s 2".split()),
 ]
 
 
@@ -38,9 +38,11 @@ def test_the_loop_walks_record_fit_train_score_in_one_folder_and_resumes(
     argv = ["--hardware", str(hw), "--out", str(out), "--place-url", emu.server.url + "/place", *TINY]
     assert _sim2real(argv) == 0, capsys.readouterr().err
     recordings = sorted((out / "record").glob("episode_*.npz"))
-    assert len(recordings) == 2
-    traj = Trajectory.load(recordings[0])
-    assert traj.n_steps == 52 and np.ptp(traj.heights_mm) > 1.0  # the APF shaped the surface
+    assert len(recordings) == 3  # the APF on a field, apf-coast launched at 2 and 8 pixel/s
+    trajs = [Trajectory.load(p) for p in recordings]
+    assert [t.meta["policy"] for t in trajs] == ["apf", "apf-coast", "apf-coast"]
+    assert trajs[0].n_steps == 52 and np.ptp(trajs[0].heights_mm) > 1.0  # the APF shaped the surface
+    assert np.abs(trajs[1].commands_mm[26:]).max() == 0.0  # flat after the launch
 
     fit = json.loads((out / "fit" / "fit.json").read_text())
     assert 0.06 < fit["values"]["gain_spread"] < 0.14  # the hidden spread, seen in the measured heights
