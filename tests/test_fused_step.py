@@ -86,6 +86,22 @@ def test_each_world_is_bit_identical_for_any_batch_size_and_thread_count():
         np.testing.assert_array_equal(split, a[0])
 
 
+def test_a_world_is_bit_identical_in_any_block_of_worlds():
+    """The compiled step runs the worlds in blocks of ``fused.BLOCK``, their substeps interleaved: the last 20
+    worlds of a batch of BLOCK + 8 (in two blocks) run bit for bit as a batch of those 20 worlds (one block)."""
+    from shapeball_env.analytic import fused
+
+    n = fused.BLOCK + 8
+    assert 12 < fused.BLOCK and n < 64  # a block boundary inside the subset; the serial twin
+    cls, kwargs = MultiBallVectorEnv, {"task": "position", "n_balls": 3}
+    whole = _run(cls, kwargs, "numba", n_worlds=n, steps=30)
+    part = _run(cls, kwargs, "numba", n_worlds=20, steps=30, worlds=list(range(n - 20, n)))
+    for a, b in zip(whole, part):
+        np.testing.assert_array_equal(a[0][n - 20 :], b[0])
+        np.testing.assert_array_equal(a[1][n - 20 :], b[1])
+        np.testing.assert_array_equal(a[4]["ball_positions"][n - 20 :], b[4]["ball_positions"])
+
+
 def test_a_nan_action_raises_naming_the_world_and_moves_nothing():
     env = ShapeBallVectorEnv(3, "position")
     env.reset(seed=0)

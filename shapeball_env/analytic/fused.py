@@ -4,10 +4,12 @@
 [0, max_height_mm] mm, the clipped entries counted; a non-finite entry anywhere stops it before any
 world moves), the actuators (``models.actuators``: the latched and delayed target, then at each skin
 update the lag and rate limit), the padded skin (``surface.padded_heights``), the physics substeps
-(``kernel_numba.substep_world``), the balls' state in pixels, the balls lost (centre off
+(``kernel_numba.roll_worlds``), the balls' state in pixels, the balls lost (centre off
 [0, rows] x [0, cols]), and from ``task_kernels`` the field's desired velocities, the observation
-vector, the task's rewards and success and the core's penalties. Each world is computed alone, so its
-numbers do not depend on the batch size or the number of threads.
+vector, the task's rewards and success and the core's penalties. The worlds go in blocks of ``BLOCK``
+(a block's substeps interleaved, which keeps the core busy while one world's substep waits on its
+last); each world is computed alone, so its numbers do not depend on the batch size, the blocks or the
+number of threads.
 
 ``CompiledTransition`` binds the kernel to an ``AnalyticBatch`` and the episode arrays of a
 ``BatchCore`` (``BatchCore.transition`` uses it where the batch offers one: the numba backend without
@@ -26,8 +28,10 @@ from numba import njit, prange
 from ..observation import ObservationSpec
 from ..tasks import Task
 from . import task_kernels as tk
-from .kernel_numba import PARALLEL_MIN_WORLDS, serial_twin, substep_world
+from .kernel_numba import PARALLEL_MIN_WORLDS, roll_worlds, serial_twin
 from .surface import PAD
+
+BLOCK = 32  # worlds stepped together, their substeps interleaved
 
 
 class FusedStep(NamedTuple):
@@ -57,122 +61,127 @@ def all_finite(actions):
 
 
 @njit(cache=True, inline="always")
-def validate_world(actions, heights, w, max_h):
-    """World ``w``'s actions clipped to [0, max_h] into ``heights``; the number of clipped entries."""
-    count = 0
-    for i in range(actions.shape[1]):
-        for j in range(actions.shape[2]):
-            a = np.float64(actions[w, i, j])
-            h = min(max(a, 0.0), max_h)
-            count += h != a
-            heights[w, i, j] = h
-    return count
+def validate(actions, heights, n_clipped, lo, hi, max_h):
+    """Worlds lo .. hi - 1's actions clipped to [0, max_h] into ``heights``, the clipped entries counted."""
+    for w in range(lo, hi):
+        count = 0
+        for i in range(actions.shape[1]):
+            for j in range(actions.shape[2]):
+                a = np.float64(actions[w, i, j])
+                h = min(max(a, 0.0), max_h)
+                count += h != a
+                heights[w, i, j] = h
+        n_clipped[w] = count
 
 
 @njit(cache=True, inline="always")
-def latch_target(w, command, gains, history, count, delay, target, max_h):
-    """``Actuators.begin_period`` for world ``w``: clip(gain command) latched, the delayed one in force."""
+def latch_target(lo, hi, command, gains, history, count, delay, target, max_h):
+    """``Actuators.begin_period`` for worlds lo .. hi - 1: clip(gain command) latched, the delayed one in force."""
     q = history.shape[0]
     rows, cols = command.shape[1], command.shape[2]
-    if q == 1:
-        for i in range(rows):
-            for j in range(cols):
-                target[w, i, j] = min(max(gains[w, i, j] * command[w, i, j], 0.0), max_h)
-        return
-    slot = count[w] % q
-    for i in range(rows):
-        for j in range(cols):
-            history[slot, w, i, j] = min(max(gains[w, i, j] * command[w, i, j], 0.0), max_h)
-    old = (count[w] - delay[w]) % q
-    for i in range(rows):
-        for j in range(cols):
-            target[w, i, j] = history[old, w, i, j]
-    count[w] += 1
+    for w in range(lo, hi):
+        if q == 1:
+            for i in range(rows):
+                for j in range(cols):
+                    target[w, i, j] = min(max(gains[w, i, j] * command[w, i, j], 0.0), max_h)
+        else:
+            slot = count[w] % q
+            for i in range(rows):
+                for j in range(cols):
+                    history[slot, w, i, j] = min(max(gains[w, i, j] * command[w, i, j], 0.0), max_h)
+            old = (count[w] - delay[w]) % q
+            for i in range(rows):
+                for j in range(cols):
+                    target[w, i, j] = history[old, w, i, j]
+            count[w] += 1
 
 
 @njit(cache=True, inline="always")
-def lag_update(w, actual, target, lag, rate_step):
-    """``Actuators.update`` for world ``w``: one skin update of the lag, at most ``rate_step`` mm."""
-    k, limit = lag[w, 0, 0], rate_step[w, 0, 0]
-    h, goal = actual[w], target[w]
-    if limit > 0.0:
-        for i in range(h.shape[0]):
-            for j in range(h.shape[1]):
-                h[i, j] += min(max(k * (goal[i, j] - h[i, j]), -limit), limit)
-    else:
-        for i in range(h.shape[0]):
-            for j in range(h.shape[1]):
-                h[i, j] += k * (goal[i, j] - h[i, j])
+def lag_update(lo, hi, actual, target, lag, rate_step):
+    """``Actuators.update`` for worlds lo .. hi - 1: one skin update of the lag, at most ``rate_step`` mm."""
+    for w in range(lo, hi):
+        k, limit = lag[w, 0, 0], rate_step[w, 0, 0]
+        for i in range(actual.shape[1]):
+            for j in range(actual.shape[2]):
+                if limit > 0.0:
+                    actual[w, i, j] += min(max(k * (target[w, i, j] - actual[w, i, j]), -limit), limit)
+                else:
+                    actual[w, i, j] += k * (target[w, i, j] - actual[w, i, j])
 
 
 @njit(cache=True, inline="always")
-def pad_world(w, actual, padded, width):
-    """``surface.padded_heights`` of world ``w`` (m) into the flat ``padded`` array, edges repeated."""
+def pad_worlds(lo, hi, actual, padded, width):
+    """``surface.padded_heights`` of worlds lo .. hi - 1 (m) into the flat ``padded`` array, edges repeated."""
     rows, cols = actual.shape[1], actual.shape[2]
-    base = w * (rows + 2 * PAD) * width
-    for i in range(rows + 2 * PAD):
-        src, row = actual[w, min(max(i - PAD, 0), rows - 1)], base + i * width
-        for j in range(cols):
-            padded[row + PAD + j] = src[j] * 1e-3
-        for j in range(PAD):
-            padded[row + j] = padded[row + PAD]
-            padded[row + PAD + cols + j] = padded[row + PAD + cols - 1]
+    for w in range(lo, hi):
+        base = w * (rows + 2 * PAD) * width
+        for i in range(rows + 2 * PAD):
+            src, row = min(max(i - PAD, 0), rows - 1), base + i * width
+            for j in range(cols):
+                padded[row + PAD + j] = actual[w, src, j] * 1e-3
+            for j in range(PAD):
+                padded[row + j] = padded[row + PAD]
+                padded[row + PAD + cols + j] = padded[row + PAD + cols - 1]
 
 
 @njit(cache=True, inline="always")
-def read_world(w, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on):
-    """World ``w``'s balls in pixel and pixel/s (dynamic ones, then the static ones) and which are on."""
-    for j in range(n_dyn):
-        m = w * n_dyn + j
-        positions[w, j, 0], positions[w, j, 1] = p[0, m] / pitch_m, p[1, m] / pitch_m
-        velocities[w, j, 0], velocities[w, j, 1] = v[0, m] / pitch_m, v[1, m] / pitch_m
-        on[w, j] = moving[m]
-    for k in range(static_p.shape[1]):
-        positions[w, n_dyn + k, 0] = static_p[w, k, 0] / pitch_m
-        positions[w, n_dyn + k, 1] = static_p[w, k, 1] / pitch_m
-        velocities[w, n_dyn + k, 0] = velocities[w, n_dyn + k, 1] = 0.0
-        on[w, n_dyn + k] = True
+def read_worlds(lo, hi, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on):
+    """Worlds lo .. hi - 1's balls in pixel and pixel/s (dynamic ones, then the static ones) and which are on."""
+    for w in range(lo, hi):
+        for j in range(n_dyn):
+            m = w * n_dyn + j
+            positions[w, j, 0], positions[w, j, 1] = p[0, m] / pitch_m, p[1, m] / pitch_m
+            velocities[w, j, 0], velocities[w, j, 1] = v[0, m] / pitch_m, v[1, m] / pitch_m
+            on[w, j] = moving[m]
+        for k in range(static_p.shape[1]):
+            positions[w, n_dyn + k, 0] = static_p[w, k, 0] / pitch_m
+            positions[w, n_dyn + k, 1] = static_p[w, k, 1] / pitch_m
+            velocities[w, n_dyn + k, 0] = velocities[w, n_dyn + k, 1] = 0.0
+            on[w, n_dyn + k] = True
 
 
 @njit(cache=True, inline="always")
-def count_lost(w, positions, rows, cols, lost, newly_lost):
+def count_lost(lo, hi, positions, rows, cols, lost, newly_lost):
     """Balls whose centre is off [0, rows] x [0, cols] pixel: ``lost`` so far, ``newly_lost`` now."""
-    for i in range(lost.shape[1]):
-        x, y = positions[w, i, 0], positions[w, i, 1]
-        off = not (x >= 0 and x <= rows and y >= 0 and y <= cols)
-        newly_lost[w, i] = off and not lost[w, i]
-        lost[w, i] = lost[w, i] or off
+    for w in range(lo, hi):
+        for i in range(lost.shape[1]):
+            x, y = positions[w, i, 0], positions[w, i, 1]
+            off = not (x >= 0 and x <= rows and y >= 0 and y <= cols)
+            newly_lost[w, i] = off and not lost[w, i]
+            lost[w, i] = lost[w, i] or off
 
 
 @njit(cache=True, inline="always")
-def step_world(w, heights, actuators, balls, c, steps, t, task, core, obs):
-    """One control period of world ``w`` from its validated ``heights`` (``transition``'s tuples)."""
+def step_block(lo, hi, actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs):
+    """One control period of worlds lo .. hi - 1 from their ``actions`` (``transition``'s tuples). Each helper
+    runs the whole block and indexes the arrays itself (no per-world views): numba's reference counts on
+    the arrays then come once per block, not per world."""
     gains, history, count, delay, lag, rate_step, actual, target, max_h = actuators
     p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, pitch_m = balls
     n_updates, n_up = steps
     goal_dict, goals, speed, direction, obstacles = task
     positions, velocities, on, lost, newly, desired, reward, success, clearance, penalty, clear_px, coll = core
     vec, achieved, desired32, block, observe_heights, low, high = obs
-    latch_target(w, heights, gains, history, count, delay, target, max_h)
+    validate(actions, heights, n_clipped, lo, hi, max_h)
+    latch_target(lo, hi, heights, gains, history, count, delay, target, max_h)
     for _ in range(n_updates):
-        lag_update(w, actual, target, lag, rate_step)
-        pad_world(w, actual, padded, c.width)
-        for _ in range(n_up):
-            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, n_dyn, c)
-    read_world(w, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on)
-    count_lost(w, positions, c.rows, c.cols, lost, newly)
+        lag_update(lo, hi, actual, target, lag, rate_step)
+        pad_worlds(lo, hi, actual, padded, c.width)
+        roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, lo, hi, n_dyn, n_up, c)
+    read_worlds(lo, hi, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on)
+    count_lost(lo, hi, positions, c.rows, c.cols, lost, newly)
     n = lost.shape[1]
-    pos, vel = positions[w, :n], velocities[w, :n]
-    tk.desired_velocity(t, pos, speed[w], direction[w], desired[w])
-    tk.observe(vec[w], pos, vel, block, goals[w], desired[w], obstacles, actual[w], observe_heights, low, high)
+    tk.desired_velocity(t, lo, hi, n, positions, speed, direction, desired)
+    tk.observe(lo, hi, n, vec, positions, velocities, block, goals, desired, obstacles, actual, observe_heights, low, high)
     if goal_dict:
-        achieved[w, 0], achieved[w, 1] = vec[w, 0], vec[w, 1]
-        desired32[w, 0], desired32[w, 1] = np.float32(goals[w, 0, 0]), np.float32(goals[w, 0, 1])
+        for w in range(lo, hi):
+            achieved[w, 0], achieved[w, 1] = vec[w, 0], vec[w, 1]
+            desired32[w, 0], desired32[w, 1] = np.float32(goals[w, 0, 0]), np.float32(goals[w, 0, 1])
     tk.task_scores(
-        t, goal_dict, pos, vel, goals[w], speed[w], achieved[w], desired32[w], obstacles, desired[w], reward[w],
-        success[w],
+        t, lo, hi, n, goal_dict, positions, velocities, goals, speed, achieved, desired32, obstacles, desired, reward,
+        success,
     )  # fmt: skip
-    tk.penalties(t, newly[w], lost[w], pos, penalty, clear_px, coll, reward[w], clearance[w])
+    tk.penalties(t, lo, hi, n, newly, lost, positions, penalty, clear_px, coll, reward, clearance)
 
 
 def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs):
@@ -185,9 +194,9 @@ def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, 
     (vector, achieved and desired goals, block kind, observe_heights, low, high) as tuples."""
     if not all_finite(actions):  # on this thread: one parallel region per call
         return False
-    for w in prange(actions.shape[0]):
-        n_clipped[w] = validate_world(actions, heights, w, max_h)
-        step_world(w, heights, actuators, balls, c, steps, t, task, core, obs)
+    b = actions.shape[0]
+    for k in prange((b + BLOCK - 1) // BLOCK):
+        step_block(k * BLOCK, min(b, (k + 1) * BLOCK), actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs)
     return True
 
 

@@ -1,15 +1,21 @@
 """The rolling substeps compiled with numba (``AnalyticConfig(backend="numba")``).
 
 The same equations, in the same order, as the numpy path, one small function per step of it:
-``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``roll_velocity`` and ``dissipate``
-(``dynamics.RollingBall.substep``), ``apply_edges`` (``contacts.Edges.apply``), ``ball_contacts``
-(``contacts.BallContacts.apply``, in 3-D: ``ball_centre``, ``resolve_pair``), ``airborne`` and ``fly``
-(``flight``); ``substep_world`` runs
-one substep of one world with them and ``roll`` runs ``n_sub`` substeps of every world, worlds in
-parallel (``prange``; ``roll_serial`` the same on the calling thread, for batches under
-``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same order whatever the batch size or
-the number of threads, so its numbers are bit for bit the same; it agrees with the numpy path to
-rounding (tests: 1e-9 pixel). The constants travel in one ``Physics`` tuple. Units as there: m, m/s, s.
+``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``offset_contact``
+(``dynamics.RollingBall.offset_surface``), ``roll_velocity`` and ``dissipate``
+(``dynamics.RollingBall.substep``), ``edges`` (``contacts.Edges.apply``), ``ball_centre`` and
+``resolve_pair`` (``contacts.BallContacts``, in 3-D), ``airborne`` (``flight``); ``roll_worlds`` runs
+``n_sub`` substeps of a range of worlds with them (the balls' rolling or flight, the edges, the ball
+contacts) and ``roll`` runs every world, worlds in parallel (``prange``; ``roll_serial`` the same on the
+calling thread, for batches under ``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same
+order whatever the batch size or the number of threads, so its numbers are bit for bit the same; it
+agrees with the numpy path to rounding (tests: 1e-9 pixel). The constants travel in one ``Physics``
+tuple. Units as there: m, m/s, s.
+
+The helpers take and return numbers (those reading ``padded`` do so without loops or branches), and
+``roll_worlds`` indexes its own arrays: numba then keeps no reference counts inside the substep loop
+(an atomic increment and decrement per array and call, most of a substep's time and the threads'
+contention before).
 """
 
 from __future__ import annotations
@@ -144,30 +150,39 @@ from . import footprint  # noqa: E402  (imports _weights above: after it is defi
 
 
 @njit(cache=True, inline="always")
+def _row(g0, g1, g2, g3, wy):
+    """One knot row's (h, dh/dy, d^2h/dy^2) sums with the y weights ``wy`` (``_weights``)."""
+    return (
+        g0 * wy[0] + g1 * wy[1] + g2 * wy[2] + g3 * wy[3],
+        g0 * wy[4] + g1 * wy[5] + g2 * wy[6] + g3 * wy[7],
+        g0 * wy[8] + g1 * wy[9] + g2 * wy[10] + g3 * wy[11],
+    )
+
+
+@njit(cache=True, inline="always")
+def _add_row(acc, i, a, wx):
+    """The sums (h, hx, hy, hxx, hxy, hyy) with row ``i``'s ``a`` (``_row``) weighted by ``wx`` added."""
+    h, hx, hy, hxx, hxy, hyy = acc
+    a0, a1, a2 = a
+    return h + wx[i] * a0, hx + wx[4 + i] * a0, hy + wx[i] * a1, hxx + wx[8 + i] * a0, hxy + wx[4 + i] * a1, hyy + wx[i] * a2
+
+
+@njit(cache=True, inline="always")
 def surface_derivatives(padded, offset, px, py, c, inv_w):
-    """(h, hx, hy, hxx, hxy, hyy) at (px, py) m on the padded heights from ``offset``, as SurfaceSampler.evaluate."""
+    """(h, hx, hy, hxx, hxy, hyy) at (px, py) m on the padded heights from ``offset``, as SurfaceSampler.evaluate.
+    Without loops or branches around the reads of ``padded``: numba's reference counts on it cancel."""
     inv_pitch, width = c.inv_pitch, c.width
     sx, sy = px * inv_pitch - 0.5, py * inv_pitch - 0.5
     ix, iy = min(max(math.floor(sx), -1.0), c.rows - 1.0), min(max(math.floor(sy), -1.0), c.cols - 1.0)
     wx = _weights(sx - ix, c.mode, inv_w, c.shape)
     wy = _weights(sy - iy, c.mode, inv_w, c.shape)
-    start = offset + (int(ix) + 1) * width + (int(iy) + 1)
-    h = hx = hy = hxx = hxy = hyy = 0.0
-    for i in range(4):
-        b = start + i * width
-        g0, g1, g2, g3 = padded[b], padded[b + 1], padded[b + 2], padded[b + 3]
-        a0 = g0 * wy[0] + g1 * wy[1] + g2 * wy[2] + g3 * wy[3]
-        a1 = g0 * wy[4] + g1 * wy[5] + g2 * wy[6] + g3 * wy[7]
-        a2 = g0 * wy[8] + g1 * wy[9] + g2 * wy[10] + g3 * wy[11]
-        if i == 0:
-            h, hx, hy, hxx, hxy, hyy = wx[0] * a0, wx[4] * a0, wx[0] * a1, wx[8] * a0, wx[4] * a1, wx[0] * a2
-        else:
-            h += wx[i] * a0
-            hx += wx[4 + i] * a0
-            hy += wx[i] * a1
-            hxx += wx[8 + i] * a0
-            hxy += wx[4 + i] * a1
-            hyy += wx[i] * a2
+    b0 = offset + (int(ix) + 1) * width + (int(iy) + 1)
+    b1, b2, b3 = b0 + width, b0 + 2 * width, b0 + 3 * width
+    a0, a1, a2 = _row(padded[b0], padded[b0 + 1], padded[b0 + 2], padded[b0 + 3], wy)
+    acc = wx[0] * a0, wx[4] * a0, wx[0] * a1, wx[8] * a0, wx[4] * a1, wx[0] * a2
+    acc = _add_row(acc, 1, _row(padded[b1], padded[b1 + 1], padded[b1 + 2], padded[b1 + 3], wy), wx)
+    acc = _add_row(acc, 2, _row(padded[b2], padded[b2 + 1], padded[b2 + 2], padded[b2 + 3], wy), wx)
+    h, hx, hy, hxx, hxy, hyy = _add_row(acc, 3, _row(padded[b3], padded[b3 + 1], padded[b3 + 2], padded[b3 + 3], wy), wx)
     k1 = inv_pitch
     k2 = inv_pitch * inv_pitch
     return h, hx * k1, hy * k1, hxx * k2, hxy * k2, hyy * k2
@@ -186,21 +201,9 @@ def dissipate(vx, vy, damp, k_roll, vkv, s, dt, c):
 
 
 @njit(cache=True, inline="always")
-def contact_surface(padded, offset, px, py, c, inv_w):
-    """(Z m; grad H x, y; Hess H xx, xy, yy) of the surface a centre at (px, py) m rides
-    (RollingBall.contact_surface): the footprint contact (``footprint.contact``) or the offset surface; Z the
-    offset surface's height (``contacts.centre_above``), computed only where the ball may fly (else 0)."""
-    if c.footprint_n > 0:
-        gx, gy, kxx, kxy, kyy = footprint.contact(
-            padded, offset, px, py, c.r, c.footprint_n, c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w,
-            c.shape, c.min_det,
-        )  # fmt: skip
-        z = 0.0
-        if c.flight:
-            h, hx, hy = surface_derivatives(padded, offset, px, py, c, inv_w)[:3]
-            z = h + c.r * math.sqrt(1.0 + hx * hx + hy * hy)
-        return z, gx, gy, kxx, kxy, kyy
-    h, hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offset, px, py, c, inv_w)
+def offset_contact(h, hx, hy, hxx, hxy, hyy, c):
+    """(Z m; grad H x, y; Hess H xx, xy, yy) of the offset surface from the skin's h, grad h, Hess h
+    (``dynamics.RollingBall.offset_surface``; Z: ``contacts.centre_above``)."""
     r = c.r
     s = math.sqrt(1.0 + hx * hx + hy * hy)
     q = r / s
@@ -212,164 +215,186 @@ def contact_surface(padded, offset, px, py, c, inv_w):
 
 
 @njit(cache=True, inline="always")
-def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, state, m, c):
+def roll_velocity(vx, vy, gx, gy, kxx, kxy, kyy, dt, damp, k_roll, slope_x, slope_y, c):
     """One substep's velocity on the contact surface (RollingBall.substep): gravity and the centripetal
     term along grad H (with the footprint contact, the rolling transfer from the last substep's plane
-    instead of the centripetal term; the slope rows of ``state`` (``flight.STATE_ROWS``, M) updated), then
-    ``dissipate``."""
+    ``slope`` instead of the centripetal term; the slope then this one's), then ``dissipate``: (vx, vy,
+    slope_x, slope_y)."""
     vkv = kxx * vx * vx + 2.0 * kxy * vx * vy + kyy * vy * vy
     s = 1.0 + gx * gx + gy * gy
     if c.footprint_n > 0:
         if dt > 0.0:
-            vx, vy = footprint.transfer(vx, vy, state[0, m], state[1, m], gx, gy)
-        state[0, m], state[1, m] = gx, gy
+            vx, vy = footprint.transfer(vx, vy, slope_x, slope_y, gx, gy)
+        slope_x, slope_y = gx, gy
         f = c.hollow * c.g / s * dt
     else:
         f = (c.hollow * c.g + vkv) / s * dt
-    return dissipate(vx - f * gx, vy - f * gy, damp, k_roll, vkv, s, dt, c)
+    vx, vy = dissipate(vx - f * gx, vy - f * gy, damp, k_roll, vkv, s, dt, c)
+    return vx, vy, slope_x, slope_y
 
 
 @njit(cache=True, inline="always")
-def apply_edges(p, v, moving, dt, damp, m, x, y, vx, vy, c):
-    """Ball ``m`` moved to (x, y) at (vx, vy): stopped at the rim, or frozen once off the surface (Edges.apply)."""
-    r = c.r
+def edges(x, y, vx, vy, moving, c):
+    """A ball moved to (x, y) at (vx, vy): stopped at the rim (Edges.apply); (x, y, vx, vy, whether it
+    leaves the surface now)."""
+    r, leaves = c.r, False
     if c.rim:
         cx, cy = min(max(x, r), c.size_x - r), min(max(y, r), c.size_y - r)
-        if moving[m]:
+        if moving:
             if cx != x:
                 x, vx = cx, 0.0
             if cy != y:
                 y, vy = cy, 0.0
-    elif moving[m] and (abs(x - 0.5 * c.size_x) > 0.5 * c.size_x or abs(y - 0.5 * c.size_y) > 0.5 * c.size_y):
-        moving[m], dt[m], damp[m] = False, 0.0, 1.0
-    p[0, m], p[1, m], v[0, m], v[1, m] = x, y, vx, vy
+    elif moving and (abs(x - 0.5 * c.size_x) > 0.5 * c.size_x or abs(y - 0.5 * c.size_y) > 0.5 * c.size_y):
+        leaves = True
+    return x, y, vx, vy, leaves
 
 
-@njit(cache=True, inline="always")
-def ball_centre(padded, offsets, inv_w, p, m, c):
-    """(Z m, dZ/dx, dZ/dy) of dynamic ball ``m``'s centre (``contacts.centre_above``; discs: (r, 0, 0))."""
-    if not c.contact_3d:
-        return c.r, 0.0, 0.0
+@njit(cache=True)
+def ball_centre(padded, offset, px, py, inv_w, c):
+    """(Z m, dZ/dx, dZ/dy) of a dynamic ball's centre at (px, py) m on the 3-D contact (``contacts.centre_above``
+    of ``footprint.skin_point``). Compiled on its own (not inlined): its reference count on ``padded`` is its own."""
     h, hx, hy, hxx, hxy, hyy = footprint.skin_point(
-        padded, offsets[m], p[0, m], p[1, m], c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w[m], c.shape
+        padded, offset, px, py, c.inv_pitch, c.width, c.rows, c.cols, c.mode, inv_w, c.shape
     )
     return _centre_above(h, hx, hy, hxx, hxy, hyy, c.r)
 
 
 @njit(cache=True, inline="always")
-def resolve_pair(p, v, a, b, dx, dy, dz, gax, gay, gbx, gby, c):
-    """Ball ``a`` against dynamic ball ``b`` (b < 0: a static one) if their centres, (dx, dy, dz)
-    m apart, are nearer than 2r in 3-D (``contacts.BallContacts._resolve``)."""
+def resolve_pair(vax, vay, vbx, vby, dynamic, dx, dy, dz, gax, gay, gbx, gby, c):
+    """Ball a at velocity (vax, vay) m/s against ball b (``dynamic``; else a static one, (vbx, vby) 0) if
+    their centres, (dx, dy, dz) m apart, are nearer than 2r in 3-D (``contacts.BallContacts._resolve``):
+    (whether they touch, a's push (m; b's is minus it where dynamic), the velocities after)."""
     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if dist >= 2.0 * c.r:
-        return
-    flat = math.sqrt(dx * dx + dy * dy)
-    ex, ey = (dx / flat, dy / flat) if flat > 0 else (1.0, 0.0)
-    nx, ny, nz = (dx / dist, dy / dist, dz / dist) if dist > 0 else (1.0, 0.0, 0.0)
-    ov = math.sqrt(max(4.0 * c.r * c.r - dz * dz, 0.0)) - flat
-    dynamic = b >= 0
-    cax, cay, cbx, cby, uax, uay, ubx, uby, k = _pair_response(nx, ny, nz, gax, gay, gbx, gby, 1.0 if dynamic else 0.0)
-    rate = cax * v[0, a] + cay * v[1, a]
-    share = 0.5 if dynamic else 1.0
-    p[0, a] += share * ov * ex
-    p[1, a] += share * ov * ey
-    if dynamic:
-        rate = rate - (cbx * v[0, b] + cby * v[1, b])
-        p[0, b] -= share * ov * ex
-        p[1, b] -= share * ov * ey
-    lam = -(1.0 + c.restitution) * min(rate, 0.0) / k if k > 0 else 0.0
-    dvax = dvay = dvbx = dvby = 0.0
-    if c.ball_friction > 0.0:
-        vbx, vby = (v[0, b], v[1, b]) if dynamic else (0.0, 0.0)
-        dvax, dvay, dvbx, dvby = _friction_response(
-            nx, ny, nz, gax, gay, gbx, gby, v[0, a], v[1, a], vbx, vby, 1.0 if dynamic else 0.0, lam, min(rate, 0.0),
-            c.ball_restitution, c.ball_friction,
-        )  # fmt: skip
-    v[0, a] += lam * uax
-    v[1, a] += lam * uay
-    if dynamic:
-        v[0, b] -= lam * ubx
-        v[1, b] -= lam * uby
-    if c.ball_friction > 0.0:
-        v[0, a] += dvax
-        v[1, a] += dvay
-        if dynamic:
-            v[0, b] += dvbx
-            v[1, b] += dvby
-
-
-@njit(cache=True, inline="always")
-def ball_contacts(p, v, moving, static_p, w, n_dyn, padded, offsets, inv_w, c):
-    """The contacts of world ``w``'s balls in 3-D, in BallContacts.apply's order: dynamic pairs, then each
-    dynamic ball against the static ones."""
-    d2min = (2.0 * c.r) ** 2
-    for i in range(n_dyn):
-        a = w * n_dyn + i
-        for j in range(i + 1, n_dyn):
-            b = w * n_dyn + j
-            dx, dy = p[0, a] - p[0, b], p[1, a] - p[1, b]
-            if dx * dx + dy * dy < d2min and moving[a] and moving[b]:
-                za, gax, gay = ball_centre(padded, offsets, inv_w, p, a, c)
-                zb, gbx, gby = ball_centre(padded, offsets, inv_w, p, b, c)
-                resolve_pair(p, v, a, b, dx, dy, za - zb, gax, gay, gbx, gby, c)
-    for i in range(n_dyn):
-        a = w * n_dyn + i
-        for k in range(static_p.shape[1]):
-            dx, dy = p[0, a] - static_p[w, k, 0], p[1, a] - static_p[w, k, 1]
-            if dx * dx + dy * dy < d2min and moving[a]:
-                za, gax, gay = ball_centre(padded, offsets, inv_w, p, a, c)
-                resolve_pair(p, v, a, -1, dx, dy, za - c.r, gax, gay, 0.0, 0.0, c)
-
-
-@njit(cache=True, inline="always")
-def airborne(state, v, m, z, gx, gy, dt, c):
-    """Whether ball ``m`` is in the air this substep (``flight``): an airborne ball lands where the contact
-    surface's height ``z`` m reaches its centre (its velocity then the landing's, ``flight.landing``); a rolling
-    one takes off where the surface fell more than g dt^2 / 2 below its centre (``flight.takeoff``)."""
-    if dt <= 0.0:
-        return False
-    if state[AIRBORNE, m] > 0.0:
-        if z < state[HEIGHT, m]:
-            return True
-        v[0, m], v[1, m] = _landing(
-            v[0, m], v[1, m], state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m], gx, gy
+    hit = dist < 2.0 * c.r
+    pushx = pushy = 0.0
+    if hit:
+        flat = math.sqrt(dx * dx + dy * dy)
+        ex, ey = (dx / flat, dy / flat) if flat > 0 else (1.0, 0.0)
+        nx, ny, nz = (dx / dist, dy / dist, dz / dist) if dist > 0 else (1.0, 0.0, 0.0)
+        ov = math.sqrt(max(4.0 * c.r * c.r - dz * dz, 0.0)) - flat
+        cax, cay, cbx, cby, uax, uay, ubx, uby, k = _pair_response(
+            nx, ny, nz, gax, gay, gbx, gby, 1.0 if dynamic else 0.0
         )
-        state[AIRBORNE, m], state[SLOPE, m], state[SLOPE + 1, m] = 0.0, gx, gy
-        return False
-    if z < state[HEIGHT, m] - 0.5 * c.g * dt * dt:
-        w, sx, sy, sz = _takeoff(v[0, m], v[1, m], state[SLOPE, m], state[SLOPE + 1, m])
-        state[AIRBORNE, m], state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m] = 1.0, w, sx, sy, sz
-        return True
-    return False
+        rate = cax * vax + cay * vay
+        share = 0.5 if dynamic else 1.0
+        pushx, pushy = share * ov * ex, share * ov * ey
+        if dynamic:
+            rate = rate - (cbx * vbx + cby * vby)
+        lam = -(1.0 + c.restitution) * min(rate, 0.0) / k if k > 0 else 0.0
+        dvax = dvay = dvbx = dvby = 0.0
+        if c.ball_friction > 0.0:
+            dvax, dvay, dvbx, dvby = _friction_response(
+                nx, ny, nz, gax, gay, gbx, gby, vax, vay, vbx, vby, 1.0 if dynamic else 0.0, lam, min(rate, 0.0),
+                c.ball_restitution, c.ball_friction,
+            )  # fmt: skip
+        vax, vay = vax + lam * uax, vay + lam * uay
+        if dynamic:
+            vbx, vby = vbx - lam * ubx, vby - lam * uby
+        if c.ball_friction > 0.0:
+            vax, vay = vax + dvax, vay + dvay
+            if dynamic:
+                vbx, vby = vbx + dvbx, vby + dvby
+    return hit, pushx, pushy, vax, vay, vbx, vby
 
 
 @njit(cache=True, inline="always")
-def fly(p, v, moving, dt, damp, state, m, c):
-    """One substep of ball ``m`` in the air: damping only, gravity on its vertical velocity, then the edges."""
-    d, t = damp[m], dt[m]
-    vx, vy = v[0, m] * d, v[1, m] * d
-    state[LIFT, m] = state[LIFT, m] * d - c.g * t
-    for k in range(SPIN, SPIN + 3):
-        state[k, m] *= d
-    state[HEIGHT, m] += state[LIFT, m] * t
-    apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * t, p[1, m] + vy * t, vx, vy, c)
+def airborne(up, height, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy, z, gx, gy, dt, c):
+    """Whether a ball is in the air this substep (``flight``) and its flight state after the test (``up``
+    1.0 in the air, the centre's ``height`` m, ``lift`` m/s, the spin, the last ``slope``) and velocity:
+    an airborne ball lands where the contact surface's height ``z`` m reaches its centre (its velocity then
+    the landing's, ``flight.landing``); a rolling one takes off where the surface fell more than g dt^2 / 2
+    below its centre (``flight.takeoff``)."""
+    flying = False
+    if dt > 0.0:
+        if up > 0.0:
+            if z < height:
+                flying = True
+            else:
+                vx, vy = _landing(vx, vy, lift, spin_x, spin_y, spin_z, gx, gy)
+                up, slope_x, slope_y = 0.0, gx, gy
+        elif z < height - 0.5 * c.g * dt * dt:
+            lift, spin_x, spin_y, spin_z = _takeoff(vx, vy, slope_x, slope_y)
+            up, flying = 1.0, True
+    return flying, up, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy
 
 
 @njit(cache=True, inline="always")
-def substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, n_dyn, c):
-    """One substep of world ``w``: each dynamic ball rolls (contact, velocity, edges) or flies, then the
-    contacts."""
-    for j in range(n_dyn):
-        m = w * n_dyn + j
-        z, gx, gy, kxx, kxy, kyy = contact_surface(padded, offsets[m], p[0, m], p[1, m], c, inv_w[m])
-        if c.flight and airborne(state, v, m, z, gx, gy, dt[m], c):
-            fly(p, v, moving, dt, damp, state, m, c)
-            continue
-        vx, vy = roll_velocity(v[0, m], v[1, m], gx, gy, kxx, kxy, kyy, dt[m], damp[m], k_roll[m], state, m, c)
-        if c.flight:  # where the centre will be: the next substep's takeoff test
-            state[HEIGHT, m], state[SLOPE, m], state[SLOPE + 1, m] = z + (gx * vx + gy * vy) * dt[m], gx, gy
-        apply_edges(p, v, moving, dt, damp, m, p[0, m] + vx * dt[m], p[1, m] + vy * dt[m], vx, vy, c)
-    ball_contacts(p, v, moving, static_p, w, n_dyn, padded, offsets, inv_w, c)
+def roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, lo, hi, n_dyn, n_sub, c):
+    """``n_sub`` substeps of worlds lo .. hi - 1, the worlds' substeps interleaved (each world's own numbers
+    in the same order whatever lo and hi). Per substep and world: each dynamic ball rolls (contact,
+    velocity, edges) or flies (damping only, gravity on its vertical velocity, then the edges), then the
+    contacts (in BallContacts.apply's order: dynamic pairs, then each dynamic ball against the static
+    ones). The arrays are this function's own and the helpers take numbers (or only read an array without
+    branching): numba then keeps no reference counts inside the loops, which cost most of a substep."""
+    d2min = (2.0 * c.r) ** 2
+    for _ in range(n_sub):
+        for w in range(lo, hi):
+            for j in range(n_dyn):
+                m = w * n_dyn + j
+                x, y, vx, vy, t, d = p[0, m], p[1, m], v[0, m], v[1, m], dt[m], damp[m]
+                slope_x, slope_y, up, height = state[SLOPE, m], state[SLOPE + 1, m], state[AIRBORNE, m], state[HEIGHT, m]
+                lift, spin_x, spin_y, spin_z = state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m]
+                h, hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offsets[m], x, y, c, inv_w[m])
+                if c.footprint_n > 0:  # RollingBall.contact_surface: the footprint contact, Z where it may fly
+                    gx, gy, kxx, kxy, kyy = footprint.contact(
+                        padded, offsets[m], x, y, c.r, c.footprint_n, c.inv_pitch, c.width, c.rows, c.cols, c.mode,
+                        inv_w[m], c.shape, c.min_det,
+                    )  # fmt: skip
+                    z = h + c.r * math.sqrt(1.0 + hx * hx + hy * hy) if c.flight else 0.0
+                else:
+                    z, gx, gy, kxx, kxy, kyy = offset_contact(h, hx, hy, hxx, hxy, hyy, c)
+                flying = False
+                if c.flight:
+                    flying, up, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy = airborne(
+                        up, height, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy, z, gx, gy, t, c
+                    )
+                if flying:
+                    vx, vy = vx * d, vy * d
+                    lift = lift * d - c.g * t
+                    spin_x, spin_y, spin_z = spin_x * d, spin_y * d, spin_z * d
+                    height += lift * t
+                else:
+                    vx, vy, slope_x, slope_y = roll_velocity(
+                        vx, vy, gx, gy, kxx, kxy, kyy, t, d, k_roll[m], slope_x, slope_y, c
+                    )
+                    if c.flight:  # where the centre will be: the next substep's takeoff test
+                        height, slope_x, slope_y = z + (gx * vx + gy * vy) * t, gx, gy
+                x, y, vx, vy, leaves = edges(x + vx * t, y + vy * t, vx, vy, moving[m], c)
+                if leaves:
+                    moving[m], dt[m], damp[m] = False, 0.0, 1.0
+                p[0, m], p[1, m], v[0, m], v[1, m] = x, y, vx, vy
+                state[SLOPE, m], state[SLOPE + 1, m], state[AIRBORNE, m], state[HEIGHT, m] = slope_x, slope_y, up, height
+                state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m] = lift, spin_x, spin_y, spin_z
+            for i in range(n_dyn):
+                a = w * n_dyn + i
+                for j in range(i + 1, n_dyn):
+                    b = w * n_dyn + j
+                    dx, dy = p[0, a] - p[0, b], p[1, a] - p[1, b]
+                    if dx * dx + dy * dy < d2min and moving[a] and moving[b]:
+                        za, gax, gay = zb, gbx, gby = c.r, 0.0, 0.0  # discs: level, at a static ball's height
+                        if c.contact_3d:
+                            za, gax, gay = ball_centre(padded, offsets[a], p[0, a], p[1, a], inv_w[a], c)
+                            zb, gbx, gby = ball_centre(padded, offsets[b], p[0, b], p[1, b], inv_w[b], c)
+                        hit, pushx, pushy, vax, vay, vbx, vby = resolve_pair(
+                            v[0, a], v[1, a], v[0, b], v[1, b], True, dx, dy, za - zb, gax, gay, gbx, gby, c
+                        )
+                        if hit:
+                            p[0, a], p[1, a], p[0, b], p[1, b] = p[0, a] + pushx, p[1, a] + pushy, p[0, b] - pushx, p[1, b] - pushy
+                            v[0, a], v[1, a], v[0, b], v[1, b] = vax, vay, vbx, vby
+            for i in range(n_dyn):
+                a = w * n_dyn + i
+                for k in range(static_p.shape[1]):
+                    dx, dy = p[0, a] - static_p[w, k, 0], p[1, a] - static_p[w, k, 1]
+                    if dx * dx + dy * dy < d2min and moving[a]:
+                        za, gax, gay = c.r, 0.0, 0.0
+                        if c.contact_3d:
+                            za, gax, gay = ball_centre(padded, offsets[a], p[0, a], p[1, a], inv_w[a], c)
+                        hit, pushx, pushy, vax, vay, _, _ = resolve_pair(
+                            v[0, a], v[1, a], 0.0, 0.0, False, dx, dy, za - c.r, gax, gay, 0.0, 0.0, c
+                        )
+                        if hit:
+                            p[0, a], p[1, a], v[0, a], v[1, a] = p[0, a] + pushx, p[1, a] + pushy, vax, vay
 
 
 def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, n_sub, c):
@@ -378,8 +403,7 @@ def _roll(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, stat
     inv_w (M,) 1 / the square pads' edge width (1/pixel) per ball; static_p (N, n_static, 2) m; state
     (``flight.STATE_ROWS``, M) the contact's slope at the last substep (NaN: none yet) and the flight."""
     for w in prange(p.shape[1] // n_dyn):
-        for _ in range(n_sub):
-            substep_world(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, n_dyn, c)
+        roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, w, w + 1, n_dyn, n_sub, c)
 
 
 def serial_twin(func):

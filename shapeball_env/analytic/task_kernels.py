@@ -88,17 +88,19 @@ def block_kind(spec: ObservationSpec) -> int:
 
 
 @njit(cache=True, inline="always")
-def desired_velocity(t, pos, speed, direction, out):
-    """The field tasks' desired velocities (n, 2) at ``pos`` into ``out``: Eq. (29) or Eq. (18)."""
-    for i in range(pos.shape[0]):
-        if t.code == VELOCITY_FIELD:
-            out[i, 0], out[i, 1] = speed * direction[0], speed * direction[1]
-        elif t.code == LIMIT_CYCLE:
-            xd, yd = pos[i, 0] - t.centre_x, pos[i, 1] - t.centre_y
-            rho2 = xd * xd + yd * yd
-            v_i, v_o = t.r_inner**2 - rho2, t.r_outer**2 - rho2
-            radial = v_i - 1.0 if v_i > 0 else (v_o - 1.0 if v_o < 0 else 0.0)
-            out[i, 0], out[i, 1] = t.gamma * (-yd + xd * radial), t.gamma * (xd + yd * radial)
+def desired_velocity(t, lo, hi, n, positions, speed, direction, out):
+    """The field tasks' desired velocities of worlds lo .. hi - 1's n balls at ``positions`` into ``out``
+    (B, n, 2): Eq. (29) or Eq. (18)."""
+    for w in range(lo, hi):
+        for i in range(n):
+            if t.code == VELOCITY_FIELD:
+                out[w, i, 0], out[w, i, 1] = speed[w] * direction[w, 0], speed[w] * direction[w, 1]
+            elif t.code == LIMIT_CYCLE:
+                xd, yd = positions[w, i, 0] - t.centre_x, positions[w, i, 1] - t.centre_y
+                rho2 = xd * xd + yd * yd
+                v_i, v_o = t.r_inner**2 - rho2, t.r_outer**2 - rho2
+                radial = v_i - 1.0 if v_i > 0 else (v_o - 1.0 if v_o < 0 else 0.0)
+                out[w, i, 0], out[w, i, 1] = t.gamma * (-yd + xd * radial), t.gamma * (xd + yd * radial)
 
 
 @njit(cache=True, inline="always")
@@ -109,105 +111,123 @@ def _goal_distance32(ax, ay, gx, gy):
 
 
 @njit(cache=True, inline="always")
-def task_scores(t, goal_dict, pos, vel, goals, speed, achieved32, desired32, obstacles, desired, reward, success):
-    """The task's reward (n,) and success (n,) of one world (``Task.reward`` / ``Task.success``);
-    ``speed`` the uniform field's episode speed, ``achieved32``, ``desired32`` the float32 Dict goals
-    (one-ball goal tasks), ``desired`` the field's velocities (``desired_velocity``)."""
-    n = pos.shape[0]
-    if t.code == POSITION or t.code == OBSTACLE:
-        for i in range(n):
-            if goal_dict:  # PositionTask.goal_reward on the float32 goals (ObstacleTask's in float64)
-                ax, ay = achieved32[0], achieved32[1]
-                if t.code == POSITION:
-                    d32 = _goal_distance32(ax, ay, desired32[0], desired32[1])
-                    r = -(1.0 if d32 >= np.float32(t.success_radius) else 0.0) if t.sparse else -float(d32)
+def task_scores(
+    t, lo, hi, n, goal_dict, positions, velocities, goals, speed, achieved32, desired32, obstacles, desired, reward,
+    success,
+):  # fmt: skip
+    """The task's reward (B, n) and success (B, n) of worlds lo .. hi - 1 (``Task.reward`` / ``Task.success``);
+    ``speed`` (B,) the uniform field's episode speed, ``achieved32``, ``desired32`` (B, 2) the float32 Dict
+    goals (one-ball goal tasks), ``desired`` (B, n, 2) the field's velocities (``desired_velocity``)."""
+    for w in range(lo, hi):
+        if t.code == POSITION or t.code == OBSTACLE:
+            for i in range(n):
+                if goal_dict:  # PositionTask.goal_reward on the float32 goals (ObstacleTask's in float64)
+                    ax, ay = achieved32[w, 0], achieved32[w, 1]
+                    if t.code == POSITION:
+                        d32 = _goal_distance32(ax, ay, desired32[w, 0], desired32[w, 1])
+                        r = -(1.0 if d32 >= np.float32(t.success_radius) else 0.0) if t.sparse else -float(d32)
+                    else:
+                        dx = np.float64(ax) - np.float64(desired32[w, 0])
+                        dy = np.float64(ay) - np.float64(desired32[w, 1])
+                        d = math.sqrt(dx * dx + dy * dy)
+                        r = -(1.0 if d >= t.success_radius else 0.0) if t.sparse else -d
                 else:
-                    dx, dy = np.float64(ax) - np.float64(desired32[0]), np.float64(ay) - np.float64(desired32[1])
+                    ax, ay = positions[w, i, 0], positions[w, i, 1]
+                    dx, dy = ax - goals[w, i, 0], ay - goals[w, i, 1]
                     d = math.sqrt(dx * dx + dy * dy)
                     r = -(1.0 if d >= t.success_radius else 0.0) if t.sparse else -d
-            else:
-                ax, ay = pos[i, 0], pos[i, 1]
-                dx, dy = ax - goals[i, 0], ay - goals[i, 1]
-                d = math.sqrt(dx * dx + dy * dy)
-                r = -(1.0 if d >= t.success_radius else 0.0) if t.sparse else -d
-            if t.code == OBSTACLE:
-                gap = np.inf
-                for k in range(obstacles.shape[0]):
-                    ox, oy = np.float64(ax) - obstacles[k, 0], np.float64(ay) - obstacles[k, 1]
-                    gap = min(gap, math.sqrt(ox * ox + oy * oy))
-                r = r - t.collision_penalty * np.float64(gap < t.clearance_px)
-            reward[i] = r
-            dx, dy = pos[i, 0] - goals[i, 0], pos[i, 1] - goals[i, 1]
-            success[i] = math.sqrt(dx * dx + dy * dy) < t.success_radius
-    elif t.code == VELOCITY_FIELD or t.code == LIMIT_CYCLE:
-        for i in range(n):
-            ex, ey = vel[i, 0] - desired[i, 0], vel[i, 1] - desired[i, 1]
-            err = math.sqrt(ex * ex + ey * ey)
-            if t.code == VELOCITY_FIELD:
-                reward[i] = -err / speed
-            else:
-                xd, yd = pos[i, 0] - t.centre_x, pos[i, 1] - t.centre_y
-                rho = math.sqrt(xd * xd + yd * yd)
-                tol = t.band_tolerance_px
-                inside = rho >= t.r_inner - tol and rho <= t.r_outer + tol
-                reward[i] = -err - np.float64(not inside)
-            success[i] = False
-    elif t.code == FORMATION:  # side k joins balls k and k + 1; ball i owns sides i and i - 1
-        e = np.empty(n)
-        for k in range(n):
-            dx, dy = pos[k, 0] - pos[(k + 1) % n, 0], pos[k, 1] - pos[(k + 1) % n, 1]
-            e[k] = abs(math.sqrt(dx * dx + dy * dy) - t.target_side_px)
-        for i in range(n):
-            reward[i] = -0.5 * (e[i] + e[i - 1])
-            success[i] = e[i] < t.side_tolerance_px and e[i - 1] < t.side_tolerance_px
+                if t.code == OBSTACLE:
+                    gap = np.inf
+                    for k in range(obstacles.shape[0]):
+                        ox, oy = np.float64(ax) - obstacles[k, 0], np.float64(ay) - obstacles[k, 1]
+                        gap = min(gap, math.sqrt(ox * ox + oy * oy))
+                    r = r - t.collision_penalty * np.float64(gap < t.clearance_px)
+                reward[w, i] = r
+                dx, dy = positions[w, i, 0] - goals[w, i, 0], positions[w, i, 1] - goals[w, i, 1]
+                success[w, i] = math.sqrt(dx * dx + dy * dy) < t.success_radius
+        elif t.code == VELOCITY_FIELD or t.code == LIMIT_CYCLE:
+            for i in range(n):
+                ex, ey = velocities[w, i, 0] - desired[w, i, 0], velocities[w, i, 1] - desired[w, i, 1]
+                err = math.sqrt(ex * ex + ey * ey)
+                if t.code == VELOCITY_FIELD:
+                    reward[w, i] = -err / speed[w]
+                else:
+                    xd, yd = positions[w, i, 0] - t.centre_x, positions[w, i, 1] - t.centre_y
+                    rho = math.sqrt(xd * xd + yd * yd)
+                    tol = t.band_tolerance_px
+                    inside = rho >= t.r_inner - tol and rho <= t.r_outer + tol
+                    reward[w, i] = -err - np.float64(not inside)
+                success[w, i] = False
+        elif t.code == FORMATION:  # side k joins balls k and k + 1; ball i owns sides i and i - 1
+            for i in range(n):
+                e_i = _side_error(positions, w, i, n, t.target_side_px)
+                e_before = _side_error(positions, w, (i - 1) % n, n, t.target_side_px)
+                reward[w, i] = -0.5 * (e_i + e_before)
+                success[w, i] = e_i < t.side_tolerance_px and e_before < t.side_tolerance_px
 
 
 @njit(cache=True, inline="always")
-def penalties(t, newly_lost, lost, pos, off_surface_penalty, clearance_px, collision_penalty, reward, clearance):
-    """``BatchCore.rewards``' penalties on one world's ``reward`` (n,): the loss where it is a failure,
-    then (``clearance_px`` >= 0: several balls) the collision term below ``clearance_px`` to another
-    controlled ball on the surface; ``clearance`` (n,) gets each ball's nearest such distance."""
-    n = pos.shape[0]
-    if t.lost_is_failure:
-        for i in range(n):
-            reward[i] = reward[i] - off_surface_penalty * np.float64(newly_lost[i])
-    if clearance_px >= 0.0:
-        for i in range(n):
-            c = np.inf
-            for j in range(n):
-                if j != i and not lost[i] and not lost[j]:
-                    dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
-                    c = min(c, math.sqrt(dx * dx + dy * dy))
-            clearance[i] = c
-            reward[i] = reward[i] - collision_penalty * np.float64(c < clearance_px)
+def _side_error(positions, w, k, n, target):
+    """|side k of world ``w``'s formation (balls k and k + 1) - target| pixel."""
+    dx, dy = positions[w, k, 0] - positions[w, (k + 1) % n, 0], positions[w, k, 1] - positions[w, (k + 1) % n, 1]
+    return abs(math.sqrt(dx * dx + dy * dy) - target)
 
 
 @njit(cache=True, inline="always")
-def _put(vec, k, value, low, high):
-    vec[k] = min(max(np.float32(value), low[k]), high[k])
+def penalties(t, lo, hi, n, newly_lost, lost, positions, off_surface_penalty, clearance_px, collision_penalty, reward, clearance):
+    """``BatchCore.rewards``' penalties on worlds lo .. hi - 1's ``reward`` (B, n): the loss where it is a
+    failure, then (``clearance_px`` >= 0: several balls) the collision term below ``clearance_px`` to another
+    controlled ball on the surface; ``clearance`` (B, n) gets each ball's nearest such distance."""
+    for w in range(lo, hi):
+        if t.lost_is_failure:
+            for i in range(n):
+                reward[w, i] = reward[w, i] - off_surface_penalty * np.float64(newly_lost[w, i])
+        if clearance_px >= 0.0:
+            for i in range(n):
+                c = np.inf
+                for j in range(n):
+                    if j != i and not lost[w, i] and not lost[w, j]:
+                        dx, dy = positions[w, i, 0] - positions[w, j, 0], positions[w, i, 1] - positions[w, j, 1]
+                        c = min(c, math.sqrt(dx * dx + dy * dy))
+                clearance[w, i] = c
+                reward[w, i] = reward[w, i] - collision_penalty * np.float64(c < clearance_px)
 
 
 @njit(cache=True, inline="always")
-def observe(vec, pos, vel, block, goals, desired, obstacles, heights, observe_heights, low, high):
-    """One world's observation vector (``ObservationSpec.build``): each ball's x, y, vx, vy, the task
-    block (goals or desired velocities), the obstacles, the heights (mm) if observed; float32, clipped."""
-    n, k = pos.shape[0], 0
-    for i in range(n):
-        for value in (pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]):
-            _put(vec, k, value, low, high)
-            k += 1
-    if block != NO_BLOCK:
-        src = goals if block == GOALS_BLOCK else desired
+def _clip32(value, low, high):
+    """``value`` as float32, clipped to [low, high]."""
+    return min(max(np.float32(value), low), high)
+
+
+@njit(cache=True, inline="always")
+def observe(lo, hi, n, vec, positions, velocities, block, goals, desired, obstacles, heights, observe_heights, low, high):
+    """Worlds lo .. hi - 1's observation vectors (``ObservationSpec.build``) into ``vec`` (B, size): each ball's
+    x, y, vx, vy, the task block (goals or desired velocities), the obstacles, the heights (mm, (B, rows,
+    cols)) if observed; float32, clipped."""
+    for w in range(lo, hi):
+        k = 0
         for i in range(n):
-            _put(vec, k, src[i, 0], low, high)
-            _put(vec, k + 1, src[i, 1], low, high)
+            vec[w, k] = _clip32(positions[w, i, 0], low[k], high[k])
+            vec[w, k + 1] = _clip32(positions[w, i, 1], low[k + 1], high[k + 1])
+            vec[w, k + 2] = _clip32(velocities[w, i, 0], low[k + 2], high[k + 2])
+            vec[w, k + 3] = _clip32(velocities[w, i, 1], low[k + 3], high[k + 3])
+            k += 4
+        if block == GOALS_BLOCK:
+            for i in range(n):
+                vec[w, k] = _clip32(goals[w, i, 0], low[k], high[k])
+                vec[w, k + 1] = _clip32(goals[w, i, 1], low[k + 1], high[k + 1])
+                k += 2
+        elif block == DESIRED_BLOCK:
+            for i in range(n):
+                vec[w, k] = _clip32(desired[w, i, 0], low[k], high[k])
+                vec[w, k + 1] = _clip32(desired[w, i, 1], low[k + 1], high[k + 1])
+                k += 2
+        for j in range(obstacles.shape[0]):
+            vec[w, k] = _clip32(obstacles[j, 0], low[k], high[k])
+            vec[w, k + 1] = _clip32(obstacles[j, 1], low[k + 1], high[k + 1])
             k += 2
-    for j in range(obstacles.shape[0]):
-        _put(vec, k, obstacles[j, 0], low, high)
-        _put(vec, k + 1, obstacles[j, 1], low, high)
-        k += 2
-    if observe_heights:
-        for a in range(heights.shape[0]):
-            for b in range(heights.shape[1]):
-                _put(vec, k, heights[a, b], low, high)
-                k += 1
+        if observe_heights:
+            for a in range(heights.shape[1]):
+                for b in range(heights.shape[2]):
+                    vec[w, k] = _clip32(heights[w, a, b], low[k], high[k])
+                    k += 1
