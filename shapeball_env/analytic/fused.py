@@ -37,7 +37,8 @@ BLOCK = 32  # worlds stepped together, their substeps interleaved
 class FusedStep(NamedTuple):
     """What one compiled step returns (leading B): the validated ``heights`` (mm), ``n_clipped``
     entries, ``newly_lost`` balls, the ``observations`` (vector, or the goal Dict), per-ball
-    ``rewards``, ``success``, ``desired`` velocities (pixel/s) and ``clearance`` (pixel)."""
+    ``rewards``, ``success``, ``desired`` velocities (pixel/s), ``clearance`` (pixel) and a copy of
+    the ``actual`` actuator heights after the period (mm)."""
 
     heights: np.ndarray
     n_clipped: np.ndarray
@@ -47,6 +48,7 @@ class FusedStep(NamedTuple):
     success: np.ndarray
     desired: np.ndarray
     clearance: np.ndarray
+    actual: np.ndarray
 
 
 @njit(cache=True, inline="always")
@@ -161,13 +163,14 @@ def step_block(lo, hi, actions, heights, n_clipped, max_h, actuators, balls, c, 
     n_updates, n_up = steps
     goal_dict, goals, speed, direction, obstacles = task
     positions, velocities, on, lost, newly, desired, reward, success, clearance, penalty, clear_px, coll = core
-    vec, achieved, desired32, block, observe_heights, low, high = obs
+    vec, achieved, desired32, block, observe_heights, low, high, actual_out = obs
     validate(actions, heights, n_clipped, lo, hi, max_h)
     latch_target(lo, hi, heights, gains, history, count, delay, target, max_h)
     for _ in range(n_updates):
         lag_update(lo, hi, actual, target, lag, rate_step)
         pad_worlds(lo, hi, actual, padded, c.width)
         roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, lo, hi, n_dyn, n_up, c)
+    actual_out[lo:hi] = actual[lo:hi]
     read_worlds(lo, hi, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on)
     count_lost(lo, hi, positions, c.rows, c.cols, lost, newly)
     n = lost.shape[1]
@@ -191,7 +194,8 @@ def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, 
     (p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, pitch_m), ``c``
     (``kernel_numba.Physics``), ``steps`` (skin updates, substeps per update), ``t`` (``TaskParams``),
     ``task`` (goal_dict, goals, speed, direction, obstacles), ``core`` (outputs and penalties) and ``obs``
-    (vector, achieved and desired goals, block kind, observe_heights, low, high) as tuples."""
+    (vector, achieved and desired goals, block kind, observe_heights, low, high, the actual heights' copy)
+    as tuples."""
     if not all_finite(actions):  # on this thread: one parallel region per call
         return False
     b = actions.shape[0]
@@ -244,6 +248,7 @@ class CompiledTransition:
         desired, reward, clearance = np.zeros((b, n, 2)), np.empty((b, n)), np.full((b, n), np.inf)
         vec = np.empty((b, spec.size), np.float32)
         achieved, desired32 = np.empty((b, 2), np.float32), np.empty((b, 2), np.float32)
+        actual = np.empty(act.actual.shape)
         ok = (transition if b >= PARALLEL_MIN_WORLDS else transition_serial)(
             actions,
             heights,
@@ -260,7 +265,7 @@ class CompiledTransition:
              episode.get("direction", self._no_direction), self._obstacles),
             (positions, velocities, on, lost, newly, desired, reward, success, clearance, *self.penalties,
              self.collision_penalty),
-            (vec, achieved, desired32, *self._obs_consts),
+            (vec, achieved, desired32, *self._obs_consts, actual),
         )  # fmt: skip
         if not ok:
             return None
@@ -269,4 +274,4 @@ class CompiledTransition:
         obs: np.ndarray | dict[str, np.ndarray] = vec
         if spec.goal_dict:
             obs = {"observation": vec, "achieved_goal": achieved, "desired_goal": desired32}
-        return FusedStep(heights, n_clipped, newly, obs, reward, success, desired, clearance)
+        return FusedStep(heights, n_clipped, newly, obs, reward, success, desired, clearance, actual)

@@ -4,9 +4,9 @@ The same equations, in the same order, as the numpy path, one small function per
 ``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``offset_contact``
 (``dynamics.RollingBall.offset_surface``), ``roll_velocity`` and ``dissipate``
 (``dynamics.RollingBall.substep``), ``edges`` (``contacts.Edges.apply``), ``ball_centre`` and
-``resolve_pair`` (``contacts.BallContacts``, in 3-D), ``airborne`` (``flight``); ``roll_worlds`` runs
+``resolve_pair`` (``contacts.BallContacts``, in 3-D); ``roll_worlds`` runs
 ``n_sub`` substeps of a range of worlds with them (the balls' rolling or flight, the edges, the ball
-contacts) and ``roll`` runs every world, worlds in parallel (``prange``; ``roll_serial`` the same on the
+contacts; the flight of ``flight``) and ``roll`` runs every world, worlds in parallel (``prange``; ``roll_serial`` the same on the
 calling thread, for batches under ``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same
 order whatever the batch size or the number of threads, so its numbers are bit for bit the same; it
 agrees with the numpy path to rounding (tests: 1e-9 pixel). The constants travel in one ``Physics``
@@ -299,27 +299,6 @@ def resolve_pair(vax, vay, vbx, vby, dynamic, dx, dy, dz, gax, gay, gbx, gby, c)
 
 
 @njit(cache=True, inline="always")
-def airborne(up, height, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy, z, gx, gy, dt, c):
-    """Whether a ball is in the air this substep (``flight``) and its flight state after the test (``up``
-    1.0 in the air, the centre's ``height`` m, ``lift`` m/s, the spin, the last ``slope``) and velocity:
-    an airborne ball lands where the contact surface's height ``z`` m reaches its centre (its velocity then
-    the landing's, ``flight.landing``); a rolling one takes off where the surface fell more than g dt^2 / 2
-    below its centre (``flight.takeoff``)."""
-    flying = False
-    if dt > 0.0:
-        if up > 0.0:
-            if z < height:
-                flying = True
-            else:
-                vx, vy = _landing(vx, vy, lift, spin_x, spin_y, spin_z, gx, gy)
-                up, slope_x, slope_y = 0.0, gx, gy
-        elif z < height - 0.5 * c.g * dt * dt:
-            lift, spin_x, spin_y, spin_z = _takeoff(vx, vy, slope_x, slope_y)
-            up, flying = 1.0, True
-    return flying, up, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy
-
-
-@njit(cache=True, inline="always")
 def roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, lo, hi, n_dyn, n_sub, c):
     """``n_sub`` substeps of worlds lo .. hi - 1, the worlds' substeps interleaved (each world's own numbers
     in the same order whatever lo and hi). Per substep and world: each dynamic ball rolls (contact,
@@ -333,8 +312,6 @@ def roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p
             for j in range(n_dyn):
                 m = w * n_dyn + j
                 x, y, vx, vy, t, d = p[0, m], p[1, m], v[0, m], v[1, m], dt[m], damp[m]
-                slope_x, slope_y, up, height = state[SLOPE, m], state[SLOPE + 1, m], state[AIRBORNE, m], state[HEIGHT, m]
-                lift, spin_x, spin_y, spin_z = state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m]
                 h, hx, hy, hxx, hxy, hyy = surface_derivatives(padded, offsets[m], x, y, c, inv_w[m])
                 if c.footprint_n > 0:  # RollingBall.contact_surface: the footprint contact, Z where it may fly
                     gx, gy, kxx, kxy, kyy = footprint.contact(
@@ -344,28 +321,43 @@ def roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p
                     z = h + c.r * math.sqrt(1.0 + hx * hx + hy * hy) if c.flight else 0.0
                 else:
                     z, gx, gy, kxx, kxy, kyy = offset_contact(h, hx, hy, hxx, hxy, hyy, c)
+                # ``flight``: an airborne ball lands where the contact surface's height z reaches its centre
+                # (``flight.landing``); a rolling one takes off where the surface fell more than g dt^2 / 2
+                # below it (``flight.takeoff``). The state rows are read and written only where they change.
                 flying = False
-                if c.flight:
-                    flying, up, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy = airborne(
-                        up, height, lift, spin_x, spin_y, spin_z, slope_x, slope_y, vx, vy, z, gx, gy, t, c
-                    )
-                if flying:
+                if c.flight and t > 0.0:
+                    if state[AIRBORNE, m] > 0.0:
+                        if z < state[HEIGHT, m]:
+                            flying = True
+                        else:
+                            vx, vy = _landing(
+                                vx, vy, state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m], gx, gy
+                            )
+                            state[AIRBORNE, m], state[SLOPE, m], state[SLOPE + 1, m] = 0.0, gx, gy
+                    elif z < state[HEIGHT, m] - 0.5 * c.g * t * t:
+                        lift, sx, sy, sz = _takeoff(vx, vy, state[SLOPE, m], state[SLOPE + 1, m])
+                        state[AIRBORNE, m], state[LIFT, m] = 1.0, lift
+                        state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m] = sx, sy, sz
+                        flying = True
+                if flying:  # damping only, gravity on the vertical velocity
                     vx, vy = vx * d, vy * d
-                    lift = lift * d - c.g * t
-                    spin_x, spin_y, spin_z = spin_x * d, spin_y * d, spin_z * d
-                    height += lift * t
+                    state[LIFT, m] = state[LIFT, m] * d - c.g * t
+                    for k in range(SPIN, SPIN + 3):
+                        state[k, m] *= d
+                    state[HEIGHT, m] += state[LIFT, m] * t
                 else:
+                    last_x, last_y = (state[SLOPE, m], state[SLOPE + 1, m]) if c.footprint_n > 0 else (0.0, 0.0)
                     vx, vy, slope_x, slope_y = roll_velocity(
-                        vx, vy, gx, gy, kxx, kxy, kyy, t, d, k_roll[m], slope_x, slope_y, c
+                        vx, vy, gx, gy, kxx, kxy, kyy, t, d, k_roll[m], last_x, last_y, c
                     )
+                    if c.footprint_n > 0:
+                        state[SLOPE, m], state[SLOPE + 1, m] = slope_x, slope_y
                     if c.flight:  # where the centre will be: the next substep's takeoff test
-                        height, slope_x, slope_y = z + (gx * vx + gy * vy) * t, gx, gy
+                        state[HEIGHT, m], state[SLOPE, m], state[SLOPE + 1, m] = z + (gx * vx + gy * vy) * t, gx, gy
                 x, y, vx, vy, leaves = edges(x + vx * t, y + vy * t, vx, vy, moving[m], c)
                 if leaves:
                     moving[m], dt[m], damp[m] = False, 0.0, 1.0
                 p[0, m], p[1, m], v[0, m], v[1, m] = x, y, vx, vy
-                state[SLOPE, m], state[SLOPE + 1, m], state[AIRBORNE, m], state[HEIGHT, m] = slope_x, slope_y, up, height
-                state[LIFT, m], state[SPIN, m], state[SPIN + 1, m], state[SPIN + 2, m] = lift, spin_x, spin_y, spin_z
             for i in range(n_dyn):
                 a = w * n_dyn + i
                 for j in range(i + 1, n_dyn):

@@ -225,7 +225,7 @@ class BatchCore:
         self.commands = fused.heights
         self.state = self.display.state()
         self.steps += 1
-        self._step_cache = {"desired": fused.desired if self._compiled.has_desired else None}
+        self._step_cache = {"desired": fused.desired if self._compiled.has_desired else None, "heights": fused.actual}
         if self.task.reports_success:
             self._step_cache["success"] = fused.success
         if self.clearance_px is not None:
