@@ -175,7 +175,9 @@ def step_block(lo, hi, actions, heights, n_clipped, max_h, actuators, balls, c, 
     count_lost(lo, hi, positions, c.rows, c.cols, lost, newly)
     n = lost.shape[1]
     tk.desired_velocity(t, lo, hi, n, positions, speed, direction, desired)
-    tk.observe(lo, hi, n, vec, positions, velocities, block, goals, desired, obstacles, actual, observe_heights, low, high)
+    tk.observe(
+        lo, hi, n, vec, positions, velocities, block, goals, desired, obstacles, actual, observe_heights, low, high
+    )
     if goal_dict:
         for w in range(lo, hi):
             achieved[w, 0], achieved[w, 1] = vec[w, 0], vec[w, 1]
@@ -200,7 +202,22 @@ def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, 
         return False
     b = actions.shape[0]
     for k in prange((b + BLOCK - 1) // BLOCK):
-        step_block(k * BLOCK, min(b, (k + 1) * BLOCK), actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs)
+        step_block(
+            k * BLOCK,
+            min(b, (k + 1) * BLOCK),
+            actions,
+            heights,
+            n_clipped,
+            max_h,
+            actuators,
+            balls,
+            c,
+            steps,
+            t,
+            task,
+            core,
+            obs,
+        )
     return True
 
 

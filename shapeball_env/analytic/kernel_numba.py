@@ -4,18 +4,18 @@ The same equations, in the same order, as the numpy path, one small function per
 ``surface_derivatives`` (``surface.SurfaceSampler.evaluate``), ``offset_contact``
 (``dynamics.RollingBall.offset_surface``), ``roll_velocity`` and ``dissipate``
 (``dynamics.RollingBall.substep``), ``edges`` (``contacts.Edges.apply``), ``ball_centre`` and
-``resolve_pair`` (``contacts.BallContacts``, in 3-D); ``roll_worlds`` runs
-``n_sub`` substeps of a range of worlds with them (the balls' rolling or flight, the edges, the ball
-contacts; the flight of ``flight``) and ``roll`` runs every world, worlds in parallel (``prange``; ``roll_serial`` the same on the
-calling thread, for batches under ``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same
-order whatever the batch size or the number of threads, so its numbers are bit for bit the same; it
-agrees with the numpy path to rounding (tests: 1e-9 pixel). The constants travel in one ``Physics``
-tuple. Units as there: m, m/s, s.
+``resolve_pair`` (``contacts.BallContacts``, in 3-D); ``roll_worlds`` runs ``n_sub`` substeps of a range
+of worlds with them (the balls' rolling or flight (``flight``), the edges, the ball contacts) and ``roll``
+runs every world, worlds in parallel (``prange``; ``roll_serial`` the same on the calling thread, for
+batches under ``PARALLEL_MIN_WORLDS``). Each world is computed alone, in the same order whatever the
+batch size or the number of threads, so its numbers are bit for bit the same; it agrees with the numpy
+path to rounding (tests: 1e-9 pixel). The constants travel in one ``Physics`` tuple. Units as there:
+m, m/s, s.
 
 The helpers take and return numbers (those reading ``padded`` do so without loops or branches), and
 ``roll_worlds`` indexes its own arrays: numba then keeps no reference counts inside the substep loop
-(an atomic increment and decrement per array and call, most of a substep's time and the threads'
-contention before).
+(an atomic increment and decrement per array and call, which cost a third of a substep and made the
+threads contend).
 """
 
 from __future__ import annotations
@@ -164,7 +164,14 @@ def _add_row(acc, i, a, wx):
     """The sums (h, hx, hy, hxx, hxy, hyy) with row ``i``'s ``a`` (``_row``) weighted by ``wx`` added."""
     h, hx, hy, hxx, hxy, hyy = acc
     a0, a1, a2 = a
-    return h + wx[i] * a0, hx + wx[4 + i] * a0, hy + wx[i] * a1, hxx + wx[8 + i] * a0, hxy + wx[4 + i] * a1, hyy + wx[i] * a2
+    return (
+        h + wx[i] * a0,
+        hx + wx[4 + i] * a0,
+        hy + wx[i] * a1,
+        hxx + wx[8 + i] * a0,
+        hxy + wx[4 + i] * a1,
+        hyy + wx[i] * a2,
+    )
 
 
 @njit(cache=True, inline="always")
@@ -182,7 +189,9 @@ def surface_derivatives(padded, offset, px, py, c, inv_w):
     acc = wx[0] * a0, wx[4] * a0, wx[0] * a1, wx[8] * a0, wx[4] * a1, wx[0] * a2
     acc = _add_row(acc, 1, _row(padded[b1], padded[b1 + 1], padded[b1 + 2], padded[b1 + 3], wy), wx)
     acc = _add_row(acc, 2, _row(padded[b2], padded[b2 + 1], padded[b2 + 2], padded[b2 + 3], wy), wx)
-    h, hx, hy, hxx, hxy, hyy = _add_row(acc, 3, _row(padded[b3], padded[b3 + 1], padded[b3 + 2], padded[b3 + 3], wy), wx)
+    h, hx, hy, hxx, hxy, hyy = _add_row(
+        acc, 3, _row(padded[b3], padded[b3 + 1], padded[b3 + 2], padded[b3 + 3], wy), wx
+    )
     k1 = inv_pitch
     k2 = inv_pitch * inv_pitch
     return h, hx * k1, hy * k1, hxx * k2, hxy * k2, hyy * k2
@@ -372,7 +381,12 @@ def roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p
                             v[0, a], v[1, a], v[0, b], v[1, b], True, dx, dy, za - zb, gax, gay, gbx, gby, c
                         )
                         if hit:
-                            p[0, a], p[1, a], p[0, b], p[1, b] = p[0, a] + pushx, p[1, a] + pushy, p[0, b] - pushx, p[1, b] - pushy
+                            p[0, a], p[1, a], p[0, b], p[1, b] = (
+                                p[0, a] + pushx,
+                                p[1, a] + pushy,
+                                p[0, b] - pushx,
+                                p[1, b] - pushy,
+                            )
                             v[0, a], v[1, a], v[0, b], v[1, b] = vax, vay, vbx, vby
             for i in range(n_dyn):
                 a = w * n_dyn + i

@@ -174,7 +174,9 @@ def _side_error(positions, w, k, n, target):
 
 
 @njit(cache=True, inline="always")
-def penalties(t, lo, hi, n, newly_lost, lost, positions, off_surface_penalty, clearance_px, collision_penalty, reward, clearance):
+def penalties(
+    t, lo, hi, n, newly_lost, lost, positions, off_surface_penalty, clearance_px, collision_penalty, reward, clearance
+):
     """``BatchCore.rewards``' penalties on worlds lo .. hi - 1's ``reward`` (B, n): the loss where it is a
     failure, then (``clearance_px`` >= 0: several balls) the collision term below ``clearance_px`` to another
     controlled ball on the surface; ``clearance`` (B, n) gets each ball's nearest such distance."""
@@ -200,7 +202,9 @@ def _clip32(value, low, high):
 
 
 @njit(cache=True, inline="always")
-def observe(lo, hi, n, vec, positions, velocities, block, goals, desired, obstacles, heights, observe_heights, low, high):
+def observe(
+    lo, hi, n, vec, positions, velocities, block, goals, desired, obstacles, heights, observe_heights, low, high
+):
     """Worlds lo .. hi - 1's observation vectors (``ObservationSpec.build``) into ``vec`` (B, size): each ball's
     x, y, vx, vy, the task block (goals or desired velocities), the obstacles, the heights (mm, (B, rows,
     cols)) if observed; float32, clipped."""
