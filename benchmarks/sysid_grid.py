@@ -1,28 +1,30 @@
 """System identification over a grid of hidden physics: PyBullet recordings with camera noise fitted back.
 
 For each of 8 hidden combinations (rolling resistance 0.03-0.5 mm, damping 0.05-2 /s, actuator lag
-0.01-0.1 s, actuator delay 0-3 periods, camera latency 0-4 periods) three APF episodes are recorded on
+0.01-0.1 s, actuator delay 0-3 periods, camera latency 0-4 periods) three episodes are recorded on
 PyBullet (the default preset: 10 skin vertices per pixel at 4160 Hz; camera noise 0.01 pixel at 260 Hz,
 velocities from the paper's filter of the camera samples, Eqs. 26-28, as a camera tracker gives them;
-seed 17), ``shapeball_env.sysid.fit`` fits them (each window's start velocity fitted, as the
-recordings' metadata says the velocities are filtered), and the fitted config is run again on the
+seed 17), ``shapeball_env.sysid.fit`` fits them (each window's start velocity fitted, its
+default), and the fitted config is run again on the
 backend it names, the same seeded episodes, for the path error. Per parameter: the fitted value, its
 1-sigma and (value - hidden) / sigma. Targets: delays exact; lag, rolling resistance and damping within
 15 %; the hidden value within 3 sigma in at
 least 90 % of the cases.
 
-The episodes (``--design``, ``DESIGNS``): ``three_speeds`` (default) a uniform velocity field at 2, 5
-and 8 pixel/s; ``two_speeds`` fields at 2 and 7 pixel/s and a position run; ``two_fields`` those two
-fields alone; ``one_speed`` a field at 5 pixel/s twice and a position run (the design before).
+The episodes (``--design``, ``DESIGNS``): ``field_and_coasts`` (default) the APF on a uniform velocity
+field at 5 pixel/s, and launched by it at 2 and 8 pixel/s for 1 s, then coasting on a flat skin
+(``apf-coast``); ``three_speeds`` the APF on fields at 2, 5 and 8 pixel/s; ``two_speeds`` fields at 2
+and 7 pixel/s and a position run; ``two_fields`` those two fields alone; ``one_speed`` a field at
+5 pixel/s twice and a position run.
 
 With ``--converged`` the recordings come from PyBullet at its converged settings instead (8320 Hz,
 16 skin vertices per pixel: the reference of ``validate_analytic.py``), which tells the fit's own bias
 from the ``default`` preset's discretisation (``sysid_backend_gap.py``). With ``--true-velocities``
-the recordings carry the simulator's true velocities instead (no filter; sysid starts each window
-from them).
+the recordings carry the simulator's true velocities instead (no filter; each window's start velocity
+still fitted: the true one jitters on the skin's contacts).
 
     python benchmarks/sysid_grid.py                  # resumable: each grid point cached in --cache
-    python benchmarks/sysid_grid.py --points 0 1
+    python benchmarks/sysid_grid.py --points 0 1     # those two computed; the table has every cached point
     python benchmarks/sysid_grid.py --design one_speed  # cached in --cache + "_one_speed"
     python benchmarks/sysid_grid.py --converged      # cached in --cache + "_converged"
     python benchmarks/sysid_grid.py --true-velocities  # cached in --cache + "_true_velocities"
@@ -59,27 +61,36 @@ GRID = [
     (0.15, 0.8, 0.06, 2, 2),
 ]
 NOISE_PX = 0.01
-# The episodes recorded per grid point (env id, count, reset options), by name (--design), and what they are.
-# At one steady speed u the damping's c u and the rolling resistance's constant deceleration act alike (only
-# their sum is seen); fields at several speeds tell them apart. A position run's windows (the ball held near
-# its goal, below 1 pixel/s half the time) put the rolling resistance up to 50 % high on PyBullet.
+# The episodes recorded per grid point (env id, count, reset options, policy), by name (--design), and what they
+# are. At one steady speed u the damping's c u and the rolling resistance's constant deceleration act alike (only
+# their sum is seen); fields at several speeds tell them apart. Under a driving policy the losses are read from
+# how much the skin's push falls short, twenty times the smallest losses; a ball coasting on a flat skin shows
+# them alone ("apf-coast": the APF for 1 s, then a flat skin). A position run's windows (the ball held near its
+# goal, below 1 pixel/s half the time) put the rolling resistance up to 50 % high on PyBullet.
+FIELD = "ShapeBallVelocityField-v2"
 DESIGNS = {
-    "two_speeds": (
-        ("ShapeBallVelocityField-v2", 1, {"speed": 2.0}),
-        ("ShapeBallVelocityField-v2", 1, {"speed": 7.0}),
-        ("ShapeBall-v2", 1, None),
+    "field_and_coasts": (
+        (FIELD, 1, {"speed": 5.0}, "apf"),
+        *((FIELD, 1, {"speed": v}, "apf-coast") for v in (2.0, 8.0)),
     ),
-    "three_speeds": tuple(("ShapeBallVelocityField-v2", 1, {"speed": v}) for v in (2.0, 5.0, 8.0)),
-    "two_fields": (("ShapeBallVelocityField-v2", 1, {"speed": 2.0}), ("ShapeBallVelocityField-v2", 1, {"speed": 7.0})),
-    "one_speed": (("ShapeBallVelocityField-v2", 2, {"speed": 5.0}), ("ShapeBall-v2", 1, None)),
+    "three_speeds": tuple((FIELD, 1, {"speed": v}, "apf") for v in (2.0, 5.0, 8.0)),
+    "two_speeds": (
+        (FIELD, 1, {"speed": 2.0}, "apf"),
+        (FIELD, 1, {"speed": 7.0}, "apf"),
+        ("ShapeBall-v2", 1, None, "apf"),
+    ),
+    "two_fields": ((FIELD, 1, {"speed": 2.0}, "apf"), (FIELD, 1, {"speed": 7.0}, "apf")),
+    "one_speed": ((FIELD, 2, {"speed": 5.0}, "apf"), ("ShapeBall-v2", 1, None, "apf")),
 }
 DESIGN_TEXT = {
+    "field_and_coasts": "the APF on a uniform velocity field at 5 pixel/s, and launched by it on fields at 2 and "
+    "8 pixel/s for 1 s, then coasting on a flat skin (`apf-coast`), one episode each",
     "three_speeds": "a uniform velocity field at 2, 5 and 8 pixel/s, one episode each",
     "two_speeds": "a uniform velocity field at 2 and at 7 pixel/s and a position run",
     "two_fields": "a uniform velocity field at 2 and at 7 pixel/s",
     "one_speed": "a uniform velocity field at 5 pixel/s twice and a position run",
 }
-DEFAULT_DESIGN = "three_speeds"
+DEFAULT_DESIGN = "field_and_coasts"
 SEED = 17
 CONVERGED = {"physics_hz": 8320.0, "skin_vertices_per_pixel": 16}  # validate_analytic.py's reference
 FITTED = ("rolling_resistance_mm", "damping_per_s", "actuator_tau_s")
@@ -99,11 +110,11 @@ def hidden_config(point, velocity_filter: bool = True) -> dict:
 
 
 def record(config: dict, design: str = DEFAULT_DESIGN) -> list:
-    """The design's APF episodes under ``config`` (seed SEED, each run of episodes from it)."""
+    """The design's episodes under ``config`` (seed SEED, each run of episodes from it)."""
     trajs = []
-    for env_id, n, options in DESIGNS[design]:
-        r = evaluate("apf", env_id, n, SEED, options=options, env_kwargs={"config": config}, progress=False)
-        trajs += r.trajectories["apf"]
+    for env_id, n, options, policy in DESIGNS[design]:
+        r = evaluate(policy, env_id, n, SEED, options=options, env_kwargs={"config": config}, progress=False)
+        trajs += r.trajectories[policy]
     return trajs
 
 
@@ -185,15 +196,17 @@ def main(argv=None) -> int:
     )
     cache = Path(args.cache + suffix)
     cache.mkdir(parents=True, exist_ok=True)
-    rows = []
     for k in args.points:
         f = cache / f"point{k}.json"
         if not f.exists():
             row = run_point(k, args.design, args.converged, cache, not args.true_velocities)
             f.write_text(json.dumps(row, indent=1))
-        rows.append(json.loads(f.read_text()))
-        print(f"point {k}: {rows[-1]['wall_s']:.0f} s", flush=True)
-    write(rows, suffix, args.design)
+        print(f"point {k}: {json.loads(f.read_text())['wall_s']:.0f} s", flush=True)
+    kept = [cache / f"point{k}.json" for k in range(len(GRID))]
+    rows = [json.loads(f.read_text()) for f in kept if f.exists()]
+    write(rows, suffix, args.design)  # every point in the cache, not only --points
+    if len(rows) < len(GRID):
+        print(f"{len(rows)} of {len(GRID)} points in {cache}: the table is partial", flush=True)
     return 0
 
 
@@ -238,7 +251,7 @@ def write(rows: list, suffix: str = "", design: str = DEFAULT_DESIGN) -> None:
     velocities = (
         "velocities from the paper's filter of the camera samples (Eqs. 26-28), each window's start velocity fitted"
         if filtered
-        else "the simulator's true velocities, each window started from them"
+        else "the simulator's true velocities, each window's start velocity fitted"
     )
     (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=1))
     md = [
