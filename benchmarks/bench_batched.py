@@ -443,8 +443,8 @@ def markdown(r: dict) -> str:
     rr = r["pybullet_rolling_resistance_over_model"]
     lines += [
         "",
-        "Without rolling resistance (damping only) the runs agree closely: the default preset's gap is in how "
-        "the rolling resistance acts. PyBullet's rolling-resistance deceleration over the model's (3/5) g b / r on a "
+        "The damping-only row leaves the rolling resistance out (both backends apply it with the same formula). "
+        "PyBullet's rolling-resistance deceleration over the model's (3/5) g b / r on a "
         "1 degree slope (fitted acceleration without minus with b = 0.05 mm): "
         + ", ".join(f"{v:.3f} at {hz} Hz" for hz, v in rr.items())
         + ".",
