@@ -140,3 +140,21 @@ def test_field_task_with_obstacles_reads_the_desired_velocity_before_the_obstacl
     np.testing.assert_allclose(policy.predict(obs)[0], expected, rtol=0, atol=1e-5)
     np.testing.assert_allclose(policy.predict(np.stack([obs, obs]))[0], [expected] * 2, rtol=0, atol=1e-5)
     env.close()
+
+
+def test_a_non_finite_input_is_refused_naming_the_world_and_ball_and_huge_finite_ones_are_not():
+    """The batch's finite check sums every input first: a NaN or inf names its (world, ball); finite
+    values whose sum overflows are not mistaken for one and give the same surfaces as one by one."""
+    apf = BatchedAPF()
+    pos, vel, des = np.full((3, 1, 2), 5.0), np.zeros((3, 1, 2)), np.ones((3, 1, 2))
+    for bad in (np.nan, np.inf, -np.inf):
+        p = pos.copy()
+        p[2, 0, 1] = bad
+        with pytest.raises(ValueError, match=r"non-finite.*\[\[2, 0\]\]"):
+            apf.surface(p, vel, des)
+    v = vel.copy()
+    v[0, 0, 0], v[1, 0, 1] = 1e308, 1e308  # the sum overflows; each entry is finite
+    with np.errstate(over="ignore"):
+        batch = apf.surface(pos, v, des)
+        for w in range(3):
+            np.testing.assert_allclose(batch[w], apf.controller.surface(pos[w], v[w], des[w]), atol=1e-9)

@@ -93,12 +93,15 @@ class BatchedAPF:
         pos, vel, des = (
             np.asarray(a, dtype=float).reshape(len(positions), -1, 2) for a in (positions, velocities, desired)
         )
-        finite = np.isfinite(pos).all(-1) & np.isfinite(vel).all(-1) & np.isfinite(des).all(-1)
-        if not finite.all():
-            bad = np.argwhere(~finite)[:5].tolist()
-            raise ValueError(
-                f"APF got non-finite input (positions, velocities, desired velocities) at (world, ball) {bad}"
-            )
+        with np.errstate(over="ignore", invalid="ignore"):  # a sum is finite unless an entry is not (or it overflows)
+            suspect = not np.isfinite(pos.sum() + vel.sum() + des.sum())
+        if suspect:
+            finite = np.isfinite(pos).all(-1) & np.isfinite(vel).all(-1) & np.isfinite(des).all(-1)
+            if not finite.all():
+                bad = np.argwhere(~finite)[:5].tolist()
+                raise ValueError(
+                    f"APF got non-finite input (positions, velocities, desired velocities) at (world, ball) {bad}"
+                )
         x, y = pos[..., 0], pos[..., 1]
         on = (x >= 0.0) & (x <= g.rows) & (y >= 0.0) & (y <= g.cols)
         rx, ry = des[..., 0] - vel[..., 0], des[..., 1] - vel[..., 1]  # Eq. (6)
@@ -124,7 +127,7 @@ class BatchedAPF:
         scale = peaks_mm * np.exp(self._k_g * (xr * xr + yr * yr))
         gx = scale[..., None] * self._ex * np.exp(self._mx * xr[..., None])  # (B, n, rows)
         gy = self._ey * np.exp(self._my * yr[..., None])  # (B, n, cols)
-        return gx[..., :, None] * gy[..., None, :]
+        return np.einsum("bni,bnj->bnij", gx, gy)  # the outer products (exact; numpy's broadcast is slower)
 
     def compose(self, bumps: np.ndarray) -> np.ndarray:
         """Eq. (23): the surface (B, rows, cols) mm is the maximum of the balls' bumps (B, n, rows,
