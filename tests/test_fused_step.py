@@ -23,6 +23,27 @@ CASES = [
     (ShapeBallVectorEnv, {"task": "limit_cycle"}),
     (MultiBallVectorEnv, {"task": "position", "n_balls": 3}),
     (MultiBallVectorEnv, {"task": "formation", "n_balls": 3}),
+    # camera sensing: noisy samples at 260 Hz, 2 frames late, velocities from the paper's filter; the static
+    # obstacles are sensed too
+    (
+        ShapeBallVectorEnv,
+        {
+            "task": "obstacle",
+            "config": {"sensing": {"noise_px": 0.02, "latency_s": 2 / 260, "velocity_filter": True}},
+        },
+    ),
+    # true velocities of the delivered frame at 52 Hz, each world's latency drawn from its seed
+    (
+        MultiBallVectorEnv,
+        {
+            "task": "position",
+            "n_balls": 3,
+            "config": {
+                "sensing": {"camera_hz": 52.0, "noise_px": 0.01},
+                "display": {"randomization": {"latency_s": [0.0, 0.1]}},
+            },
+        },
+    ),
 ]
 
 
@@ -86,14 +107,15 @@ def test_each_world_is_bit_identical_for_any_batch_size_and_thread_count():
         np.testing.assert_array_equal(split, a[0])
 
 
-def test_a_world_is_bit_identical_in_any_block_of_worlds():
+@pytest.mark.parametrize("cls, kwargs", [CASES[6], CASES[-1]], ids=["three balls", "three balls, camera"])
+def test_a_world_is_bit_identical_in_any_block_of_worlds(cls, kwargs):
     """The compiled step runs the worlds in blocks of ``fused.BLOCK``, their substeps interleaved: the last 20
-    worlds of a batch of BLOCK + 8 (in two blocks) run bit for bit as a batch of those 20 worlds (one block)."""
+    worlds of a batch of BLOCK + 8 (in two blocks) run bit for bit as a batch of those 20 worlds (one block),
+    camera noise and latency included (drawn from each world's own seed)."""
     from shapeball_env.analytic import fused
 
     n = fused.BLOCK + 8
     assert 12 < fused.BLOCK and n < 64  # a block boundary inside the subset; the serial twin
-    cls, kwargs = MultiBallVectorEnv, {"task": "position", "n_balls": 3}
     whole = _run(cls, kwargs, "numba", n_worlds=n, steps=30)
     part = _run(cls, kwargs, "numba", n_worlds=20, steps=30, worlds=list(range(n - 20, n)))
     for a, b in zip(whole, part):
@@ -114,13 +136,6 @@ def test_a_nan_action_raises_naming_the_world_and_moves_nothing():
     np.testing.assert_array_equal(env.core.display.true_state()[0], before[0])
     np.testing.assert_array_equal(env.core.display.heights_mm(), before[1])
     env.step(np.full((3, 10, 10), 5.0))  # and it goes on
-
-
-def test_camera_sensing_keeps_the_staged_path():
-    env = ShapeBallVectorEnv(2, "position", config={"sensing": {"noise_px": 0.01}})
-    assert env.core._compiled is None
-    env.reset(seed=0)
-    env.step(np.zeros((2, 10, 10)))
 
 
 def test_compiled_step_runs_the_footprint_contact_on_any_skin_as_the_numpy_path():

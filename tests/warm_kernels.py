@@ -14,10 +14,8 @@ WORLDS = {"serial": 1, "parallel": 64, "staged": 1, "staged_parallel": 64}
 
 
 def main(kind: str) -> None:
-    config = {"backend": "analytic"}
-    if kind.startswith("staged"):  # camera sensing takes the staged path (kernel_numba's physics alone)
-        config["sensing"] = {"latency_s": 2 / 26}
-    env = ShapeBallVectorEnv(WORLDS[kind], "position", config=config)
+    analytic = {"fused": not kind.startswith("staged")}  # staged: kernel_numba's physics alone, as sysid steps it
+    env = ShapeBallVectorEnv(WORLDS[kind], "position", config={"backend": "analytic"}, analytic=analytic)
     env.reset(seed=0)
     env.step(np.zeros(env.action_space.shape, np.float32))
     env.close()

@@ -293,10 +293,10 @@ class AnalyticBatch(BatchDisplay):
         self, task, spec, off_surface_penalty: float, clearance_px: float | None, collision_penalty: float
     ):
         """The env's whole step compiled (``fused.CompiledTransition``) for a core of ``task`` observed
-        by ``spec``, or None where it does not apply (numpy backend, ``fused=False``, camera sensing, the
-        skin push, the actuators' second order or dead band, no dynamic ball, a task ``task_kernels`` does not
-        cover): the core then keeps its numpy path."""
-        staged = self.camera is not None or self.analytic.skin_velocity_push or not self._nd
+        by ``spec``, or None where it does not apply (numpy backend, ``fused=False``, the skin push, the
+        actuators' second order or dead band, no dynamic ball or a static one before a dynamic one, a task
+        ``task_kernels`` does not cover): the core then keeps its numpy path."""
+        staged = self.analytic.skin_velocity_push or not self._nd or not np.array_equal(self._dyn, np.arange(self._nd))
         staged = staged or not self.actuators.first_order
         if self.backend != "numba" or not self.analytic.fused or staged:
             return None
@@ -308,10 +308,12 @@ class AnalyticBatch(BatchDisplay):
         return fused.CompiledTransition(self, task, params, spec, off_surface_penalty, clearance_px, collision_penalty)
 
     def finish_period(self, positions: np.ndarray, velocities: np.ndarray, on: np.ndarray) -> None:
-        """After a compiled period: count it and take the balls' state (pixel, pixel/s; on the surface)."""
+        """After a compiled period: count it and take the balls' state (pixel, pixel/s, as the env sees it:
+        the camera's delivered samples where it senses; on the surface)."""
         self.steps += 1
         visible = np.ones((self.num_worlds, self.n_balls), dtype=bool)
-        self._state = BatchState(positions, velocities, self.time_s, visible, on)
+        t = self.time_s if self.camera is None else self.camera.timestamps.copy()
+        self._state = BatchState(positions, velocities, t, visible, on)
 
     # -- internals -----------------------------------------------------------------------------
     def _randomize(self, w: int, seed) -> float:

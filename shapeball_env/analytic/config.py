@@ -11,8 +11,8 @@ backend: "numpy" (the reference), "numba" (``kernel_numba``, the same equations 
     independent numbers and agree to rounding.
 fused: with the numba backend, the vector env's whole step (validation, actuators, skin, physics,
     losses, rewards, observations) in one compiled call over the worlds in parallel (``fused``;
-    default). False: the staged path, numpy around the compiled substeps (the same numbers; camera
-    sensing and the skin push always take it).
+    default). False: the staged path, numpy around the compiled substeps (the same numbers; the skin
+    push and the actuators' second order always take it).
 ball_contact: "3d" (default): balls touch in 3-D, each centre at its height on the skin (``contacts``);
     "discs": as discs at one height, 2r apart horizontally (the ``-v0`` ids keep it, so their
     analytic results reproduce).

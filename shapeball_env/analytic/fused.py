@@ -11,10 +11,14 @@ vector, the task's rewards and success and the core's penalties. The worlds go i
 last); each world is computed alone, so its numbers do not depend on the batch size, the blocks or the
 number of threads.
 
+With camera sensing on, the substeps stop at each camera frame and ``camera_numba.sample_block``
+takes it on the batch's ``BatchCamera`` arrays; the observation, rewards and balls lost then read the
+camera's delivered state, as on the staged path.
+
 ``CompiledTransition`` binds the kernel to an ``AnalyticBatch`` and the episode arrays of a
 ``BatchCore`` (``BatchCore.transition`` uses it where the batch offers one: the numba backend without
-camera sensing or the skin push, on a task ``task_kernels`` covers); everything else keeps the numpy
-path, which it equals to rounding. Units: pixel, pixel/s, mm outside; SI in the physics.
+the skin push or the actuators' second order, on a task ``task_kernels`` covers); everything else keeps
+the numpy path, which it equals to rounding. Units: pixel, pixel/s, mm outside; SI in the physics.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from numba import njit, prange
 from ..observation import ObservationSpec
 from ..tasks import Task
 from . import task_kernels as tk
+from .camera_numba import sample_block
 from .kernel_numba import PARALLEL_MIN_WORLDS, roll_worlds, serial_twin
 from .surface import PAD
 
@@ -154,24 +159,38 @@ def count_lost(lo, hi, positions, rows, cols, lost, newly_lost):
 
 
 @njit(cache=True, inline="always")
-def step_block(lo, hi, actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs):
+def step_block(lo, hi, actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs, camera, cam):
     """One control period of worlds lo .. hi - 1 from their ``actions`` (``transition``'s tuples). Each helper
     runs the whole block and indexes the arrays itself (no per-world views): numba's reference counts on
     the arrays then come once per block, not per world."""
     gains, history, count, delay, lag, rate_step, actual, target, max_h = actuators
     p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, pitch_m = balls
     n_updates, n_up = steps
+    per_frame, n_sub, period_s, done_steps, frame_t = camera
     goal_dict, goals, speed, direction, obstacles = task
     positions, velocities, on, lost, newly, desired, reward, success, clearance, penalty, clear_px, coll = core
     vec, achieved, desired32, block, observe_heights, low, high, actual_out = obs
     validate(actions, heights, n_clipped, lo, hi, max_h)
     latch_target(lo, hi, heights, gains, history, count, delay, target, max_h)
+    k = 0  # substeps of this period so far
     for _ in range(n_updates):
         lag_update(lo, hi, actual, target, lag, rate_step)
         pad_worlds(lo, hi, actual, padded, c.width)
-        roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, lo, hi, n_dyn, n_up, c)
+        rolled = 0
+        while rolled < n_up:  # up to the next camera frame (or the next skin update), as AnalyticBatch.advance
+            n = n_up - rolled if per_frame == 0 else min(n_up - rolled, per_frame - k % per_frame)
+            roll_worlds(p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, lo, hi, n_dyn, n, c)
+            rolled, k = rolled + n, k + n
+            if per_frame > 0 and k % per_frame == 0:
+                for w in range(lo, hi):
+                    frame_t[w] = (done_steps[w] + k / n_sub) * period_s
+                sample_block(lo, hi, frame_t, p, v, static_p, n_dyn, pitch_m, cam)
     actual_out[lo:hi] = actual[lo:hi]
     read_worlds(lo, hi, p, v, moving, static_p, n_dyn, pitch_m, positions, velocities, on)
+    if per_frame > 0:  # the env sees the camera's delivered state (AnalyticBatch._read_state)
+        cam_positions, cam_velocities = cam[10], cam[11]
+        positions[lo:hi] = cam_positions[lo:hi]
+        velocities[lo:hi] = cam_velocities[lo:hi]
     count_lost(lo, hi, positions, c.rows, c.cols, lost, newly)
     n = lost.shape[1]
     tk.desired_velocity(t, lo, hi, n, positions, speed, direction, desired)
@@ -189,15 +208,17 @@ def step_block(lo, hi, actions, heights, n_clipped, max_h, actuators, balls, c, 
     tk.penalties(t, lo, hi, n, newly, lost, positions, penalty, clear_px, coll, reward, clearance)
 
 
-def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs):
+def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, t, task, core, obs, camera, cam):
     """One control period of every world; False (and nothing moved) where an action is not finite.
 
     ``actuators`` (gains, history, count, delay, lag, rate_step, actual, target, max_h), ``balls``
     (p, v, moving, dt, damp, k_roll, inv_w, padded, offsets, static_p, state, n_dyn, pitch_m), ``c``
     (``kernel_numba.Physics``), ``steps`` (skin updates, substeps per update), ``t`` (``TaskParams``),
-    ``task`` (goal_dict, goals, speed, direction, obstacles), ``core`` (outputs and penalties) and ``obs``
+    ``task`` (goal_dict, goals, speed, direction, obstacles), ``core`` (outputs and penalties), ``obs``
     (vector, achieved and desired goals, block kind, observe_heights, low, high, the actual heights' copy)
-    as tuples."""
+    ``camera`` (substeps per frame, 0 without camera sensing; substeps per period; the control period s;
+    each world's steps so far; a scratch array of frame times) and ``cam`` (``camera_numba.sample_block``'s
+    arrays) as tuples (flat: numba's parallel loop takes no tuple of arrays inside a tuple)."""
     if not all_finite(actions):  # on this thread: one parallel region per call
         return False
     b = actions.shape[0]
@@ -217,6 +238,8 @@ def _transition(actions, heights, n_clipped, max_h, actuators, balls, c, steps, 
             task,
             core,
             obs,
+            camera,
+            cam,
         )
     return True
 
@@ -251,6 +274,28 @@ class CompiledTransition:
         b = batch.num_worlds
         self._no_goals = np.zeros((b, task.n_agents, 2))  # zeros where the task has no such episode array
         self._no_speed, self._no_direction = np.zeros(b), np.zeros((b, 2))
+        self._frame_t = np.zeros(b)
+        if batch.camera is None:  # arrays of the camera's types (one compiled signature), never read
+            self._no_camera = (
+                np.zeros(1, np.uint64), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 1, 1, 2)),
+                np.zeros((1, 1, 1, 2)), np.zeros((1, 1)), np.zeros((1, 1, 1, 2)), np.zeros(1, np.int64),
+                np.zeros((1, 1, 2)), np.zeros(1), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros(1), 0.0, 0.0,
+                False,
+            )  # fmt: skip
+
+    def _camera(self) -> tuple:
+        """``transition``'s camera tuple: substeps per frame (0: no camera) and per period, the period, the steps so
+        far, the frame times' scratch and ``BatchCamera``'s arrays."""
+        batch, cam = self.batch, self.batch.camera
+        if cam is None:
+            return (0, 1, 1.0, batch.steps, self._frame_t), self._no_camera
+        arrays = (
+            cam._keys, cam._count, cam.delay, cam._qp, cam._qv, cam._qt, cam._diffs, cam._n_diffs, cam._last,
+            cam._weights, cam.positions, cam.velocities, cam.timestamps, float(cam.rate),
+            float(cam.config.noise_px), bool(cam.config.velocity_filter),
+        )  # fmt: skip
+        period = float(batch.config.control_period_s)
+        return (batch._substeps_per_frame, batch.substeps, period, batch.steps, self._frame_t), arrays
 
     def __call__(self, actions: np.ndarray, episode: dict[str, np.ndarray], lost: np.ndarray) -> FusedStep | None:
         """One control period of every world from ``actions`` (B, rows, cols) float64, C-ordered;
@@ -283,6 +328,7 @@ class CompiledTransition:
             (positions, velocities, on, lost, newly, desired, reward, success, clearance, *self.penalties,
              self.collision_penalty),
             (vec, achieved, desired32, *self._obs_consts, actual),
+            *self._camera(),
         )  # fmt: skip
         if not ok:
             return None
