@@ -319,8 +319,9 @@ def report() -> None:
         details += [
             f"## {name} (earlier run)",
             "",
-            f"Hidden physics: `{json.dumps(kept['hidden'])}`. Not rerun since sysid fits each window's start "
-            "velocity (this run's fit started from the tracker's filtered velocity). Fit: "
+            f"Hidden physics: `{json.dumps(kept['hidden'])}`. Not rerun since the loop records sysid's design and "
+            "sysid fits each window's start velocity (this run recorded 8 position episodes of 6 s and its fit "
+            "started from the tracker's filtered velocity). Fit: "
             + ", ".join(f"{k} {_f(v)} +- {_f(fit['sigma'].get(k))}" for k, v in fit["values"].items())
             + ".",
             "",
