@@ -40,7 +40,7 @@ def counter_normal(key, frame, lane, lanes):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # called once per frame and block, not inlined: the fused step compiles faster
 def sample_block(lo, hi, t, p, v, static_p, n_dyn, pitch_m, cam):
     """One frame of worlds lo .. hi - 1 at their times ``t`` (N,) s, from the true state: ``p``, ``v``
     (2, M) m and m/s of the dynamic balls, ``static_p`` (N, k, 2) m. ``cam``: (keys, count, delay, qp, qv,
