@@ -3,8 +3,9 @@
 On a flat skin nothing pushes the ball, so its deceleration is the losses alone: the rolling resistance's
 constant (3/5) g b / r and the damping's c u (``models.rolling_losses``). A fit then reads them without
 leaning on how well the model reproduces the skin's push, which under a driving policy is twenty times
-the smallest losses (benchmarks/results/sysid_grid_coast.md). ``shapeball run --policy apf-coast`` and
-``shapeball evaluate --policy apf-coast`` give the APF launched this way (``baselines.apf.plugin``).
+the smallest losses (``benchmarks/results/sysid_grid.md`` against ``sysid_grid_three_speeds.md``).
+``shapeball run --policy apf-coast`` and ``shapeball evaluate --policy apf-coast`` give the APF launched
+this way (``baselines.apf.plugin``).
 """
 
 from __future__ import annotations
