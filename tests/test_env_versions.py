@@ -88,3 +88,20 @@ def test_an_old_id_trains_with_its_v2_hyperparameters():
 
     for old in ("ShapeBall-v1", "ShapeBall-v0"):
         assert hyperparams.load("ppo", old) == hyperparams.load("ppo", "ShapeBall-v2")
+
+
+@pytest.mark.parametrize("env_id", ["ShapeBall-v1", "ShapeBall-v0", "ShapeBallMulti-v1", "ShapeBallMulti-v0"])
+def test_the_old_vector_ids_run_the_analytic_backend_unless_told_otherwise(env_id):
+    """Like the v2 vector envs (the batched trainers' analytic backend), not PyBullet worlds."""
+    from shapeball_env.analytic import AnalyticBatch
+
+    def vec(**kwargs):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+
+    for kwargs, analytic in (({}, True), ({"config": {"preset": "fast"}}, True), ({"backend": "pybullet"}, False)):
+        env = vec(**kwargs)
+        assert isinstance(env.unwrapped.core.display, AnalyticBatch) == analytic, kwargs
+        assert env.unwrapped.config.analytic.get("flight") is False  # still the v1 physics
+        env.close()

@@ -20,6 +20,7 @@ from typing import Any
 from ..config import DISSIPATION_PRESETS, Dissipation, physics_preset
 from .env_config import EnvConfig, env_config
 from .v1 import MultiBallEnvV1, MultiBallVectorEnvV1, ShapeBallEnvV1, ShapeBallGoalEnvV1, ShapeBallVectorEnvV1
+from .vector import vector_config
 
 
 def pybullet_losses(config: EnvConfig | dict | None) -> EnvConfig:
@@ -66,8 +67,15 @@ class MultiBallEnvV0(MultiBallEnvV1):
 class ShapeBallVectorEnvV0(ShapeBallVectorEnvV1):
     """``ShapeBallVectorEnvV1`` with PyBullet's own losses (the v0 ids)."""
 
-    def __init__(self, num_envs: int = 1, task: str = "position", config: EnvConfig | dict | None = None, **kwargs):
-        super().__init__(num_envs, task, pybullet_losses(config), **kwargs)
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str = "position",
+        config: EnvConfig | dict | None = None,
+        backend: str | None = None,
+        **kwargs,
+    ):
+        super().__init__(num_envs, task, pybullet_losses(vector_config(config, backend)), **kwargs)
 
 
 class MultiBallVectorEnvV0(MultiBallVectorEnvV1):
@@ -79,6 +87,7 @@ class MultiBallVectorEnvV0(MultiBallVectorEnvV1):
         task: str = "position",
         n_balls: int | None = None,
         config: EnvConfig | dict | None = None,
+        backend: str | None = None,
         **kwargs: Any,
     ):
-        super().__init__(num_envs, task, n_balls, pybullet_losses(config), **kwargs)
+        super().__init__(num_envs, task, n_balls, pybullet_losses(vector_config(config, backend)), **kwargs)

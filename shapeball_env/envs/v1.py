@@ -17,7 +17,7 @@ from ..config import V1_PRESETS, physics_preset
 from .env_config import EnvConfig, env_config
 from .multi_ball import MultiBallEnv
 from .single_ball import ShapeBallEnv, ShapeBallGoalEnv
-from .vector import MultiBallVectorEnv, ShapeBallVectorEnv
+from .vector import MultiBallVectorEnv, ShapeBallVectorEnv, vector_config
 
 
 def v1_presets(config: EnvConfig | dict | None) -> EnvConfig:
@@ -52,11 +52,24 @@ class MultiBallEnvV1(MultiBallEnv):
         super().__init__(task, n_balls, v1_presets(config), **kwargs)
 
 
+def v1_vector_config(config: EnvConfig | dict | None, backend: str | None) -> EnvConfig:
+    """``v1_presets`` of the vector env's config with its backend resolved first (``vector_config``: the
+    vector envs' default is the analytic backend, which an ``EnvConfig`` would otherwise turn into PyBullet)."""
+    return v1_presets(vector_config(config, backend))
+
+
 class ShapeBallVectorEnvV1(ShapeBallVectorEnv):
     """``ShapeBallVectorEnv`` without the ball's flight (the v1 ids)."""
 
-    def __init__(self, num_envs: int = 1, task: str = "position", config: EnvConfig | dict | None = None, **kwargs):
-        super().__init__(num_envs, task, v1_presets(config), **kwargs)
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str = "position",
+        config: EnvConfig | dict | None = None,
+        backend: str | None = None,
+        **kwargs,
+    ):
+        super().__init__(num_envs, task, v1_vector_config(config, backend), **kwargs)
 
 
 class MultiBallVectorEnvV1(MultiBallVectorEnv):
@@ -68,6 +81,7 @@ class MultiBallVectorEnvV1(MultiBallVectorEnv):
         task: str = "position",
         n_balls: int | None = None,
         config: EnvConfig | dict | None = None,
+        backend: str | None = None,
         **kwargs: Any,
     ):
-        super().__init__(num_envs, task, n_balls, v1_presets(config), **kwargs)
+        super().__init__(num_envs, task, n_balls, v1_vector_config(config, backend), **kwargs)
