@@ -21,8 +21,10 @@ CASES = [
     ),
     (ShapeBallVectorEnv, {"task": "velocity_field"}),
     (ShapeBallVectorEnv, {"task": "limit_cycle"}),
+    (ShapeBallVectorEnv, {"task": "limit_cycle", "config": {"task_params": {"reward_type": "band"}}}),
     (MultiBallVectorEnv, {"task": "position", "n_balls": 3}),
     (MultiBallVectorEnv, {"task": "formation", "n_balls": 3}),
+    (MultiBallVectorEnv, {"task": "formation", "n_balls": 3, "config": {"task_params": {"reward_type": "side_error"}}}),
     # camera sensing: noisy samples at 260 Hz, 2 frames late, velocities from the paper's filter; the static
     # obstacles are sensed too
     (
@@ -107,7 +109,7 @@ def test_each_world_is_bit_identical_for_any_batch_size_and_thread_count():
         np.testing.assert_array_equal(split, a[0])
 
 
-@pytest.mark.parametrize("cls, kwargs", [CASES[6], CASES[-1]], ids=["three balls", "three balls, camera"])
+@pytest.mark.parametrize("cls, kwargs", [CASES[7], CASES[-1]], ids=["three balls", "three balls, camera"])
 def test_a_world_is_bit_identical_in_any_block_of_worlds(cls, kwargs):
     """The compiled step runs the worlds in blocks of ``fused.BLOCK``, their substeps interleaved: the last 20
     worlds of a batch of BLOCK + 8 (in two blocks) run bit for bit as a batch of those 20 worlds (one block),

@@ -3,7 +3,8 @@
 The same numbers as the numpy path, in the same precision: ``PositionTask`` and ``ObstacleTask``
 (goal distance, dense or sparse, the obstacle's collision term; one-ball envs score the float32
 goals of their Dict observation, as ``BatchCore.rewards``), ``VelocityFieldTask`` (Eq. 29),
-``LimitCycleTask`` (Eq. 18 and the band) and ``FormationTask`` (the triangle's sides); then
+``LimitCycleTask`` (Eq. 18 and the band; its ``"band"`` reward too) and ``FormationTask`` (the triangle's
+sides, each ball's own or, ``"side_error"``, the largest for all); then
 ``BatchCore.rewards``' loss and collision penalties, and ``ObservationSpec.build``'s vector (each
 entry float32, clipped to its bounds). ``task_params`` packs a task's constants into one
 ``TaskParams`` tuple, or returns None for a task it does not know (a subclass included: its own
@@ -42,13 +43,16 @@ class TaskParams(NamedTuple):
     band_tolerance_px: float
     target_side_px: float  # formation
     side_tolerance_px: float
+    alternative_reward: bool  # limit cycle: "band"; formation: "side_error" (the tasks' other reward_type)
+    tangential_weight_s_per_px: float  # limit cycle's band reward
+    formation_bonus: float  # formation's side-error reward
 
 
 def task_params(task: Task) -> TaskParams | None:
     """``task``'s ``TaskParams``, or None where the compiled scores do not cover its class."""
     kind = type(task)
     values: dict[str, Any] = dict.fromkeys(TaskParams._fields, 0.0)
-    values.update(lost_is_failure=bool(task.lost_is_failure), sparse=False)
+    values.update(lost_is_failure=bool(task.lost_is_failure), sparse=False, alternative_reward=False)
     if kind in (PositionTask, ObstacleTask):
         t: PositionTask = task  # type: ignore[assignment]
         values.update(
@@ -70,11 +74,17 @@ def task_params(task: Task) -> TaskParams | None:
             r_outer=float(lc.r_outer),
             gamma=float(lc.gamma),
             band_tolerance_px=float(lc.band_tolerance_px),
+            alternative_reward=lc.reward_type == "band",
+            tangential_weight_s_per_px=float(lc.tangential_weight_s_per_px),
         )
     elif kind is FormationTask:
         f: FormationTask = task  # type: ignore[assignment]
         values.update(
-            code=FORMATION, target_side_px=float(f.target_side_px), side_tolerance_px=float(f.side_tolerance_px)
+            code=FORMATION,
+            target_side_px=float(f.target_side_px),
+            side_tolerance_px=float(f.side_tolerance_px),
+            alternative_reward=f.reward_type == "side_error",
+            formation_bonus=float(f.formation_bonus),
         )
     else:
         return None
@@ -156,13 +166,29 @@ def task_scores(
                     rho = math.sqrt(xd * xd + yd * yd)
                     tol = t.band_tolerance_px
                     inside = rho >= t.r_inner - tol and rho <= t.r_outer + tol
-                    reward[w, i] = -err - np.float64(not inside)
+                    if t.alternative_reward:  # "band": in the band, plus the speed along the orbit (clipped)
+                        r_safe = max(rho, 1e-9)
+                        v_t = (velocities[w, i, 0] * (-yd / r_safe) + velocities[w, i, 1] * (xd / r_safe)) * np.sign(
+                            t.gamma
+                        )
+                        cap = abs(t.gamma) * t.r_outer
+                        v_t = min(max(v_t, -cap), cap)
+                        reward[w, i] = np.float64(inside) + t.tangential_weight_s_per_px * v_t
+                    else:
+                        reward[w, i] = -err - np.float64(not inside)
                 success[w, i] = False
         elif t.code == FORMATION:  # side k joins balls k and k + 1; ball i owns sides i and i - 1
+            worst, formed = 0.0, True
+            for k in range(n):
+                e_k = _side_error(positions, w, k, n, t.target_side_px)
+                worst, formed = max(worst, e_k), formed and e_k < t.side_tolerance_px
             for i in range(n):
                 e_i = _side_error(positions, w, i, n, t.target_side_px)
                 e_before = _side_error(positions, w, (i - 1) % n, n, t.target_side_px)
-                reward[w, i] = -0.5 * (e_i + e_before)
+                if t.alternative_reward:  # "side_error": every ball -the largest side error, + the bonus in formation
+                    reward[w, i] = -worst + t.formation_bonus * np.float64(formed)
+                else:
+                    reward[w, i] = -0.5 * (e_i + e_before)
                 success[w, i] = e_i < t.side_tolerance_px and e_before < t.side_tolerance_px
 
 
