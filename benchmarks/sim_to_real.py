@@ -7,7 +7,7 @@ with a slower lag. The latency is 0.115 s, under the APF's alpha (0.25 s): from 
 to compare. The emulator (lock-step, so the machine's load does not matter) simulates it on
 PyBullet and tells the host nothing of it. Per model: record the APF, fit with sysid, then score on
 the emulator, over the paper's position trials (Fig. 5a), (a) the APF, (b) PPO trained on the default
-physics (the kept ShapeBall model of benchmarks/results/rl, 3M steps), (c) (b) trained on under the
+physics (benchmarks/results/sim_to_real_base, a 3M-step ShapeBall-v0 run), (c) (b) trained on under the
 fitted physics, (d) (b) trained on with randomisation +- 2 sigma around the fit; (b)-(d) are also
 scored in simulation (PyBullet) on the physics they were trained for (the fitted point for (d)).
 
@@ -29,7 +29,7 @@ from pathlib import Path
 
 WORK = Path("runs/sim_to_real")
 RESULTS = Path(__file__).resolve().parent / "results"
-DEFAULT_MODEL = RESULTS / "rl" / "models" / "ShapeBall-v0" / "ppo_repulsor.zip"  # (b): default physics, 3M steps
+DEFAULT_MODEL = RESULTS / "sim_to_real_base" / "model.zip"  # (b): default physics, 3M steps
 MODELS = {
     "latency": {"sensing": {"latency_s": 0.115, "noise_px": 0.01}},
     "low_losses": {
@@ -237,7 +237,8 @@ def report() -> None:
         f"x {BUDGET['record_s']:g} s; sysid with "
         f"{BUDGET['fit_evals']} objective evaluations per delay / camera shift; PPO (repulsor action, "
         "agents/hyperparams/ppo_batched.yml, analytic backend, 256 worlds, seed 0, one seed per policy): (b) "
-        "the kept default-physics model of benchmarks/results/rl (the best of its 3M-step run, at 2.1M steps), "
+        "the default-physics model of benchmarks/results/sim_to_real_base (the best of a 3M-step ShapeBall-v0 run, "
+        "at 2.1M steps), "
         "(c) and (d) trained on from it for the fine-tuning steps given; randomisation +- "
         f"{SIGMAS:g} sigma of sysid's reported uncertainty. The machine was shared (2 cores, several jobs); "
         "lock-step makes the scores independent of that.",

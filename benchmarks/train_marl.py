@@ -45,9 +45,9 @@ RANDOMIZATION = {
     "actuator_tau_s": [0.01, 0.1],
     "gain_spread": [0.0, 0.1],
 }
-DR = {"display": {"randomization": RANDOMIZATION}}
+DR = {"observe_heights": False, "display": {"randomization": RANDOMIZATION}}  # MARLSpec's default config + DR
 LAGRANGE = {"target": 0.03, "lr": 20.0, "init": 1.0}
-FORMATION_REWARD = {"task_params": {"reward_type": "side_error"}}
+FORMATION_REWARD = {"observe_heights": False, "task_params": {"reward_type": "side_error"}}
 
 # (env id, name) -> MARLSpec fields (the rest: MARLSpec's defaults)
 # the residual starts at the APF: a quieter exploration (std 0.37) and a smaller budget
@@ -65,6 +65,15 @@ CONFIGS: dict[tuple[str, str], dict] = {
         critic="independent", **RESIDUAL, reward_mix=1.0, config=FORMATION_REWARD
     ),
     ("ShapeBallFormation-v0", "mappo_bump"): dict(critic="central", **BUMP, reward_mix=1.0, config=FORMATION_REWARD),
+    # the formation's own task reward (distance to the formation each step): it pays for reaching it sooner
+    ("ShapeBallFormation-v0", "ippo_apf_residual_task"): dict(critic="independent", **RESIDUAL, reward_mix=1.0),
+    # each task's winning configuration, trained again under the sysid's uncertain ranges
+    ("ShapeBallMultiObstacle-v0", "mappo_apf_residual_lagrange_dr"): dict(
+        critic="central", **RESIDUAL, lagrangian=LAGRANGE, config=DR
+    ),
+    ("ShapeBallFormation-v0", "ippo_apf_residual_task_dr"): dict(
+        critic="independent", **RESIDUAL, reward_mix=1.0, config=DR
+    ),
 }
 
 # the harness's metrics per task (key, column title, better: "low" | "high" | None)
@@ -219,23 +228,11 @@ def _stats(values: list) -> dict:
     }
 
 
-def curve_summary(out: Path) -> dict:
-    """The run's periodic analytic evaluation: steps, mean returns, and whether the return still rose
-    over the last quarter of the budget (last evaluation > best before it, by more than 1 %)."""
-    with np.load(out / "evaluations.npz") as z:
-        t, r = z["timesteps"], z["results"].mean(axis=1)
-        succ = z["successes"].mean(axis=1)
-    late = t >= 0.75 * t[-1]
-    early_best = float(r[~late].max()) if (~late).any() else -math.inf
-    rising = bool(r[late].max() > early_best + 0.01 * abs(early_best))
-    return {"timesteps": t.tolist(), "return": r.tolist(), "success": succ.tolist(), "still_rising": rising}
-
-
 def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> dict:
     """The APF and every finished run of ``env_id`` on PyBullet: the centralised id through the
     harness (every run's best_model.zip) and, with ``pettingzoo``, the PettingZoo env (the APF agents
     and each configuration's runs)."""
-    from train_rl import finished_runs
+    from train_rl import curve_summary, finished_runs
 
     from agents.marl import final_steps, load_spec
     from agents.plugin import load_run

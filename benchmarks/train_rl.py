@@ -21,6 +21,7 @@ otherwise idle core: one training process at a time, torch with one thread.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -47,7 +48,7 @@ CONFIGS: dict[tuple[str, str], tuple[str, str, dict, int]] = {
     ("ShapeBall-v0", "ppo_residual"): ("ppo", "residual", RESIDUAL, 2_000_000),
     ("ShapeBallObstacle-v0", "ppo_repulsor"): ("ppo", "repulsor", {}, 3_000_000),
     ("ShapeBallObstacle-v0", "ppo_residual"): ("ppo", "residual", RESIDUAL, 2_000_000),
-    ("ShapeBallVelocityField-v0", "ppo_repulsor"): ("ppo", "repulsor", {}, 5_000_000),
+    ("ShapeBallVelocityField-v0", "ppo_repulsor"): ("ppo", "repulsor", {}, 4_000_000),
     ("ShapeBallVelocityField-v0", "ppo_residual"): ("ppo", "residual", RESIDUAL, 2_000_000),
     ("ShapeBallLimitCycle-v0", "ppo_repulsor"): ("ppo", "repulsor", {}, 2_000_000),
     ("ShapeBallLimitCycle-v0", "ppo_residual"): ("ppo", "residual", RESIDUAL, 2_000_000),
@@ -57,21 +58,57 @@ CONFIGS: dict[tuple[str, str], tuple[str, str, dict, int]] = {
     # the reward options that measure what the paper measures, and the residual in the APF's own bump
     ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20"): ("ppo", "apf_bump", {}, 1_000_000),
     ("ShapeBallLimitCycle-v0", "ppo_repulsor_band"): ("ppo", "repulsor", {}, 2_000_000),
+    ("ShapeBallLimitCycle-v0", "ppo_apf_bump"): ("ppo", "apf_bump", {}, 1_000_000),
+    ("ShapeBallLimitCycle-v0", "ppo_apf_bump_band"): ("ppo", "apf_bump", {}, 1_000_000),
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty100"): ("ppo", "apf_bump", {}, 1_000_000),
+    # each task's winning configuration, trained again under the sysid's uncertain ranges (RANDOMIZATION)
+    ("ShapeBall-v0", "ppo_repulsor_dr"): ("ppo", "repulsor", {}, 3_000_000),
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20_dr"): ("ppo", "apf_bump", {}, 1_000_000),
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty100_dr"): ("ppo", "apf_bump", {}, 1_000_000),
+    ("ShapeBallVelocityField-v0", "ppo_repulsor_dr"): ("ppo", "repulsor", {}, 4_000_000),
+    ("ShapeBallLimitCycle-v0", "ppo_apf_bump_band_dr"): ("ppo", "apf_bump", {}, 1_000_000),
 }
 GOAL_CONFIG = {"observe_heights": False, "off_surface_penalty": 1000.0}
+# damping, camera latency, actuator lag and gain spread: the ranges a sysid leaves uncertain
+RANDOMIZATION = {
+    "damping_per_s": [0.0, 1.0],
+    "latency_s": [0.0, 0.2],
+    "actuator_tau_s": [0.01, 0.1],
+    "gain_spread": [0.0, 0.1],
+}
+DR = {"display": {"randomization": RANDOMIZATION}}
+QUIET = "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"  # a residual that starts at the APF
+PENALTY20 = {**GOAL_CONFIG, "task_params": {"collision_penalty": 20.0}}
+PENALTY100 = {**GOAL_CONFIG, "task_params": {"collision_penalty": 100.0}}
+BAND = {"observe_heights": False, "task_params": {"reward_type": "band"}}
 # hyperparameters of a configuration that differ from the YAML's: a smaller, quieter residual (std 0.22, 1 mm)
 OVERRIDES = {
     ("ShapeBall-v0", "ppo_residual_small"): {
         "policy_kwargs": "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.5)"
     },
     # a tuned clearance penalty: 20 reward units per step closer than 1 pixel to the obstacle
-    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20"): {
-        "env_kwargs": {"config": {**GOAL_CONFIG, "task_params": {"collision_penalty": 20.0}}},
-        "policy_kwargs": "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)",
-    },
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20"): {"env_kwargs": {"config": PENALTY20}, "policy_kwargs": QUIET},
     # time in the band plus speed along the orbit, rather than the speed error
-    ("ShapeBallLimitCycle-v0", "ppo_repulsor_band"): {
-        "env_kwargs": {"config": {"observe_heights": False, "task_params": {"reward_type": "band"}}}
+    ("ShapeBallLimitCycle-v0", "ppo_repulsor_band"): {"env_kwargs": {"config": BAND}},
+    ("ShapeBallLimitCycle-v0", "ppo_apf_bump"): {
+        "env_kwargs": {"config": {"observe_heights": False}},
+        "policy_kwargs": QUIET,
+    },
+    ("ShapeBallLimitCycle-v0", "ppo_apf_bump_band"): {"env_kwargs": {"config": BAND}, "policy_kwargs": QUIET},
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty100"): {"env_kwargs": {"config": PENALTY100}, "policy_kwargs": QUIET},
+    ("ShapeBall-v0", "ppo_repulsor_dr"): {"env_kwargs": {"config": {**GOAL_CONFIG, **DR}}},
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty20_dr"): {
+        "env_kwargs": {"config": {**PENALTY20, **DR}},
+        "policy_kwargs": QUIET,
+    },
+    ("ShapeBallObstacle-v0", "ppo_apf_bump_penalty100_dr"): {
+        "env_kwargs": {"config": {**PENALTY100, **DR}},
+        "policy_kwargs": QUIET,
+    },
+    ("ShapeBallVelocityField-v0", "ppo_repulsor_dr"): {"env_kwargs": {"config": {"observe_heights": False, **DR}}},
+    ("ShapeBallLimitCycle-v0", "ppo_apf_bump_band_dr"): {
+        "env_kwargs": {"config": {**BAND, **DR}},
+        "policy_kwargs": QUIET,
     },
 }
 
@@ -86,7 +123,11 @@ COMMON = [("effort_mean_mm", "effort (mm)", "low"), ("balls_lost", "balls lost",
 METRICS = {
     "ShapeBall-v0": GOAL + COMMON,
     "ShapeBallObstacle-v0": GOAL
-    + [("min_clearance", "clearance (px)", "high"), ("clear_1px", ">= 1 px", "high")]
+    + [
+        ("min_clearance", "clearance (px)", "high"),
+        ("clear_1px", ">= 1 px", "high"),
+        ("success_clear", "success & >= 1 px", "high"),
+    ]
     + COMMON,
     "ShapeBallVelocityField-v0": [
         ("rise_below_0_5s", "rise < 0.5 s", "high"),
@@ -112,10 +153,21 @@ METRICS = {
     ]
     + COMMON,
 }
+# each task's primary paper criterion: the verdict RL must earn against the APF
+PRIMARY = {
+    "ShapeBall-v0": "success",
+    "ShapeBallObstacle-v0": "success_clear",
+    "ShapeBallVelocityField-v0": "rise_below_0_5s",
+    "ShapeBallLimitCycle-v0": "time_in_band",
+    "ShapeBallMulti-v0": "success",
+    "ShapeBallFormation-v0": "time_to_formation",
+}
 TIE_REL, TIE_ABS = 0.05, 0.01  # |RL - APF| <= 5 % of the APF's value + 0.01: "within 5 %", neither better nor worse
 PHYSICS_NOTE = (
-    "Physics: the DEFAULT preset (PyBullet, default dissipation) of this commit, before the physics calibration; "
-    "the robustness across physics variations is in physics_grid/ (benchmarks/rl_physics_grid.py)."
+    "Physics: the DEFAULT preset of the -v0 ids (PyBullet, its own losses) in training (analytic backend) and "
+    "evaluation (PyBullet); `_dr` configurations train under domain randomisation over the ranges a sysid "
+    "leaves uncertain (RANDOMIZATION in benchmarks/train_rl.py). The robustness across physics variations is "
+    "in physics_grid/ (benchmarks/rl_physics_grid.py)."
 )
 
 
@@ -199,6 +251,8 @@ def _episode_values(result, policy: str, key: str) -> np.ndarray:
     rows = [r for r in result.rows if r["policy"] == policy]
     if key == "clear_1px":
         return np.array([float(r.get("min_clearance", math.nan) >= 1.0) for r in rows])
+    if key == "success_clear":
+        return np.array([float(r.get("success", 0.0) > 0 and r.get("min_clearance", math.nan) >= 1.0) for r in rows])
     if key == "reached_90":
         return np.array([float(math.isfinite(r.get("rise_time", math.nan))) for r in rows])
     if key == "rise_below_0_5s":
@@ -213,6 +267,32 @@ def _stats(values: list[float]) -> dict:
         "std": float(v.std()) if len(v) else None,
         "per_seed": [None if x is None or not math.isfinite(x) else float(x) for x in values],
     }
+
+
+def curve_summary(out: Path) -> dict:
+    """The run's periodic analytic evaluation: steps, mean returns, and whether the return still rose
+    over the last quarter of the budget (last evaluation > best before it, by more than 1 %)."""
+    with np.load(out / "evaluations.npz") as z:
+        t, r = z["timesteps"], z["results"].mean(axis=1)
+        succ = z["successes"].mean(axis=1) if "successes" in z and z["successes"].size else np.full(len(t), np.nan)
+    late = t >= 0.75 * t[-1]
+    early_best = float(r[~late].max()) if (~late).any() else -math.inf
+    rising = bool(r[late].max() > early_best + 0.01 * abs(early_best))
+    return {"timesteps": t.tolist(), "return": r.tolist(), "success": succ.tolist(), "still_rising": rising}
+
+
+def reward_name(env_id: str, name: str) -> str:
+    """The reward a configuration trained on, in words (the README says which reward each kept model used)."""
+    config = OVERRIDES.get((env_id, name), {}).get("env_kwargs", {}).get("config", {})
+    params = config.get("task_params", {})
+    parts = [f"task reward ({params.get('reward_type', 'default')})"]
+    if "tangential_weight_s_per_px" in params:
+        parts.append(f"speed along the orbit x {params['tangential_weight_s_per_px']:g} s/pixel")
+    if "collision_penalty" in params:
+        parts.append(f"clearance penalty {params['collision_penalty']:g} per step")
+    if config.get("display", {}).get("randomization"):
+        parts.append("domain randomisation")
+    return ", ".join(parts)
 
 
 def finished_runs(runs: Path, env_id: str, configs) -> tuple[dict[str, str], dict[str, list[tuple[int, Path]]]]:
@@ -254,6 +334,8 @@ def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
         "eval_seeds": [EVAL_SEED, EVAL_SEED + episodes - 1],
         "eval_backend": "pybullet (default physics)",
         "eval_wall_s": eval_wall,
+        "primary": PRIMARY[env_id],
+        "evaluated_at_commit": _commit(),
         "policies": {
             "apf": {
                 "backend": "none (hand-designed, Table I / Table II for formation)",
@@ -278,6 +360,8 @@ def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
             "algo": algo,
             "action": action,
             "action_kwargs": action_kwargs,
+            "reward": reward_name(env_id, name),
+            "curves": {str(s): curve_summary(o) for s, o in members},
             "train_steps": steps,
             "best_model_steps": best_steps,
             "train_wall_s": walls,
@@ -287,35 +371,54 @@ def evaluate_task(runs: Path, env_id: str, episodes: int) -> dict:
     return task
 
 
+def _commit() -> str:
+    import subprocess
+
+    out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
 def _std_over_episodes(result, policy: str, key: str) -> float | None:
     v = _episode_values(result, policy, key)
     v = v[np.isfinite(v)]
     return float(v.std()) if len(v) else None
 
 
-def keep_best_model(runs: Path, task: dict) -> str | None:
-    """Copy the best seed of the best configuration (by return on the PyBullet episodes) into
-    benchmarks/results/rl/models/<env id>/, with its config.yml (one model per task)."""
-    best = None
+def lower_is_better(env_id: str, key: str) -> bool:
+    """Whether a smaller ``key`` is better on ``env_id`` (METRICS' direction: a time to the goal is, the
+    time in the band is not)."""
+    return dict((k, b) for k, _, b in METRICS[env_id])[key] == "low"
+
+
+def _seed_score(p: dict, i: int, primary: str, low: bool) -> tuple[float, float]:
+    """(primary criterion, higher better; return) of seed index ``i`` of a configuration's entry; ``low``:
+    the criterion is better smaller."""
+    v = p["metrics"][primary]["per_seed"][i]
+    v = (-v if low else v) if v is not None else -math.inf
+    return v, p["metrics"]["return"]["per_seed"][i] or -math.inf
+
+
+def keep_best_models(runs: Path, task: dict) -> list[str]:
+    """Copy each configuration's best seed (by the task's primary criterion, then return, on the PyBullet
+    episodes) into benchmarks/results/rl/models/<env id>/<name>/ (model.zip + its config.yml)."""
+    kept = []
     for name, p in task["policies"].items():
         if name == "apf":
             continue
-        for s, ret in zip(p["seeds"], p["metrics"]["return"]["per_seed"]):
-            if ret is not None and (best is None or ret > best[0]):
-                best = (ret, name, s)
-    if best is None:
-        return None
-    _, name, seed = best
-    src = run_dir(runs, task["env_id"], name, seed)
-    dst = RESULTS / "models" / task["env_id"]
-    dst.mkdir(parents=True, exist_ok=True)
-    for old in [*dst.glob("*.zip"), dst / "config.yml"]:  # the task's previous model (not the multi-agent folders)
-        old.unlink(missing_ok=True)
-    shutil.copy(src / "best_model.zip", dst / f"{name}.zip")
-    config = yaml.safe_load((src / "config.yml").read_text())
-    config["hyperparams_file"] = str(HYPERPARAMS.relative_to(ROOT))  # the repository's, not this machine's path
-    (dst / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    return str((dst / f"{name}.zip").relative_to(ROOT))
+        low = lower_is_better(task["env_id"], task["primary"])
+        best = max(range(len(p["seeds"])), key=lambda i, p=p: _seed_score(p, i, task["primary"], low))
+        src = run_dir(runs, task["env_id"], name, p["seeds"][best])
+        dst = RESULTS / "models" / task["env_id"] / name
+        if dst.exists():
+            shutil.rmtree(dst)
+        dst.mkdir(parents=True)
+        shutil.copy(src / "best_model.zip", dst / "model.zip")
+        config = yaml.safe_load((src / "config.yml").read_text())
+        config["hyperparams_file"] = str(HYPERPARAMS.relative_to(ROOT))  # the repository's, not this machine's path
+        (dst / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+        p["kept_model"], p["kept_seed"] = str((dst / "model.zip").relative_to(ROOT)), p["seeds"][best]
+        kept.append(p["kept_model"])
+    return kept
 
 
 def _fmt(m: dict | None, nd: int = 2) -> str:
@@ -339,6 +442,7 @@ def task_markdown(task: dict) -> str:
         f"config), seeds {task['eval_seeds'][0]}..{task['eval_seeds'][1]}, the same for every policy and never used "
         "in training. RL rows: mean +- std over training seeds of each seed's mean over the episodes (its "
         "best_model.zip, chosen on analytic evaluation episodes); APF: +- is over episodes.",
+        f"Evaluated at commit {task.get('evaluated_at_commit', 'e536ed5 (an earlier physics)')[:7]}.",
         "",
         *task_table(task),
         "",
@@ -353,8 +457,10 @@ def task_table(task: dict) -> list[str]:
     """The task's table and verdict lines (markdown)."""
     cols = METRICS[task["env_id"]]
     lines = [
-        "| policy | train steps/seed | train wall/seed (s) | " + " | ".join(c for _, c, _ in cols) + " | return |",
-        "|---|---|---|" + "---|" * (len(cols) + 1),
+        "| policy | reward | train steps/seed | train wall/seed (s) | "
+        + " | ".join(c for _, c, _ in cols)
+        + " | return | still rising |",
+        "|---|---|---|---|" + "---|" * (len(cols) + 2),
     ]
     for name, p in task["policies"].items():
         walls = [w for w in p.get("train_wall_s", []) if w is not None]
@@ -363,8 +469,11 @@ def task_table(task: dict) -> list[str]:
         label = name if name != "apf" else "APF"
         if name != "apf":
             label += f" ({len(p['seeds'])} seeds)"
+        rising = ", ".join("yes" if c["still_rising"] else "no" for c in p.get("curves", {}).values()) or "-"
         cells = [_fmt(p["metrics"][k]) for k, _, _ in cols] + [_fmt(p["metrics"]["return"], 1)]
-        lines.append(f"| {label} | {steps} | {wall} | " + " | ".join(cells) + " |")
+        reward = p.get("reward", "task reward" if name == "apf" else "task reward (default)")
+        lines.append(f"| {label} | {reward} | {steps} | {wall} | " + " | ".join(cells) + f" | {rising} |")
+    lines += primary_verdict(task)
     lines += [
         "",
         "Verdict (mean over seeds vs the APF; better = "
@@ -389,6 +498,32 @@ def task_table(task: dict) -> list[str]:
             f"- {name}: better than the APF on {', '.join(wins) or 'nothing'}; "
             f"worse on {', '.join(losses) or 'nothing'}; within 5 % on {', '.join(ties) or 'nothing'}."
         )
+    return lines
+
+
+def primary_verdict(task: dict) -> list[str]:
+    """Markdown lines: each configuration against the APF on the task's primary paper criterion."""
+    primary = task.get("primary")
+    if primary is None:
+        return []
+    cols = METRICS[task["env_id"]]
+    title = dict((k, c) for k, c, _ in cols)[primary]
+    lines = ["", f"Verdict on the primary criterion ({title}; mean over seeds vs the APF's mean over episodes):", ""]
+    apf = task["policies"]["apf"]["metrics"][primary]["mean"]
+    for name, p in task["policies"].items():
+        if name == "apf":
+            continue
+        r = p["metrics"][primary]["mean"]
+        if apf is None or r is None:
+            verdict = f"undefined ({r} vs {apf})"
+        else:
+            at_least = r <= apf if lower_is_better(task["env_id"], primary) else r >= apf
+            verdict = f"{'reaches' if at_least else 'does not reach'} the APF ({r:.2f} vs {apf:.2f})"
+        n = len(p["seeds"])
+        earned = "" if n >= 3 else f"; not yet earned: {n} seed{'s' if n != 1 else ''} of 3"
+        if any(c["still_rising"] for c in p.get("curves", {}).values()):
+            earned += "; eval return still rising at the end of the budget"
+        lines.append(f"- {name}: {verdict}{earned}.")
     return lines
 
 
@@ -417,13 +552,15 @@ def cmd_overview(args) -> int:
     ]
     for env_id, task in summary["tasks"].items():
         (RESULTS / f"{env_id}.md").write_text(task_markdown(task))  # re-rendered with the current columns
-        lines += [f"## {env_id}", "", *task_table(task), ""]
-        apf_return = apf_analytic_return(env_id)
-        task["apf_analytic_return"] = apf_return
+        commit = task.get("evaluated_at_commit", "e536ed5 (an earlier physics)")[:7]
+        lines += [f"## {env_id}", "", f"Evaluated at commit {commit}.", "", *task_table(task), ""]
         for name, p in task["policies"].items():
             if name == "apf":
                 continue
-            p["steps_to_beat_apf_analytic_return"] = beat = steps_to_beat_apf(runs, env_id, name, apf_return)
+            if any(run_dir(runs, env_id, name, s).exists() for s in SEEDS):  # else: as the earlier evaluation found
+                p["apf_analytic_return"] = apf_return = apf_analytic_return(env_id, name)
+                p["steps_to_beat_apf_analytic_return"] = steps_to_beat_apf(runs, env_id, name, apf_return)
+            beat = p.get("steps_to_beat_apf_analytic_return", [])
             walls = [w for w in p.get("train_wall_s", []) if w is not None]
             cells = ", ".join("never" if b is None else f"{b / 1e6:.2f}M" for b in beat)
             steps = "/".join(sorted({f"{x / 1e6:.1f}M" for x in p["train_steps"]}))
@@ -441,36 +578,48 @@ def cmd_evaluate(args) -> int:
     torch.set_num_threads(1)
     runs = Path(args.runs)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    summary_file = RESULTS / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {"tasks": {}}
     env_ids = args.only or sorted({e for e, _ in CONFIGS})
     for env_id in env_ids:
         task = evaluate_task(runs, env_id, args.episodes)
-        task["kept_model"] = keep_best_model(runs, task)
-        summary["tasks"][env_id] = task
+        task["kept_models"] = keep_best_models(runs, task)
+        merge_task(env_id, task)
         (RESULTS / f"{env_id}.md").write_text(task_markdown(task))
         print(task_markdown(task))
-    summary.update(
-        physics="default preset of this commit (calibration not landed; physics-grid robustness not done)",
-        eval_seed=EVAL_SEED,
-        hyperparams=str(HYPERPARAMS.relative_to(ROOT)),
-        machine=f"{platform.machine()}, {os.cpu_count()} cores shared with another engineer's CMA-ES job",
-    )
-    summary_file.write_text(json.dumps(summary, indent=2))
     return 0
 
 
+def merge_task(env_id: str, task: dict) -> None:
+    """Put one task into summary.json, re-read just before (evaluations of other tasks may run in other
+    processes), written atomically."""
+    from agents.train import atomic_save
+
+    summary_file = RESULTS / "summary.json"
+    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {"tasks": {}}
+    summary["tasks"][env_id] = task
+    summary.update(
+        physics="default preset of the -v0 ids (see each task's evaluated_at_commit)",
+        eval_seed=EVAL_SEED,
+        hyperparams=str(HYPERPARAMS.relative_to(ROOT)),
+        machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
+    )
+    atomic_save(lambda tmp: tmp.write_text(json.dumps(summary, indent=2)), summary_file)
+
+
 # -- curves ---------------------------------------------------------------------------------------
-def apf_analytic_return(env_id: str, episodes: int = 32, seed: int = 12_345) -> float:
-    """The APF's mean episode return on the analytic vector env with the training env's config."""
+@functools.cache
+def apf_analytic_return(env_id: str, name: str | None = None, episodes: int = 32, seed: int = 12_345) -> float:
+    """The APF's mean episode return on the analytic vector env with the training env's config: the
+    YAML's, or configuration ``name``'s (its reward and randomisation), so a curve meets the APF on its own
+    reward."""
     import gymnasium as gym
 
     from agents import hyperparams as hpmod
     from baselines.apf.batched import BatchedAPFPolicy, BatchedCentralAPFPolicy
 
     kwargs = hpmod.load("ppo", env_id, HYPERPARAMS).get("env_kwargs") or {}
+    kwargs = {**kwargs, **OVERRIDES.get((env_id, name), {}).get("env_kwargs", {})}
     env = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", **kwargs)
-    multi = hasattr(env.unwrapped, "core")
+    multi = env.unwrapped.multi
     apf = (BatchedCentralAPFPolicy if multi else BatchedAPFPolicy).from_vector_env(env)
     obs, _ = env.reset(seed=seed)
     total, alive = np.zeros(episodes), np.ones(episodes, bool)
@@ -489,8 +638,10 @@ def cmd_curves(args) -> int:
     import matplotlib.pyplot as plt
 
     runs = Path(args.runs)
-    env_ids = sorted({e for e, _ in CONFIGS})
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    env_ids = [e for e in sorted({e for e, _ in CONFIGS}) if any((runs / e).glob("*/evaluations.npz"))]
+    fig, axes = plt.subplots(
+        2, math.ceil(len(env_ids) / 2), figsize=(5 * math.ceil(len(env_ids) / 2), 8), squeeze=False
+    )
     for ax, env_id in zip(axes.ravel(), env_ids):
         for name in [n for e, n in CONFIGS if e == env_id]:
             curves = []
@@ -499,21 +650,20 @@ def cmd_curves(args) -> int:
                 if f.exists():
                     with np.load(f) as z:
                         curves.append((z["timesteps"], z["results"].mean(axis=1)))
+            color = f"C{list(CONFIGS).index((env_id, name)) % 10}"
             for k, (t, r) in enumerate(curves):
-                ax.plot(
-                    t / 1e6,
-                    r,
-                    alpha=0.7,
-                    color=f"C{list(CONFIGS).index((env_id, name)) % 10}",
-                    label=name if k == 0 else None,
-                )
-        ax.axhline(apf_analytic_return(env_id), color="k", ls="--", label="APF (same kind of episodes)")
+                ax.plot(t / 1e6, r, alpha=0.7, color=color, label=name if k == 0 else None)
+            if curves:  # the APF on the configuration's own reward and physics
+                ax.axhline(apf_analytic_return(env_id, name), color=color, ls="--", lw=1)
         ax.set_title(env_id)
         ax.set_xlabel("env steps (millions)")
         ax.set_ylabel("analytic eval return (32 episodes)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("PPO on the analytic backend: periodic deterministic evaluation, one line per seed")
+    fig.suptitle(
+        "PPO on the analytic backend: periodic deterministic evaluation, one line per seed\n"
+        "dashed: the APF on each configuration's reward and physics"
+    )
     fig.tight_layout()
     RESULTS.mkdir(parents=True, exist_ok=True)
     fig.savefig(RESULTS / "curves.png", dpi=80)

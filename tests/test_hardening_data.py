@@ -126,7 +126,7 @@ def test_a_truncated_vecnormalize_pickle_is_one_line(tmp_path, capsys):
     import shutil
     from pathlib import Path
 
-    model = Path(__file__).parents[1] / "benchmarks/results/rl/models/ShapeBall-v0/ppo_repulsor.zip"
+    model = Path(__file__).parents[1] / "benchmarks/results/sim_to_real_base/model.zip"
     shutil.copy(model, tmp_path / "m.zip")  # without its run's config.yml beside it
     broken = tmp_path / "stats.pkl"
     broken.write_bytes(b"\x80\x04\x95garbage")

@@ -18,12 +18,12 @@ from shapeball_env.evaluation import evaluate, load_policy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "benchmarks" / "results" / "rl" / "models"
-KEPT = sorted(MODELS.glob("*/*/model.zip"))
+KEPT = sorted(p for p in MODELS.glob("*/*/model.zip") if "n_balls" in gym.spec(p.parent.parent.name).kwargs)
 
 
 def test_every_kept_model_is_under_300_kb():
     assert KEPT, "no kept shared-agent models"
-    for path in [*KEPT, *MODELS.glob("*/*.zip")]:
+    for path in [*MODELS.glob("*/*/model.zip"), *MODELS.glob("*/*.zip")]:
         assert path.stat().st_size < 300_000, path
 
 

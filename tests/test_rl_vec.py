@@ -167,12 +167,15 @@ def test_tiny_ray_sweep_on_a_local_instance(tmp_path, monkeypatch):
 MODELS = ROOT / "benchmarks" / "results" / "rl" / "models"
 
 
+SINGLE_BALL = sorted(p for p in MODELS.glob("*/*/model.zip") if "n_balls" not in gym.spec(p.parent.parent.name).kwargs)
+
+
 @pytest.mark.skipif(not MODELS.exists(), reason="no kept models")
-@pytest.mark.parametrize("model", sorted(MODELS.glob("*/*.zip")), ids=lambda p: f"{p.parent.name}/{p.stem}")
+@pytest.mark.parametrize("model", SINGLE_BALL, ids=lambda p: f"{p.parent.parent.name}/{p.parent.name}")
 def test_kept_models_load_as_they_are_and_act_on_pybullet(model):
     from shapeball_env.evaluation import load_policy
 
-    env = gym.make(model.parent.name)  # the harness's default PyBullet env
+    env = gym.make(model.parent.parent.name)  # the harness's default PyBullet env
     policy = load_policy(str(model), env)
     obs, _ = env.reset(seed=0)
     for _ in range(3):

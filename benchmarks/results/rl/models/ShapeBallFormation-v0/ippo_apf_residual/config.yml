@@ -3,7 +3,7 @@ critic: independent
 action: apf_residual
 action_kwargs: {}
 seed: 0
-n_timesteps: 600000
+n_timesteps: 1000000
 n_worlds: 128
 n_steps: 64
 batch_size: 2048
@@ -20,6 +20,7 @@ log_std_init: -1.0
 reward_mix: 1.0
 velocity_scale_px_s: 5.0
 config:
+  observe_heights: false
   task_params:
     reward_type: side_error
 lagrangian: null

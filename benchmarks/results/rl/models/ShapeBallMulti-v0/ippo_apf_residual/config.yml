@@ -2,8 +2,8 @@ env_id: ShapeBallMulti-v0
 critic: independent
 action: apf_residual
 action_kwargs: {}
-seed: 2
-n_timesteps: 600000
+seed: 1
+n_timesteps: 1000000
 n_worlds: 128
 n_steps: 64
 batch_size: 2048

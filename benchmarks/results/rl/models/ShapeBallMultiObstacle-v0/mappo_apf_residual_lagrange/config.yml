@@ -2,7 +2,7 @@ env_id: ShapeBallMultiObstacle-v0
 critic: central
 action: apf_residual
 action_kwargs: {}
-seed: 1
+seed: 0
 n_timesteps: 1000000
 n_worlds: 128
 n_steps: 64

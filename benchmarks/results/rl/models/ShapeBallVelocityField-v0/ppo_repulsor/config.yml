@@ -1,0 +1,43 @@
+algo: ppo
+env_id: ShapeBallVelocityField-v0
+seed: 0
+n_timesteps: 4000000
+action: repulsor
+action_kwargs: {}
+her: false
+overrides: {}
+hyperparams_file: agents/hyperparams/ppo_batched.yml
+vec_env: dummy
+backend: analytic
+n_envs: null
+eval_freq: 250000
+n_eval_episodes: 32
+checkpoint_freq: 1000000
+torch_threads: 1
+hyperparams:
+  n_timesteps: 4000000
+  policy: MlpPolicy
+  n_envs: 256
+  normalize: dict(norm_obs=False, norm_reward=True)
+  env_wrapper:
+  - agents.wrappers.ActionMapWrapper:
+      action: repulsor
+  - agents.wrappers.ScaleObservation
+  env_kwargs:
+    config:
+      observe_heights: false
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  ent_coef: 0.0
+  clip_range: 0.2
+  policy_kwargs: dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)
+versions:
+  python: 3.11.7
+  stable_baselines3: 2.9.2
+  torch: 2.13.0+cpu
+  gymnasium: 1.4.0
+  shapeball: 0.1.0
