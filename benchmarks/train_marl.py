@@ -357,32 +357,20 @@ def _std(v: np.ndarray) -> float | None:
 
 def _seed_score(p: dict, i: int, primary: str) -> tuple[float, float]:
     """(primary criterion, higher better; return) of seed index ``i`` of a configuration's entry."""
-    v = p["metrics"][primary]["per_seed"][i]
-    v = (-v if primary.startswith("time") else v) if v is not None else -math.inf
-    return v, p["metrics"]["return"]["per_seed"][i] or -math.inf
+    from train_rl import _seed_score as score
+
+    return score(p, i, primary, primary.startswith("time"))  # the primaries: success (rates) or a time to it
 
 
 def keep_best(runs: Path, task: dict) -> list[str]:
     """Copy each configuration's best seed (by the primary criterion, then return, on the PyBullet
     episodes) into benchmarks/results/rl/models/<env id>/<name>/ (model.zip + config.yml)."""
-    kept = []
-    primary = task["primary"]
-    for name, p in task["policies"].items():
-        if name == "apf":
-            continue
+    from train_rl import keep_best_models
 
-        best = max(range(len(p["seeds"])), key=lambda i, p=p: _seed_score(p, i, primary))
-        src = run_dir(runs, task["env_id"], name, p["seeds"][best])
-        dst = RESULTS / "models" / task["env_id"] / name
-        if dst.exists():
-            shutil.rmtree(dst)
-        dst.mkdir(parents=True)
-        shutil.copy(src / "best_model.zip", dst / "model.zip")
+    def copy_config(src: Path, dst: Path) -> None:
         shutil.copy(src / "config.yml", dst / "config.yml")
-        p["kept_model"] = str((dst / "model.zip").relative_to(ROOT))
-        p["kept_seed"] = p["seeds"][best]
-        kept.append(p["kept_model"])
-    return kept
+
+    return keep_best_models(runs, task, task["primary"].startswith("time"), copy_config)
 
 
 def _fmt(m: dict | None, nd: int = 2) -> str:

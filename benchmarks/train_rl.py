@@ -398,14 +398,23 @@ def _seed_score(p: dict, i: int, primary: str, low: bool) -> tuple[float, float]
     return v, p["metrics"]["return"]["per_seed"][i] or -math.inf
 
 
-def keep_best_models(runs: Path, task: dict) -> list[str]:
+def _copy_run_config(src: Path, dst: Path) -> None:
+    """A run's config.yml with the repository's hyperparameter file, not this machine's path."""
+    config = yaml.safe_load((src / "config.yml").read_text())
+    config["hyperparams_file"] = str(HYPERPARAMS.relative_to(ROOT))
+    (dst / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+
+
+def keep_best_models(runs: Path, task: dict, low: bool | None = None, copy_config=_copy_run_config) -> list[str]:
     """Copy each configuration's best seed (by the task's primary criterion, then return, on the PyBullet
-    episodes) into benchmarks/results/rl/models/<env id>/<name>/ (model.zip + its config.yml)."""
+    episodes) into benchmarks/results/rl/models/<env id>/<name>/ (model.zip + ``copy_config``'s
+    config.yml); ``low``: the criterion is better smaller (default: METRICS' direction)."""
     kept = []
+    if low is None:
+        low = lower_is_better(task["env_id"], task["primary"])
     for name, p in task["policies"].items():
         if name == "apf":
             continue
-        low = lower_is_better(task["env_id"], task["primary"])
         best = max(range(len(p["seeds"])), key=lambda i, p=p: _seed_score(p, i, task["primary"], low))
         src = run_dir(runs, task["env_id"], name, p["seeds"][best])
         dst = RESULTS / "models" / task["env_id"] / name
@@ -413,9 +422,7 @@ def keep_best_models(runs: Path, task: dict) -> list[str]:
             shutil.rmtree(dst)
         dst.mkdir(parents=True)
         shutil.copy(src / "best_model.zip", dst / "model.zip")
-        config = yaml.safe_load((src / "config.yml").read_text())
-        config["hyperparams_file"] = str(HYPERPARAMS.relative_to(ROOT))  # the repository's, not this machine's path
-        (dst / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+        copy_config(src, dst)
         p["kept_model"], p["kept_seed"] = str((dst / "model.zip").relative_to(ROOT)), p["seeds"][best]
         kept.append(p["kept_model"])
     return kept
