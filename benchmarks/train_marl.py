@@ -38,13 +38,17 @@ RESULTS = ROOT / "benchmarks" / "results" / "rl"
 OUT = RESULTS / "multi_agent"
 EVAL_SEED = 900_000
 SEEDS = (0, 1, 2)
-# the sysid's uncertain ranges: damping, camera latency, actuator lag, gain spread
-RANDOMIZATION = {
-    "damping_per_s": [0.0, 1.0],
-    "latency_s": [0.0, 0.2],
-    "actuator_tau_s": [0.01, 0.1],
-    "gain_spread": [0.0, 0.1],
-}
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from train_rl import (  # noqa: E402
+    RANDOMIZATION,
+    _seed_score,
+    curve_summary,
+    finished_runs,
+    keep_best_models,
+    update_summary,
+)
+from train_rl import lower_is_better as _lower_is_better  # noqa: E402
+
 DR = {"observe_heights": False, "display": {"randomization": RANDOMIZATION}}  # MARLSpec's default config + DR
 LAGRANGE = {"target": 0.03, "lr": 20.0, "init": 1.0}
 FORMATION_REWARD = {"observe_heights": False, "task_params": {"reward_type": "side_error"}}
@@ -232,8 +236,6 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
     """The APF and every finished run of ``env_id`` on PyBullet: the centralised id through the
     harness (every run's best_model.zip) and, with ``pettingzoo``, the PettingZoo env (the APF agents
     and each configuration's runs)."""
-    from train_rl import curve_summary, finished_runs
-
     from agents.marl import final_steps, load_spec
     from agents.plugin import load_run
     from agents.train import zip_timesteps
@@ -295,9 +297,10 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
         }
         task["policies"][name] = entry
     if pettingzoo and groups:  # the best configuration's best seed on the centralised id (its kept model)
-        name = max(groups, key=lambda n: _config_score(task["policies"][n], PRIMARY[env_id]))
+        low = lower_is_better(env_id, PRIMARY[env_id])
+        name = max(groups, key=lambda n: _config_score(task["policies"][n], PRIMARY[env_id], low))
         entry, members = task["policies"][name], groups[name]
-        seed, out = members[max(range(len(members)), key=lambda i: _seed_score(entry, i, PRIMARY[env_id]))]
+        seed, out = members[max(range(len(members)), key=lambda i: _seed_score(entry, i, PRIMARY[env_id], low))]
         model = str(out / "best_model.zip")
         rows = cached(
             runs,
@@ -309,10 +312,11 @@ def evaluate_task(runs: Path, env_id: str, episodes: int, pettingzoo: bool) -> d
     return task
 
 
-def _config_score(entry: dict, primary: str) -> tuple[float, float]:
-    """(primary criterion over seeds, higher better; return) of a configuration's entry."""
+def _config_score(entry: dict, primary: str, low: bool) -> tuple[float, float]:
+    """(primary criterion over seeds, higher better; return) of a configuration's entry; ``low``: the
+    criterion is better smaller."""
     v = entry["metrics"][primary]["mean"]
-    v = (-v if primary.startswith("time") else v) if v is not None else -math.inf
+    v = (-v if low else v) if v is not None else -math.inf
     return v, entry["metrics"]["return"]["mean"] or -math.inf
 
 
@@ -355,22 +359,19 @@ def _std(v: np.ndarray) -> float | None:
     return float(v.std()) if len(v) else None
 
 
-def _seed_score(p: dict, i: int, primary: str) -> tuple[float, float]:
-    """(primary criterion, higher better; return) of seed index ``i`` of a configuration's entry."""
-    from train_rl import _seed_score as score
-
-    return score(p, i, primary, primary.startswith("time"))  # the primaries: success (rates) or a time to it
+def lower_is_better(env_id: str, key: str) -> bool:
+    """Whether a smaller ``key`` is better on ``env_id`` (this file's METRICS)."""
+    return _lower_is_better(env_id, key, METRICS)
 
 
 def keep_best(runs: Path, task: dict) -> list[str]:
     """Copy each configuration's best seed (by the primary criterion, then return, on the PyBullet
     episodes) into benchmarks/results/rl/models/<env id>/<name>/ (model.zip + config.yml)."""
-    from train_rl import keep_best_models
 
     def copy_config(src: Path, dst: Path) -> None:
         shutil.copy(src / "config.yml", dst / "config.yml")
 
-    return keep_best_models(runs, task, task["primary"].startswith("time"), copy_config)
+    return keep_best_models(runs, task, lower_is_better(task["env_id"], task["primary"]), copy_config)
 
 
 def _fmt(m: dict | None, nd: int = 2) -> str:
@@ -428,8 +429,7 @@ def task_table(task: dict) -> list[str]:
         if a is None or r is None:
             verdict = "undefined (n/a)"
         else:
-            low = primary.startswith("time")
-            at_least = r <= a if low else r >= a
+            at_least = r <= a if lower_is_better(task["env_id"], primary) else r >= a
             verdict = f"{'reaches' if at_least else 'does not reach'} the APF ({r:.2f} vs {a:.2f})"
         n = len(p["seeds"])
         earned = "" if n >= 3 else f"; not yet earned: {n} seed{'s' if n != 1 else ''} of 3"
@@ -460,20 +460,18 @@ def task_markdown(task: dict) -> str:
 
 
 def _merge(env_id: str, task: dict) -> None:
-    """Put one task into summary.json's ``multi_agent`` section, re-read just before (evaluations of
-    other tasks may run in other processes), written atomically."""
-    from agents.train import atomic_save
+    """Put one task into summary.json's ``multi_agent`` section."""
 
-    summary_file = RESULTS / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.exists() else {"tasks": {}}
-    section = summary.setdefault("multi_agent", {"tasks": {}})
-    section["tasks"][env_id] = task
-    section.update(
-        eval_seed=EVAL_SEED,
-        trainer="agents.marl (SB3 PPO over (world, ball) pairs of the analytic MultiBallVectorEnv)",
-        machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
-    )
-    atomic_save(lambda tmp: tmp.write_text(json.dumps(summary, indent=2)), summary_file)
+    def update(summary: dict) -> None:
+        section = summary.setdefault("multi_agent", {"tasks": {}})
+        section["tasks"][env_id] = task
+        section.update(
+            eval_seed=EVAL_SEED,
+            trainer="agents.marl (SB3 PPO over (world, ball) pairs of the analytic MultiBallVectorEnv)",
+            machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
+        )
+
+    update_summary(update)
 
 
 def cmd_evaluate(args) -> int:

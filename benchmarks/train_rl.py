@@ -384,10 +384,10 @@ def _std_over_episodes(result, policy: str, key: str) -> float | None:
     return float(v.std()) if len(v) else None
 
 
-def lower_is_better(env_id: str, key: str) -> bool:
-    """Whether a smaller ``key`` is better on ``env_id`` (METRICS' direction: a time to the goal is, the
-    time in the band is not)."""
-    return dict((k, b) for k, _, b in METRICS[env_id])[key] == "low"
+def lower_is_better(env_id: str, key: str, metrics: dict | None = None) -> bool:
+    """Whether a smaller ``key`` is better on ``env_id`` (the direction in ``metrics``, default METRICS: a
+    time to the goal is, the time in the band is not)."""
+    return dict((k, b) for k, _, b in (metrics or METRICS)[env_id])[key] == "low"
 
 
 def _seed_score(p: dict, i: int, primary: str, low: bool) -> tuple[float, float]:
@@ -595,21 +595,30 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def merge_task(env_id: str, task: dict) -> None:
-    """Put one task into summary.json, re-read just before (evaluations of other tasks may run in other
-    processes), written atomically."""
+def update_summary(update) -> None:
+    """Apply ``update`` (summary dict -> None) to summary.json, re-read just before (evaluations of other
+    tasks may run in other processes), and write it atomically."""
     from agents.train import atomic_save
 
     summary_file = RESULTS / "summary.json"
     summary = json.loads(summary_file.read_text()) if summary_file.exists() else {"tasks": {}}
-    summary["tasks"][env_id] = task
-    summary.update(
-        physics="default preset of the -v0 ids (see each task's evaluated_at_commit)",
-        eval_seed=EVAL_SEED,
-        hyperparams=str(HYPERPARAMS.relative_to(ROOT)),
-        machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
-    )
+    update(summary)
     atomic_save(lambda tmp: tmp.write_text(json.dumps(summary, indent=2)), summary_file)
+
+
+def merge_task(env_id: str, task: dict) -> None:
+    """Put one single-ball task into summary.json."""
+
+    def update(summary: dict) -> None:
+        summary["tasks"][env_id] = task
+        summary.update(
+            physics="default preset of the -v0 ids (see each task's evaluated_at_commit)",
+            eval_seed=EVAL_SEED,
+            hyperparams=str(HYPERPARAMS.relative_to(ROOT)),
+            machine=f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs",
+        )
+
+    update_summary(update)
 
 
 # -- curves ---------------------------------------------------------------------------------------

@@ -179,9 +179,10 @@ def task_scores(
                 success[w, i] = False
         elif t.code == FORMATION:  # side k joins balls k and k + 1; ball i owns sides i and i - 1
             worst, formed = 0.0, True
-            for k in range(n):
-                e_k = _side_error(positions, w, k, n, t.target_side_px)
-                worst, formed = max(worst, e_k), formed and e_k < t.side_tolerance_px
+            if t.alternative_reward:  # "side_error": the largest side error, and whether all are in tolerance
+                for k in range(n):
+                    e_k = _side_error(positions, w, k, n, t.target_side_px)
+                    worst, formed = max(worst, e_k), formed and e_k < t.side_tolerance_px
             for i in range(n):
                 e_i = _side_error(positions, w, i, n, t.target_side_px)
                 e_before = _side_error(positions, w, (i - 1) % n, n, t.target_side_px)
