@@ -200,3 +200,26 @@ def test_the_whole_fit_gives_back_filtered_recordings():
     assert r.residuals["positions_rms_px"] < 0.015  # camera noise 0.01 pixel
     old = fit_ball(trajs, SimConfig(), 13, 2, 24, max_windows=128, fit_start_velocity=False)
     assert old.residuals["positions_rms_px"] > 2 * r.residuals["positions_rms_px"]
+
+
+def test_the_gain_spread_comes_back_with_a_sigma_that_covers_the_display_s_own_gains():
+    """One display, one set of gains (spread 0.15 drawn from the seed, lag 0.06 s): the APF on a field at
+    5 pixel/s for 4 s. The fitted spread is the std of the gains the display drew, within 3 sigma and
+    10 %; the sigma is finite, so domain randomisation around the fit can vary it."""
+    from shapeball_env.evaluation.harness import record_episode
+    from shapeball_env.evaluation.policies import load_policy
+    from shapeball_env.sysid.fit import fit_actuators
+
+    config = {"backend": "analytic", "display": {"gain_spread": 0.15, "actuator_tau_s": 0.06}}
+    env = gym.make(FIELD, config=config)
+    traj = record_episode(env, load_policy("apf", env), 17, {"speed": 5.0}, max_steps=104)
+    gains = env.unwrapped.display.batch.actuators.gains[0].copy()
+    base = env.unwrapped.display.config
+    env.close()
+    driven = np.abs(np.asarray(traj.commands_mm)).max(0) > 0.5  # the actuators the APF moved
+    r = fit_actuators([traj], base, max_delay_steps=1, evals=24)
+    truth = float(gains[driven].std())
+    assert r.values["actuator_tau_s"] == pytest.approx(0.06, rel=0.05)
+    assert 0 < r.sigma["gain_spread"] < 0.05
+    assert abs(r.values["gain_spread"] - truth) <= 3 * r.sigma["gain_spread"]
+    assert r.values["gain_spread"] == pytest.approx(truth, rel=0.1)

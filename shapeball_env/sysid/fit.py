@@ -221,6 +221,19 @@ class _ActuatorData:
         return (self.replay(delay_steps, x[0], x[1], gains) - self.H)[self.mask].ravel()
 
 
+def _gain_spread(gains: np.ndarray, den: np.ndarray, residual: np.ndarray) -> tuple[float, float]:
+    """The spread (std) of the driven actuators' fitted ``gains`` and its 1-sigma: the sample std's own
+    error s / sqrt(2 (n - 1)) (n gains drawn from one spread) and the gains' regression errors,
+    s_r^2 / den per gain (s_r^2: the residual variance of the heights, mm^2; den: sum of the unit-gain
+    model's squared heights per actuator, mm^2), which widen the spread they are measured with."""
+    n = len(gains)
+    if n < 2:
+        return 0.0, math.inf
+    spread = float(gains.std())
+    s2 = float(np.mean(residual**2))
+    return spread, float(math.sqrt(spread**2 / (2 * (n - 1)) + np.mean(s2 / den)))
+
+
 def fit_actuators(
     trajs: Sequence[Trajectory],
     base: SimConfig,
@@ -251,7 +264,7 @@ def fit_actuators(
     den = (unit * unit).sum(0)
     strong = den > 1e-3 * max(den.max(), 1e-12)
     gains = np.where(strong, (H * unit).sum(0) / np.where(strong, den, 1.0), 1.0)
-    spread = float(gains[strong].std()) if strong.sum() > 1 else 0.0
+    spread, spread_sigma = _gain_spread(gains[strong], den[strong], H - gains * unit)
     sig = np.hypot(_sigma(lambda y: data.residual(d, y), np.asarray(x, float), [1e-3, 1e-4]), res)  # + the search's
     dt = base.control_period_s / base.skin_updates_per_step
     prev = np.concatenate([data.H0[None], data.H[:-1]])  # the heights one step before each
@@ -269,7 +282,12 @@ def fit_actuators(
             "actuator_max_rate_mm_s": rate,
             "gain_spread": spread,
         },
-        {"actuator_delay_s": T / 2, "actuator_tau_s": float(sig[0]), "actuator_max_rate_mm_s": float(rate_sigma)},
+        {
+            "actuator_delay_s": T / 2,
+            "actuator_tau_s": float(sig[0]),
+            "actuator_max_rate_mm_s": float(rate_sigma),
+            "gain_spread": spread_sigma,
+        },
         {"heights_rms_mm": rms, "max_observed_rate_mm_s": observed},
     )
 
