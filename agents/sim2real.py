@@ -234,6 +234,13 @@ def train_config(physics: Mapping | None, sensing: Mapping, ranges: Mapping | No
     return _finite({**out, "display": display, "sensing": {**physics.get("sensing", {}), **sensing}})
 
 
+def on_pybullet(config: Mapping) -> dict[str, Any]:
+    """``config`` (a training config) as the simulated display the scores use: on PyBullet (a fit names
+    the analytic backend it was replayed on), at the centre of its randomisation (none)."""
+    display = {k: v for k, v in config.get("display", {}).items() if k != "randomization"}
+    return {**config, "backend": "pybullet", "display": display}
+
+
 def train_policy(
     config: Mapping,
     run_dir: Path,
@@ -393,9 +400,7 @@ def run_loop(
             log(f"score: {name} on the display: success {scores['display'][name]['success_rate']}")
     finally:
         env.close()
-    sim_config = {k: v for k, v in config.items()}
-    sim_config["display"] = {k: v for k, v in config["display"].items() if k != "randomization"}
-    sim = gym.make(ENV_ID, config=sim_config)
+    sim = gym.make(ENV_ID, config=on_pybullet(config))
     try:
         for name, spec in policies.items():
             folder = out / "scores" / f"sim_{name}"

@@ -45,7 +45,7 @@ BUDGET = dict(
     record_episodes=1,  # of each kind in agents.sim2real.RECORD_DESIGN
     record_s=4.0,
     fit_evals=60,
-    train_timesteps=500_000,  # on top of (b)'s 3M
+    train_timesteps=2_000_000,  # on top of (b)'s 2.1M
     n_envs=256,
     eval_trials=10,
     eval_s=10.0,
@@ -136,11 +136,11 @@ def run_model(name: str, steps: int, oracle: bool = False) -> None:
         finally:
             env.close()
         timed(f"score_emulator_{steps}", t)
-        sim_physics = {
+        sim_physics = {  # on PyBullet, as the emulator
             "default": S.train_config(None, sensing),
-            "fitted": configs["fitted"],
-            "randomised": configs["fitted"],  # its simulated score: on the fitted point it is centred on
-            "apf": configs["fitted"],
+            "fitted": S.on_pybullet(configs["fitted"]),
+            "randomised": S.on_pybullet(configs["fitted"]),  # its simulated score: on the fitted point it is centred on
+            "apf": S.on_pybullet(configs["fitted"]),
             "oracle": truth,
         }
         for place, physics in (("sim", sim_physics), ("sim_hidden", dict.fromkeys(policies, truth))):
@@ -355,7 +355,9 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["model", "report"])
     ap.add_argument("name", nargs="?", choices=sorted(MODELS))
-    ap.add_argument("--steps", type=int, default=500_000, help="fine-tuning env steps of (c) and (d) from (b)")
+    ap.add_argument(
+        "--steps", type=int, default=BUDGET["train_timesteps"], help="fine-tuning env steps of (c) and (d) from (b)"
+    )
     ap.add_argument("--oracle", action="store_true", help="also (e): (b) trained on under the hidden physics")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -8,7 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from agents.sim2real import RECORD_DESIGN, LoopConfig, host_sensing, randomization_ranges, record_options, train_config
+from agents.sim2real import (
+    ENV_ID,
+    RECORD_DESIGN,
+    LoopConfig,
+    host_sensing,
+    on_pybullet,
+    randomization_ranges,
+    record_options,
+    train_config,
+)
 from agents.sim2real_cli import add_parser
 from shapeball_env.config import RANDOMIZABLE
 from shapeball_env.envs.env_config import env_config
@@ -93,3 +102,27 @@ def test_the_command_refuses_a_used_folder_a_missing_model_and_a_missing_config(
     err = capsys.readouterr().err
     assert err.startswith("shapeball sim2real: ") and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "new").exists()
+
+
+def test_the_simulated_scores_run_on_pybullet_at_the_centre_of_the_randomisation():
+    """A fit names the analytic backend it replayed; the loop's simulated scores are on PyBullet (the
+    emulator's simulator), at the fitted point."""
+    import gymnasium as gym
+
+    from shapeball_env.sim.sim_display import SimDisplay
+    from shapeball_env.sysid import SysIdResult
+
+    values = {"actuator_delay_s": 0.0, "actuator_tau_s": 0.06, "actuator_max_rate_mm_s": 0.0, "gain_spread": 0.1}
+    fitted = SysIdResult(
+        {**values, "latency_s": 0.0, "rolling_resistance_mm": 0.05, "damping_per_s": 0.05}, {}
+    ).config()
+    assert fitted["backend"] == "analytic"
+    config = train_config(fitted, {}, {"actuator_tau_s": [0.05, 0.07]})
+    sim = on_pybullet(config)
+    assert sim["backend"] == "pybullet" and "randomization" not in sim["display"]
+    env = gym.make(ENV_ID, config=sim)
+    try:
+        assert isinstance(env.unwrapped.display, SimDisplay)
+        assert env.unwrapped.display.config.actuator_tau_s == 0.06 and not env.unwrapped.display.config.randomization
+    finally:
+        env.close()
