@@ -12,7 +12,8 @@ loop continues where it stopped):
    1-sigma, residuals).
 3. ``train/``: PPO on the batched analytic backend (``agents/hyperparams/ppo_batched.yml``) under the
    fitted physics with domain randomisation centred on the fit, +- ``sigmas`` x sysid's sigma wide
-   (``randomization_ranges``; 0: the fitted point only); the host's own sensing (velocities from the
+   (``randomization_ranges``; 0: the fitted point only), camera noise as large as the position error
+   the fit left unexplained (``fit_noise``); the host's own sensing (velocities from the
    paper's filter at its camera's rate, as its tracker computes them) added; from scratch, or
    warm-started from a policy trained in simulation before (``init``). ``env_config.json`` is the
    config it trained under.
@@ -223,6 +224,15 @@ def randomization_ranges(values: Mapping[str, float], sigma: Mapping[str, float]
     return out
 
 
+def fit_noise(fitted: Mapping[str, Any]) -> dict[str, float]:
+    """The sensing section that adds, as camera noise (pixel), the position error the fit left
+    unexplained (``residuals["positions_rms_px"]``: the tracker's noise and what the model misses), so
+    a policy randomised around the fit does not count on positions more exact than the display gives;
+    empty where the fit has no such residual."""
+    rms = float(fitted.get("residuals", {}).get("positions_rms_px") or 0.0)
+    return {"noise_px": rms} if math.isfinite(rms) and rms > 0 else {}
+
+
 def train_config(physics: Mapping | None, sensing: Mapping, ranges: Mapping | None = None) -> dict[str, Any]:
     """The env config to train under: ``physics`` (an env config's display / sensing sections, e.g.
     sysid's; None: the default physics), the host's ``sensing`` over it, randomisation ``ranges``."""
@@ -383,7 +393,7 @@ def run_loop(
     times["fit_s"] = time.monotonic() - t
     t = time.monotonic()
     ranges = randomization_ranges(fitted["values"], fitted["sigma"], cfg.sigmas)
-    config = train_config(fitted["config"], host_sensing(hw), ranges)
+    config = train_config(fitted["config"], {**host_sensing(hw), **fit_noise(fitted)}, ranges)
     (out / "train").mkdir(exist_ok=True)
     write_text_atomically(out / "train" / "env_config.json", json.dumps(config, indent=1) + "\n")
     run_dir = train_policy(config, out / "train", cfg, log, init)

@@ -8,7 +8,8 @@ to compare. The emulator (lock-step, so the machine's load does not matter) simu
 PyBullet and tells the host nothing of it. Per model: record the APF, fit with sysid, then score on
 the emulator, over the paper's position trials (Fig. 5a), (a) the APF, (b) PPO trained on the default
 physics (benchmarks/results/sim_to_real_base, a 3M-step ShapeBall-v0 run), (c) (b) trained on under the
-fitted physics, (d) (b) trained on with randomisation +- 2 sigma around the fit; (b)-(d) are also
+fitted physics, (d) (b) trained on with randomisation +- 2 sigma around the fit and camera noise as
+large as the position error the fit left unexplained (``agents.sim2real.fit_noise``); (b)-(d) are also
 scored in simulation (PyBullet) on the physics they were trained for (the fitted point for (d)).
 
     python benchmarks/sim_to_real.py model NAME [--steps N] # one hidden model's loop, (c) and (d) N steps on
@@ -112,7 +113,7 @@ def run_model(name: str, steps: int, oracle: bool = False) -> None:
         ranges = S.randomization_ranges(fitted["values"], fitted["sigma"], SIGMAS)
         configs = {
             "fitted": S.train_config(fitted["config"], sensing),
-            "randomised": S.train_config(fitted["config"], sensing, ranges),
+            "randomised": S.train_config(fitted["config"], {**sensing, **S.fit_noise(fitted)}, ranges),
         }
         truth = S.train_config(MODELS[name], sensing)  # the hidden physics, which the loop never sees
         if oracle:
@@ -240,7 +241,8 @@ def report() -> None:
         "the default-physics model of benchmarks/results/sim_to_real_base (the best of a 3M-step ShapeBall-v0 run, "
         "at 2.1M steps), "
         "(c) and (d) trained on from it for the fine-tuning steps given; randomisation +- "
-        f"{SIGMAS:g} sigma of sysid's reported uncertainty. The machine was shared (2 cores, several jobs); "
+        f"{SIGMAS:g} sigma of sysid's reported uncertainty, with camera noise at the fit's unexplained position "
+        "error (`positions_rms_px`). The machine was shared (2 cores, several jobs); "
         "lock-step makes the scores independent of that.",
         "",
         "| hidden model | fine-tuning steps | (a) APF | (b) | (c) | (d) | (d) simulated | (d) within 10 % of simulated "

@@ -12,6 +12,7 @@ from agents.sim2real import (
     ENV_ID,
     RECORD_DESIGN,
     LoopConfig,
+    fit_noise,
     host_sensing,
     on_pybullet,
     randomization_ranges,
@@ -126,3 +127,13 @@ def test_the_simulated_scores_run_on_pybullet_at_the_centre_of_the_randomisation
         assert env.unwrapped.display.config.actuator_tau_s == 0.06 and not env.unwrapped.display.config.randomization
     finally:
         env.close()
+
+
+def test_the_randomised_training_sees_the_position_error_the_fit_left_as_camera_noise():
+    """The fit's unexplained position error becomes the training's camera noise (pixel), on top of the
+    host's sensing and the fitted latency; a fit without it (or with none left) adds nothing."""
+    fitted = {"residuals": {"positions_rms_px": 0.065}}
+    sensing = {"velocity_filter": True, "camera_hz": 52.0, **fit_noise(fitted)}  # host_sensing's, at 52 Hz
+    config = env_config(train_config({"sensing": {"latency_s": 2 / 26}}, sensing, {})).sensing_config()
+    assert config.noise_px == 0.065 and config.latency_s == pytest.approx(2 / 26) and config.velocity_filter
+    assert fit_noise({"residuals": {"positions_rms_px": 0.0}}) == {} and fit_noise({}) == {}

@@ -6,7 +6,8 @@
 1. **Actuators** from commands against heights alone (``models.actuators``' model replayed on the
    recorded commands): the delay d (whole control periods, scanned), the lag tau (s) and the top speed
    (mm/s, 0 = none) by least squares over every actuator and step, then each actuator's gain as the
-   regression of its recorded heights on the unit-gain model: ``gain_spread`` is their spread.
+   regression of its recorded heights on the unit-gain model: ``gain_spread`` is their spread (its
+   sigma: the sample spread's own error and the gains' regression errors).
 2. **Ball** from positions against the recorded skin: many short windows (``window_steps``) are replayed
    in one ``AnalyticBatch`` from the recorded state at their start, under the recorded heights; the
    rolling-resistance arm (mm) and damping rate (1/s) are fitted by least squares of the predicted
