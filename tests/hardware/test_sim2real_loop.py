@@ -51,7 +51,8 @@ def test_the_loop_walks_record_fit_train_score_in_one_folder_and_resumes(
     for name, (lo, hi) in trained["display"]["randomization"].items():  # centred on the fit
         assert lo <= fit["values"][name] <= hi and hi > lo
     assert "gain_spread" in trained["display"]["randomization"]  # the fit gives the spread a sigma
-    assert trained["sensing"]["noise_px"] == pytest.approx(fit["residuals"]["positions_rms_px"]) > 0
+    assert fit["residuals"]["positions_rms_px"] > 0  # the fit's unexplained position error, as camera noise
+    assert trained["sensing"]["noise_px"] == pytest.approx(fit["residuals"]["positions_rms_px"])
     assert trained["sensing"]["velocity_filter"] and trained["sensing"]["camera_hz"] == 52.0
     assert (out / "train" / "model.zip").exists()
 
