@@ -244,6 +244,14 @@ def train_config(physics: Mapping | None, sensing: Mapping, ranges: Mapping | No
     return _finite({**out, "display": display, "sensing": {**physics.get("sensing", {}), **sensing}})
 
 
+def randomised_config(fitted: Mapping[str, Any], sensing: Mapping, sigmas: float) -> tuple[dict[str, Any], dict]:
+    """The config a policy randomised around ``fitted`` trains under, and its randomisation ranges:
+    +- ``sigmas`` x sysid's sigma (``randomization_ranges``), the host's ``sensing`` with the fit's
+    unexplained position error as camera noise (``fit_noise``)."""
+    ranges = randomization_ranges(fitted["values"], fitted["sigma"], sigmas)
+    return train_config(fitted["config"], {**sensing, **fit_noise(fitted)}, ranges), ranges
+
+
 def on_pybullet(config: Mapping) -> dict[str, Any]:
     """``config`` (a training config) as the simulated display the scores use: on PyBullet (a fit names
     the analytic backend it was replayed on), at the centre of its randomisation (none)."""
@@ -392,8 +400,7 @@ def run_loop(
     )
     times["fit_s"] = time.monotonic() - t
     t = time.monotonic()
-    ranges = randomization_ranges(fitted["values"], fitted["sigma"], cfg.sigmas)
-    config = train_config(fitted["config"], {**host_sensing(hw), **fit_noise(fitted)}, ranges)
+    config, ranges = randomised_config(fitted, host_sensing(hw), cfg.sigmas)
     (out / "train").mkdir(exist_ok=True)
     write_text_atomically(out / "train" / "env_config.json", json.dumps(config, indent=1) + "\n")
     run_dir = train_policy(config, out / "train", cfg, log, init)

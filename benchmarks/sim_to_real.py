@@ -110,11 +110,8 @@ def run_model(name: str, steps: int, oracle: bool = False) -> None:
         timed("fit", t)
         log("fit: " + json.dumps(S._finite(fitted["values"])))
         sensing = S.host_sensing(hw)
-        ranges = S.randomization_ranges(fitted["values"], fitted["sigma"], SIGMAS)
-        configs = {
-            "fitted": S.train_config(fitted["config"], sensing),
-            "randomised": S.train_config(fitted["config"], {**sensing, **S.fit_noise(fitted)}, ranges),
-        }
+        randomised, ranges = S.randomised_config(fitted, sensing, SIGMAS)  # what the loop's (d) trains under
+        configs = {"fitted": S.train_config(fitted["config"], sensing), "randomised": randomised}
         truth = S.train_config(MODELS[name], sensing)  # the hidden physics, which the loop never sees
         if oracle:
             configs["oracle"] = truth
@@ -137,11 +134,12 @@ def run_model(name: str, steps: int, oracle: bool = False) -> None:
         finally:
             env.close()
         timed(f"score_emulator_{steps}", t)
-        sim_physics = {  # on PyBullet, as the emulator
+        fitted_sim = S.on_pybullet(configs["fitted"])  # on PyBullet, as the emulator
+        sim_physics = {
             "default": S.train_config(None, sensing),
-            "fitted": S.on_pybullet(configs["fitted"]),
-            "randomised": S.on_pybullet(configs["fitted"]),  # its simulated score: on the fitted point it is centred on
-            "apf": S.on_pybullet(configs["fitted"]),
+            "fitted": fitted_sim,
+            "randomised": fitted_sim,  # its simulated score: on the fitted point it is centred on
+            "apf": fitted_sim,
             "oracle": truth,
         }
         for place, physics in (("sim", sim_physics), ("sim_hidden", dict.fromkeys(policies, truth))):
